@@ -1,0 +1,21 @@
+"""terl: reference implementation of TERL (Transfer Expert Reinforcement Learning).
+
+Quick start::
+
+    from terl import make_config, run_experiment, summary_table
+    config = make_config("similar", seeds=range(3))
+    results = run_experiment(config, out_dir="runs/similar")
+    print(summary_table(results))
+"""
+
+__version__ = "0.1.0"
+
+from .config import Config, ConfigError  # noqa: E402
+from .experiments.protocols import PROTOCOLS, make_config  # noqa: E402
+from .experiments.runner import run_experiment  # noqa: E402
+from .experiments.store import load_results  # noqa: E402
+from .analysis.summary import summary_table  # noqa: E402
+from . import envs  # noqa: E402,F401  (registers the Gymnasium environments)
+
+__all__ = ["Config", "ConfigError", "PROTOCOLS", "make_config", "run_experiment", "load_results",
+           "summary_table", "__version__"]

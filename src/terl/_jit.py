@@ -1,0 +1,36 @@
+"""The one switch between the compiled engine and the plain NumPy reference.
+
+Every numerical function of the package is written once, as plain Python over
+NumPy arrays, and decorated with :func:`jit`.  By default the decorator compiles
+it with Numba (``cache=True``, so the CLI and the tests pay for compilation
+once per machine).  With the environment variable ``TERL_REFERENCE=1`` set
+before :mod:`terl` is imported, the decorator returns the function untouched:
+the very same code then runs as an (about 1000x slower) NumPy reference, which
+the tests compare against the compiled path.
+"""
+
+from __future__ import annotations
+
+import os
+
+REFERENCE = os.environ.get("TERL_REFERENCE", "0") not in ("", "0", "false", "False")
+
+if not REFERENCE:
+    import numba
+
+
+def jit(function=None, *, inline=False):
+    """Compile ``function`` with Numba, or return it as is in reference mode.
+
+    ``inline=True`` inlines it into its callers at Numba-IR level: used for the
+    functions that take the agent's tuples of arrays, whose by-value passing
+    (and reference counting of every array) would otherwise cost more than the
+    arithmetic of a step.
+    """
+    if function is None:
+        return lambda f: jit(f, inline=inline)
+    if REFERENCE:
+        return function
+    # fastmath stays off: IEEE semantics keep compiled and reference within 1e-10.
+    return numba.njit(cache=True, fastmath=False, nogil=True,
+                      inline="always" if inline else "never")(function)

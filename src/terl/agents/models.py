@@ -1,0 +1,69 @@
+"""TERL, TERLs and the baselines SIM and EXP (Secs. 3.1, 3.3; SPEC §3-§4).
+
+All four share the functions of :mod:`terl.agents.terl`; they differ in the
+number of experts, in how the experts are chosen per task, and in the
+initialisation:
+
+======  =======  ================================  ====================================
+model   experts  gating                            actor initialisation
+======  =======  ================================  ====================================
+TERL    E        learned (eqs. 2-3, 8-9, 14-21)    W ~ U[-0.2, 0.2], b ~ U[-0.1, 0.1]
+TERLs   E        learned                           W = 0, b ~ U[-1, 1] (scattered EPs)
+SIM     1        none: one expert for every task   as TERL
+EXP     K        none: expert k for task k only    as TERL, each task's copy drawn anew
+======  =======  ================================  ====================================
+
+EXP's per-task expert is exactly the paper's features replicated per task with
+a separate bias per task: only the current task's copy is active, so the copies
+never interact.  Critic weights and gating weights start at 0 (Sec. 3.2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import AgentConfig, MODELS
+from .terl import AgentParams, AgentState
+
+
+def agent_params(model: str, cfg: AgentConfig) -> AgentParams:
+    """The kernel parameters of ``model`` under the agent config ``cfg``."""
+    gated = model in ("TERL", "TERLs")
+    return AgentParams(
+        kappa=cfg.kappa, sigma2_actor_gating=cfg.sigma2_actor_gating,
+        sigma2_critic_gating=cfg.sigma2_critic_gating, gamma=cfg.gamma,
+        eta_actor_gating=cfg.eta_actor_gating, eta_critic_gating=cfg.eta_critic_gating,
+        eta_actor=cfg.eta_actor, eta_critic=cfg.eta_critic, epsilon=cfg.epsilon, tau=cfg.tau,
+        exploitation_steps=cfg.exploitation_steps, v=cfg.v, beta=cfg.beta, zeta=cfg.zeta,
+        learning_ranks=cfg.learning_ranks, freeze_threshold=cfg.freeze_threshold,
+        centred_noise=cfg.noise == "centred", learn_actor_bias=cfg.learn_actor_bias,
+        learn_critic_bias=cfg.learn_critic_bias,
+        eq16_current_posterior=cfg.eq16_posterior == "h_t",
+        freezing=gated, freeze_other_tasks=cfg.freeze_scope == "other_tasks",
+        gating_learned=gated, bootstrap_timeout=cfg.bootstrap_timeout,
+        noise_reset=cfg.noise_reset)
+
+
+def n_experts(model: str, cfg: AgentConfig, n_tasks: int) -> int:
+    return {"TERL": cfg.n_experts, "TERLs": cfg.n_experts, "SIM": 1, "EXP": n_tasks}[model]
+
+
+def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_features: int,
+                  rng: np.random.Generator) -> AgentState:
+    """Fresh parameters of ``model`` drawn from ``rng`` (Sec. 3.2, 3.3; SPEC §3)."""
+    if model not in MODELS:
+        raise ValueError(f"model {model!r} is not allowed: choose one of {', '.join(MODELS)}")
+    E = n_experts(model, cfg, n_tasks)
+    if model == "TERLs":
+        W_A = np.zeros((E, n_joints, n_features))
+        b_A = rng.uniform(-cfg.scattered_bias_init, cfg.scattered_bias_init, (E, n_joints))
+    else:
+        W_A = rng.uniform(-cfg.actor_weight_init, cfg.actor_weight_init, (E, n_joints, n_features))
+        b_A = rng.uniform(-cfg.actor_bias_init, cfg.actor_bias_init, (E, n_joints))
+    # SPEC §3: ties of eq. 17 are broken by a fixed random permutation per task.
+    tie_rank = np.stack([rng.permutation(E) for _ in range(n_tasks)]).astype(np.int64)
+    expert_of_task = (np.arange(n_tasks) if model == "EXP" else np.zeros(n_tasks)).astype(np.int64)
+    return AgentState(W_A=W_A, b_A=b_A, W_C=np.zeros((E, n_features)), b_C=np.zeros(E),
+                      W_AG=np.zeros((n_tasks, E)), W_CG=np.zeros((n_tasks, E)),
+                      tie_rank=tie_rank, expert_of_task=expert_of_task,
+                      trained=np.zeros(n_tasks, dtype=np.bool_))

@@ -1,0 +1,423 @@
+"""TERL: the paper's equations 2-23 and Sec. 2.3.7, one function per concept.
+
+Everything here is plain Python over NumPy arrays, compiled by Numba through
+:func:`terl._jit.jit` (or run as the NumPy reference).  The same functions serve
+TERL, TERLs, SIM and EXP (see :mod:`terl.agents.models`): SIM and EXP are the
+case of a *fixed* gating that gives each task one expert of its own (SIM: one
+expert for every task; EXP: one expert per task, i.e. the task-replicated
+features and biases of Sec. 3.1).
+
+Time indexing (Sec. 2.3): at step ``t`` the agent first runs its forward pass
+on the state ``s_t`` with the weights as they stand (:func:`forward`), then
+computes delta_t (eqs. 12-13) and applies the step-``t`` updates
+(:func:`learn`), which use the quantities stored at ``t - 1`` (features
+f_{t-1}, priors g_{t-1}, expert actions a^A_{e,t-1}, executed action a_{t-1}).
+Quantities of steps ``t - 1`` and ``t`` live in two rows of each buffer of
+:class:`Scratch`; ``prev`` and ``cur`` index them.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .._jit import jit
+from .features import features
+
+
+class AgentParams(NamedTuple):
+    """Hyperparameters (Table 2) and the switches of SPEC §0/§3, in kernel form."""
+
+    kappa: float  #: soft-max temperature, eqs. 3 and 9
+    sigma2_actor_gating: float  #: sigma_AG^2, eq. 14
+    sigma2_critic_gating: float  #: sigma_CG^2, eq. 19
+    gamma: float  #: discount factor, eqs. 12-13
+    eta_actor_gating: float  #: eta^AG, eq. 16
+    eta_critic_gating: float  #: eta^CG, eq. 21
+    eta_actor: float  #: eta^A, eq. 18
+    eta_critic: float  #: eta^C, eq. 22
+    epsilon: float  #: noise amplitude, eq. 23
+    tau: float  #: noise filter constant, eq. 23
+    exploitation_steps: int  #: M of the u_t schedule (Sec. 2.3.8)
+    v: float  #: u_t in the exploitation phase
+    beta: float  #: decay of u_t in the exploration phase
+    zeta: float  #: eq. 17 coefficient
+    learning_ranks: int  #: ranks below this learn (eq. 17 truncation)
+    freeze_threshold: float  #: prior above which an expert stops learning (Sec. 2.3.7)
+    centred_noise: bool  #: True: a = a^A + (1-u) a^N (SPEC §3.2); False: eq. 7
+    learn_actor_bias: bool  #: train b^A with eq. 18 (feature = 1)
+    learn_critic_bias: bool  #: train b^C with eq. 22 (feature = 1)
+    eq16_current_posterior: bool  #: True: h_t in eq. 16 (SPEC §3.3); False: h_{t-1}
+    freezing: bool  #: apply Sec. 2.3.7 at all (off for SIM/EXP)
+    freeze_other_tasks: bool  #: True: key on other trained tasks (SPEC §3.4); False: current task
+    gating_learned: bool  #: TERL gating (eqs. 2-3, 8-9, 14-17, 19-21); False: fixed per task
+    bootstrap_timeout: bool  #: v_T = v(s_T) at timeout instead of 0
+    noise_reset: bool  #: a^N = 0 at each trial start
+
+
+class AgentState(NamedTuple):
+    """All learned parameters of one agent (mutated in place by :func:`learn`)."""
+
+    W_A: np.ndarray  #: (E, J, D) actor expert weights, eq. 4
+    b_A: np.ndarray  #: (E, J) actor expert biases, eq. 4
+    W_C: np.ndarray  #: (E, D) critic expert weights, eq. 10
+    b_C: np.ndarray  #: (E,) critic expert biases, eq. 10
+    W_AG: np.ndarray  #: (K, E) actor gating weights (row k = column k of W^AG), eq. 2
+    W_CG: np.ndarray  #: (K, E) critic gating weights, eq. 8
+    tie_rank: np.ndarray  #: (K, E) int, fixed random order that breaks ties in eq. 17
+    expert_of_task: np.ndarray  #: (K,) int, the fixed expert of each task (SIM/EXP)
+    trained: np.ndarray  #: (K,) bool, tasks that have had learning trials
+
+
+class Scratch(NamedTuple):
+    """Per-step buffers; row ``prev``/``cur`` of each holds step t-1/t."""
+
+    theta: np.ndarray  #: (J,) joint angles [rad]
+    s: np.ndarray  #: (J,) state in feature units
+    window: np.ndarray  #: (3, J) int, feature window
+    offsets: np.ndarray  #: (J, n) squared per-dimension distances to the centres
+    index: np.ndarray  #: (2, D) int, non-zero feature indices
+    value: np.ndarray  #: (2, D) their values f_d
+    nnz: np.ndarray  #: (2,) int, number of non-zero features
+    g_A: np.ndarray  #: (2, E) actor priors
+    g_C: np.ndarray  #: (2, E) critic priors
+    h_A: np.ndarray  #: (2, E) actor posteriors
+    a_E: np.ndarray  #: (2, E, J) actor expert actions
+    a: np.ndarray  #: (2, J) executed actions
+    v_E: np.ndarray  #: (2, E) critic expert values
+    v: np.ndarray  #: (2,) global values
+    a_A: np.ndarray  #: (J,) global actor action
+    a_N: np.ndarray  #: (J,) noise generator state
+    td_E: np.ndarray  #: (E,) critic expert TD errors
+    likelihood: np.ndarray  #: (E,)
+    h_C: np.ndarray  #: (E,) critic posteriors
+    g_LA: np.ndarray  #: (E,) actor learning responsibilities
+    g_LC: np.ndarray  #: (E,) critic learning responsibilities
+    frozen_A: np.ndarray  #: (E,) bool
+    frozen_C: np.ndarray  #: (E,) bool
+    tmp: np.ndarray  #: (E,)
+
+
+def make_scratch(n_experts: int, grid) -> Scratch:
+    E, J, D = n_experts, grid.start.shape[0], grid.n_features
+    z = np.zeros
+    return Scratch(z(J), z(J), z((3, J), np.int64), z((J, grid.n_per_dim)), z((2, D), np.int64),
+                   z((2, D)),
+                   z(2, np.int64), z((2, E)), z((2, E)), z((2, E)), z((2, E, J)), z((2, J)),
+                   z((2, E)), z(2), z(J), z(J), z(E), z(E), z(E), z(E), z(E),
+                   z(E, np.bool_), z(E, np.bool_), z(E))
+
+
+# --- gating networks: functioning -------------------------------------------
+
+@jit
+def prior(gating_row, kappa, out):
+    """Eqs. 2-3 (actor) and 8-9 (critic): g_e = softmax_e(p_e / kappa), p = W z.
+
+    With the one-hot task vector z, p = W z is the task's row of weights.
+    """
+    top = gating_row[0]
+    for e in range(1, gating_row.shape[0]):
+        top = max(top, gating_row[e])
+    total = 0.0
+    for e in range(gating_row.shape[0]):
+        out[e] = math.exp((gating_row[e] - top) / kappa)
+        total += out[e]
+    for e in range(gating_row.shape[0]):
+        out[e] /= total
+
+
+@jit
+def fixed_prior(expert, out):
+    """SIM and EXP: the task's own expert has prior 1, all others 0."""
+    out[:] = 0.0
+    out[expert] = 1.0
+
+
+# --- experts: functioning ---------------------------------------------------
+
+@jit
+def expert_actions(W_A, b_A, index, value, nnz, out):
+    """Eqs. 4-5: a^A_e = logistic(W^A_e f + b^A_e) for every expert e."""
+    n_experts, n_joints, _ = W_A.shape
+    for e in range(n_experts):
+        for j in range(n_joints):
+            p = b_A[e, j]
+            for k in range(nnz):
+                p += W_A[e, j, index[k]] * value[k]
+            out[e, j] = 1.0 / (1.0 + math.exp(-p))
+
+
+@jit
+def critic_values(W_C, b_C, index, value, nnz, out):
+    """Eq. 10: v^C_e = w^C_e . f + b^C_e for every expert e."""
+    for e in range(W_C.shape[0]):
+        v = b_C[e]
+        for k in range(nnz):
+            v += W_C[e, index[k]] * value[k]
+        out[e] = v
+
+
+@jit
+def mix_actions(g, a_E, out):
+    """Eq. 6: a^A = sum_e g^AG_e a^A_e."""
+    for j in range(a_E.shape[1]):
+        total = 0.0
+        for e in range(a_E.shape[0]):
+            total += g[e] * a_E[e, j]
+        out[j] = total
+
+
+@jit
+def mix_values(g, v_E):
+    """Eq. 11: v = sum_e g^CG_e v^C_e."""
+    total = 0.0
+    for e in range(v_E.shape[0]):
+        total += g[e] * v_E[e]
+    return total
+
+
+# --- noise generator and executed action (Sec. 2.3.8) ------------------------
+
+@jit
+def noise_step(a_N, tau, epsilon, rng):
+    """Eq. 23: a^N_t = a^N_{t-1} + tau (-a^N_{t-1} + n_t), n_t ~ U[-eps, eps]^J."""
+    for j in range(a_N.shape[0]):
+        n = epsilon * (2.0 * rng.random() - 1.0)
+        a_N[j] += tau * (-a_N[j] + n)
+
+
+@jit
+def exploitation_level(t, u_prev, v, beta, M):
+    """u_t = v for t <= M, else u_{t-1} - beta u_{t-1} (Sec. 2.3.8)."""
+    if t <= M:
+        return v
+    return u_prev - beta * u_prev
+
+
+@jit
+def executed_action(a_A, a_N, u, centred, out):
+    """The executed action, clipped to [0, 1].
+
+    ``centred=False`` is eq. 7, a = u a^A + (1 - u) a^N (zero-mean noise);
+    ``centred=True`` is SPEC §3.2, a = a^A + (1 - u) a^N (noise centred on a^A).
+    """
+    for j in range(a_A.shape[0]):
+        if centred:
+            x = a_A[j] + (1.0 - u) * a_N[j]
+        else:
+            x = u * a_A[j] + (1.0 - u) * a_N[j]
+        out[j] = min(max(x, 0.0), 1.0)
+
+
+# --- critic: TD errors --------------------------------------------------------
+
+@jit
+def td_error(t, terminal, r, v_t, v_prev, gamma):
+    """Eqs. 12-13: 0 at t = 0; r_t - v_{t-1} at t = T; else r_t + gamma v_t - v_{t-1}."""
+    if t == 0:
+        return 0.0
+    if terminal:
+        return r - v_prev
+    return r + gamma * v_t - v_prev
+
+
+# --- gating networks: learning ------------------------------------------------
+
+@jit
+def actor_likelihood(a, a_E, sigma2, out):
+    """Eq. 14: l^AG_e = exp(-||a_{t-1} - a^A_{e,t-1}||^2 / (2 sigma_AG^2))."""
+    for e in range(a_E.shape[0]):
+        sq = 0.0
+        for j in range(a_E.shape[1]):
+            sq += (a[j] - a_E[e, j]) ** 2
+        out[e] = math.exp(-sq / (2.0 * sigma2))
+
+
+@jit
+def critic_likelihood(td_E, sigma2, out):
+    """Eq. 19: l^CG_e = exp(-(delta^C_e)^2 / (2 sigma_CG^2))."""
+    for e in range(td_E.shape[0]):
+        out[e] = math.exp(-(td_E[e] ** 2) / (2.0 * sigma2))
+
+
+@jit
+def posterior(likelihood, g_prev, out):
+    """Eqs. 15 and 20 (Bayes): h_e = l_e g_e / sum_e' l_e' g_e'.
+
+    If every product underflows to 0 the evidence is void and h = g.
+    """
+    total = 0.0
+    for e in range(g_prev.shape[0]):
+        out[e] = likelihood[e] * g_prev[e]
+        total += out[e]
+    for e in range(g_prev.shape[0]):
+        out[e] = out[e] / total if total > 0.0 else g_prev[e]
+
+
+@jit
+def gating_update(gating_row, rate, h, g_prev):
+    """Eqs. 16 and 21: w_ek += rate (h_e - g_e) z_k, on the current task's row.
+
+    ``rate`` is eta^AG delta_t for the actor (eq. 16) and eta^CG for the critic (eq. 21).
+    """
+    for e in range(gating_row.shape[0]):
+        gating_row[e] += rate * (h[e] - g_prev[e])
+
+
+@jit
+def learning_responsibility(g, frozen, tie_rank, zeta, n_ranks, exclude_frozen, out):
+    """Eq. 17: g^L_e = zeta^(-r_e) / sum_r zeta^(-r), ranks r_e >= ``n_ranks`` get 0.
+
+    r_e is the rank of g_e in decreasing order (0 = highest); equal priors are
+    ordered by ``tie_rank``.  Frozen experts (Sec. 2.3.7) get 0; with
+    ``exclude_frozen`` they also leave the rank order (SPEC §3.4).
+    """
+    n_experts = g.shape[0]
+    n_ranked = 0
+    for e in range(n_experts):
+        if not (exclude_frozen and frozen[e]):
+            n_ranked += 1
+    norm = 0.0
+    for r in range(min(n_ranks, n_ranked)):
+        norm += zeta ** (-r)
+    for e in range(n_experts):
+        out[e] = 0.0
+        if frozen[e]:
+            continue
+        r = 0
+        for other in range(n_experts):
+            if other == e or (exclude_frozen and frozen[other]):
+                continue
+            if g[other] > g[e] or (g[other] == g[e] and tie_rank[other] < tie_rank[e]):
+                r += 1
+        if r < n_ranks:
+            out[e] = zeta ** (-r) / norm
+
+
+@jit
+def frozen_by_other_tasks(gating, trained, task, kappa, threshold, tmp, out):
+    """Sec. 2.3.7 as SPEC §3.4: frozen if the prior for another trained task > threshold."""
+    out[:] = False
+    for k in range(gating.shape[0]):
+        if k == task or not trained[k]:
+            continue
+        prior(gating[k], kappa, tmp)
+        for e in range(gating.shape[1]):
+            if tmp[e] > threshold:
+                out[e] = True
+
+
+@jit
+def frozen_by_current_task(g, threshold, out):
+    """Sec. 2.3.7 read literally: frozen if the prior for the current task > threshold."""
+    for e in range(g.shape[0]):
+        out[e] = g[e] > threshold
+
+
+# --- experts: learning --------------------------------------------------------
+
+@jit
+def actor_expert_update(W_A, b_A, rate, g_L, a, a_E, index, value, nnz, learn_bias):
+    """Eq. 18: w^A_ejd += eta^A delta_t g^L_e m_ejd, m_ejd = (a_j - a_ej) a_ej (1 - a_ej) f_d.
+
+    ``rate`` is eta^A delta_t; all quantities but delta_t are those of t - 1.
+    With ``learn_bias`` the bias learns by the same rule with f = 1 (SPEC §3.1).
+    """
+    for e in range(W_A.shape[0]):
+        if g_L[e] == 0.0:
+            continue
+        for j in range(W_A.shape[1]):
+            c = rate * g_L[e] * (a[j] - a_E[e, j]) * a_E[e, j] * (1.0 - a_E[e, j])
+            for k in range(nnz):
+                W_A[e, j, index[k]] += c * value[k]
+            if learn_bias:
+                b_A[e, j] += c
+
+
+@jit
+def critic_expert_update(W_C, b_C, eta, td_E, g_L, index, value, nnz, learn_bias):
+    """Eq. 22: w^C_ed += eta^C delta^C_e g^LCG_e f_d (f of t - 1); bias with f = 1 if asked."""
+    for e in range(W_C.shape[0]):
+        if g_L[e] == 0.0:
+            continue
+        c = eta * td_E[e] * g_L[e]
+        for k in range(nnz):
+            W_C[e, index[k]] += c * value[k]
+        if learn_bias:
+            b_C[e] += c
+
+
+# --- one agent step -----------------------------------------------------------
+
+@jit(inline=True)
+def current_priors(agent, hp, task, g_A, g_C):
+    """The actor and critic priors for ``task`` (learned gating or fixed per task)."""
+    if hp.gating_learned:
+        prior(agent.W_AG[task], hp.kappa, g_A)
+        prior(agent.W_CG[task], hp.kappa, g_C)
+    else:
+        fixed_prior(agent.expert_of_task[task], g_A)
+        fixed_prior(agent.expert_of_task[task], g_C)
+
+
+@jit(inline=True)
+def forward(agent, hp, grid, task, buf, cur):
+    """Functioning at step t (row ``cur``): eq. 1, priors, eqs. 4-6 and 10-11."""
+    buf.nnz[cur] = features(grid, buf.theta, buf.s, buf.window, buf.offsets, buf.index[cur],
+                             buf.value[cur])
+    nnz = buf.nnz[cur]
+    current_priors(agent, hp, task, buf.g_A[cur], buf.g_C[cur])
+    expert_actions(agent.W_A, agent.b_A, buf.index[cur], buf.value[cur], nnz, buf.a_E[cur])
+    mix_actions(buf.g_A[cur], buf.a_E[cur], buf.a_A)
+    critic_values(agent.W_C, agent.b_C, buf.index[cur], buf.value[cur], nnz, buf.v_E[cur])
+    buf.v[cur] = mix_values(buf.g_C[cur], buf.v_E[cur])
+
+
+@jit(inline=True)
+def learn(agent, hp, task, buf, prev, cur, delta):
+    """All step-t updates from delta_t, delta^C_t (``buf.td_E``) and the t-1 quantities."""
+    if hp.gating_learned:
+        actor_likelihood(buf.a[prev], buf.a_E[prev], hp.sigma2_actor_gating, buf.likelihood)
+        posterior(buf.likelihood, buf.g_A[prev], buf.h_A[cur])  # eq. 15
+        h = buf.h_A[cur] if hp.eq16_current_posterior else buf.h_A[prev]
+        gating_update(agent.W_AG[task], hp.eta_actor_gating * delta, h, buf.g_A[prev])  # eq. 16
+        critic_likelihood(buf.td_E, hp.sigma2_critic_gating, buf.likelihood)
+        posterior(buf.likelihood, buf.g_C[prev], buf.h_C)  # eq. 20
+        gating_update(agent.W_CG[task], hp.eta_critic_gating, buf.h_C, buf.g_C[prev])  # eq. 21
+        if hp.freezing and not hp.freeze_other_tasks:
+            frozen_by_current_task(buf.g_A[prev], hp.freeze_threshold, buf.frozen_A)
+            frozen_by_current_task(buf.g_C[prev], hp.freeze_threshold, buf.frozen_C)
+        exclude = hp.freeze_other_tasks
+        learning_responsibility(buf.g_A[prev], buf.frozen_A, agent.tie_rank[task], hp.zeta,
+                                hp.learning_ranks, exclude, buf.g_LA)
+        learning_responsibility(buf.g_C[prev], buf.frozen_C, agent.tie_rank[task], hp.zeta,
+                                hp.learning_ranks, exclude, buf.g_LC)
+    else:
+        buf.g_LA[:] = buf.g_A[prev]
+        buf.g_LC[:] = buf.g_C[prev]
+    nnz = buf.nnz[prev]
+    actor_expert_update(agent.W_A, agent.b_A, hp.eta_actor * delta, buf.g_LA, buf.a[prev],
+                        buf.a_E[prev], buf.index[prev], buf.value[prev], nnz, hp.learn_actor_bias)
+    critic_expert_update(agent.W_C, agent.b_C, hp.eta_critic, buf.td_E, buf.g_LC,
+                         buf.index[prev], buf.value[prev], nnz, hp.learn_critic_bias)
+
+
+@jit(inline=True)
+def begin_trial(agent, hp, task, learning, buf):
+    """Trial start: freezing masks for the trial, noise reset, task marked trained."""
+    buf.frozen_A[:] = False
+    buf.frozen_C[:] = False
+    if hp.freezing and hp.freeze_other_tasks:
+        # other tasks' gating rows do not change during this trial (eq. 16 and 21
+        # touch only the current task's row), so the masks hold for the whole trial.
+        frozen_by_other_tasks(agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold,
+                              buf.tmp, buf.frozen_A)
+        frozen_by_other_tasks(agent.W_CG, agent.trained, task, hp.kappa, hp.freeze_threshold,
+                              buf.tmp, buf.frozen_C)
+    if learning:
+        agent.trained[task] = True
+    if hp.noise_reset:
+        buf.a_N[:] = 0.0

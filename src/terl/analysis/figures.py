@@ -1,0 +1,84 @@
+"""Figures in the style of the paper: learning curves (Fig. 3) and forgetting (Fig. 4)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pyarrow as pa  # noqa: E402
+from scipy import stats  # noqa: E402
+
+from .summary import curves, forgetting_table  # noqa: E402
+
+COLOURS = {"SIM": "tab:orange", "EXP": "tab:blue", "TERL": "tab:green", "TERLs": "tab:purple"}
+
+
+def smooth(curve: np.ndarray, window: int) -> np.ndarray:
+    """Trailing moving average along the last axis (shorter windows at the start)."""
+    cumsum = np.cumsum(curve, axis=-1, dtype=float)
+    out = cumsum.copy()
+    out[..., window:] = cumsum[..., window:] - cumsum[..., :-window]
+    counts = np.minimum(np.arange(1, curve.shape[-1] + 1), window)
+    return out / counts
+
+
+def _band(ax, x, per_seed, colour, label):
+    mean = per_seed.mean(axis=0)
+    ax.plot(x, mean, color=colour, label=label, lw=1.5)
+    n = per_seed.shape[0]
+    if n > 1:
+        half = stats.t.ppf(0.975, n - 1) * per_seed.std(axis=0, ddof=1) / np.sqrt(n)
+        ax.fill_between(x, mean - half, mean + half, color=colour, alpha=0.2, lw=0)
+
+
+def plot_learning_curves(table: pa.Table, path: str | Path, window: int = 10) -> Path:
+    """Reaching time per trial of each learning block, mean +/- 95% CI over seeds (Fig. 3)."""
+    data = curves(table)
+    blocks = sorted({(block, task) for _, block, task in data})
+    fig, axes = plt.subplots(1, len(blocks), figsize=(4.2 * len(blocks), 3.4), squeeze=False,
+                             sharey=True)
+    experiment = str(table.column("experiment")[0])
+    for ax, (block, task) in zip(axes[0], blocks):
+        for (model, b, t), steps in data.items():
+            if (b, t) == (block, task):
+                _band(ax, np.arange(1, steps.shape[1] + 1), smooth(steps, window),
+                      COLOURS.get(model, "k"), f"{model} (n={steps.shape[0]})")
+        ax.set_title(f"{experiment}: task {task} (block {block + 1})")
+        ax.set_xlabel("trial")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel(f"reaching time [steps], {window}-trial mean")
+    axes[0, -1].legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_forgetting(table: pa.Table, path: str | Path) -> Path:
+    """Frozen-test reaching time of earlier tasks before and after later learning (Fig. 4)."""
+    rows = forgetting_table(table).to_pylist()
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * max(len(rows), 1), 3.4))
+    if rows:
+        x = np.arange(len(rows))
+        ax.bar(x - 0.2, [r["before"] for r in rows], 0.4, yerr=[r["before_ci"] for r in rows],
+               color="0.75", label="before", capsize=3)
+        ax.bar(x + 0.2, [r["after"] for r in rows], 0.4, yerr=[r["after_ci"] for r in rows],
+               color=[COLOURS.get(r["model"], "k") for r in rows], label="after", capsize=3)
+        ax.set_xticks(x, [f"{r['model']}\ntask {r['task']}" for r in rows])
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no forgetting test in this run", ha="center", transform=ax.transAxes)
+    experiment = str(table.column("experiment")[0])
+    ax.set_title(f"{experiment}: first task, before / after the next")
+    ax.set_ylabel("reaching time [steps], frozen trials")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

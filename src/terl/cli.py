@@ -1,0 +1,141 @@
+"""Command line: `terl run`, `terl report`, `terl config`."""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+from pathlib import Path
+
+import click
+from rich.console import Console
+
+from .config import MODELS, PRESETS, Config, ConfigError, field_docs
+from .experiments.protocols import PROTOCOLS, make_config, parse_seeds
+
+
+def _fields_epilog() -> str:
+    lines = ["\b", "Config fields (--set section.key=value; defaults = preset 'reproduce'):"]
+    for key, default, doc in field_docs():
+        lines.append(f"  {key} = {default}")
+        lines.append(f"      {doc}")
+    lines.append("")
+    lines.append("\b")
+    lines.append("Presets: " + "; ".join(
+        f"{name}: {', '.join(f'{k}={v!r}' for k, v in diff.items()) or 'the defaults'}"
+        for name, diff in PRESETS.items()))
+    lines.append("Experiments: " + "; ".join(
+        f"{p.name}: {' -> '.join(f'{t} {n}' for t, n in zip(p.tasks, p.trials_per_task))} "
+        f"({p.figures})" for p in PROTOCOLS.values()))
+    return "\n".join(lines)
+
+
+def _models(text: str | None):
+    if text is None:
+        return None
+    models = tuple(m.strip() for m in text.split(",") if m.strip())
+    for m in models:
+        if m not in MODELS:
+            raise ConfigError(f"--models contains {m!r}, which is not allowed: choose among "
+                              f"{', '.join(MODELS)}")
+    return models
+
+
+def default_out(config: Config) -> Path:
+    """runs/EXPERIMENT-PRESET-HASH: the same config always lands (and resumes) in one place."""
+    digest = hashlib.sha256(config.to_toml().encode()).hexdigest()[:8]
+    return Path("runs") / f"{config.experiment.name}-{config.preset}-{digest}"
+
+
+@click.group()
+@click.version_option(package_name="terl")
+def main():
+    """TERL: Transfer Expert Reinforcement Learning, the paper's experiments."""
+
+
+@main.command(epilog=_fields_epilog())
+@click.argument("experiment", required=False, type=click.Choice(sorted(PROTOCOLS)))
+@click.option("--seeds", help="N (seeds 0..N-1), A-B (inclusive) or A,B,... [default: 10]")
+@click.option("--models", help=f"comma-separated subset of {','.join(MODELS)} [default: all]")
+@click.option("--preset", type=click.Choice(sorted(PRESETS)),
+              help="agent preset [default: reproduce, or the --config file's]")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="override a config field, e.g. --set agent.eta_actor=1.0 (repeatable)")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False),
+              help="TOML config (e.g. the config.toml saved beside a run) to load first")
+@click.option("--out", type=click.Path(file_okay=False),
+              help="run directory [default: runs/EXPERIMENT-PRESET-CONFIGHASH]; rerunning "
+                   "into it resumes")
+@click.option("--workers", type=click.IntRange(min=1), help="parallel lanes [default: cores]")
+@click.option("--no-progress", is_flag=True, help="no progress bar")
+def run(experiment, seeds, models, preset, overrides, config_file, out, workers, no_progress):
+    """Run a sequential test (same, similar, different) and report it.
+
+    Each model x seed is one lane; lanes run in parallel and are saved as
+    soon as they finish (DIR/lanes/*.parquet), next to DIR/config.toml and
+    DIR/run.json.  The summary table and figures are written at the end.
+    """
+    from .analysis.report import report
+    from .experiments.runner import LaneErrors, run_experiment
+
+    console = Console(stderr=False)
+    try:
+        if config_file is None and experiment is None:
+            raise ConfigError("give an EXPERIMENT (same, similar, different) or --config FILE")
+        base = Config.from_toml(config_file) if config_file else None
+        if base is not None and experiment is not None and experiment != base.experiment.name:
+            raise ConfigError(f"EXPERIMENT {experiment!r} disagrees with the --config file's "
+                              f"experiment.name = {base.experiment.name!r}")
+        config = make_config(experiment or base.experiment.name,
+                             preset=preset if (preset or base is not None) else "reproduce",
+                             seeds=parse_seeds(seeds) if seeds else None,
+                             models=_models(models), overrides=overrides, base=base)
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
+    out = Path(out) if out else default_out(config)
+    console.print(f"[bold]{config.experiment.name}[/] preset={config.preset} "
+                  f"models={','.join(config.experiment.models)} "
+                  f"seeds={len(config.experiment.seeds)} -> {out}")
+    try:
+        run_experiment(config, out, workers=workers, progress=not no_progress)
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
+    except LaneErrors as err:
+        for message in err.errors:
+            console.print(f"[red]error:[/] {message}")
+        console.print(f"finished lanes are saved in {out}")
+        sys.exit(1)
+    paths = report(out, console)
+    console.print(f"figures: {paths['curves']}, {paths['forgetting_plot']}")
+
+
+@main.command(name="report")
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@click.option("--window", default=10, show_default=True, type=click.IntRange(min=1),
+              help="smoothing window of the learning curves [trials]")
+def report_command(run_dir, window):
+    """Re-draw the tables and figures of a stored run (nothing is re-run)."""
+    from .analysis.report import report
+
+    console = Console()
+    try:
+        paths = report(run_dir, console, window)
+    except FileNotFoundError as err:
+        raise click.UsageError(str(err)) from None
+    console.print(f"written: {', '.join(str(p) for p in paths.values())}")
+
+
+@main.command(name="config")
+@click.argument("experiment", type=click.Choice(sorted(PROTOCOLS)), default="similar")
+@click.option("--preset", type=click.Choice(sorted(PRESETS)), default="reproduce",
+              show_default=True)
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE")
+def config_command(experiment, preset, overrides):
+    """Print the full TOML config of an experiment (a starting point for --config)."""
+    try:
+        click.echo(make_config(experiment, preset=preset, overrides=overrides).to_toml())
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
+
+
+if __name__ == "__main__":
+    main()

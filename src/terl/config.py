@@ -1,0 +1,401 @@
+"""Typed, frozen configuration: one object that is also the TOML file and the CLI.
+
+Sections: ``experiment`` (protocol, seeds, models), ``arm`` (eqs. 24-25, SPEC §1),
+``targets`` (name -> (x, y) in metres), ``features`` (eq. 1) and ``agent``
+(Table 2 and the switches of SPEC §0/§3).  Every field carries its doc, its
+default and what values are allowed; bad values raise :class:`ConfigError`
+naming the field, the value and what is allowed, before any work starts.
+
+Presets (SPEC §0): ``reproduce`` (the default; the four changes of SPEC §3)
+and ``paper`` (every equation as printed).  The differences are the fields
+listed in :data:`PRESETS`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from .envs.planar_arm import inverse_kinematics
+
+
+class ConfigError(ValueError):
+    """A configuration value that is not allowed; the message says which and why."""
+
+
+def param(default, doc: str, allowed: str | None = None, check=None, choices=None):
+    """A config field with its documentation and validation rule."""
+    return field(default=default, metadata={"doc": doc, "allowed": allowed, "check": check,
+                                            "choices": choices})
+
+
+def _positive(x):
+    return x > 0
+
+
+def _non_negative(x):
+    return x >= 0
+
+
+def _unit_interval_open(x):
+    return 0 < x < 1
+
+
+def _range_pair(x):
+    return len(x) == 2 and x[0] < x[1]
+
+
+class _Section:
+    """Validation shared by every config section (runs at construction)."""
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = _coerce(self._name, f, getattr(self, f.name))
+            object.__setattr__(self, f.name, value)
+            meta = f.metadata
+            choices = meta.get("choices")
+            if choices is not None and value not in choices:
+                raise ConfigError(f"{self._name}.{f.name} = {value!r} is not allowed: "
+                                  f"choose one of {', '.join(map(repr, choices))}")
+            check = meta.get("check")
+            if check is not None and not check(value):
+                raise ConfigError(f"{self._name}.{f.name} = {value!r} is not allowed: "
+                                  f"must be {meta['allowed']}")
+
+
+def _coerce(section, f, value):
+    """Coerce TOML/CLI values to the field's declared type, or fail clearly."""
+    kind = type(f.default)
+    where = f"{section}.{f.name} = {value!r}"
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} is not allowed: must be true or false")
+        return value
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} is not allowed: must be a whole number")
+        return value
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"{where} is not allowed: must be a finite number")
+        return float(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} is not allowed: must be a string")
+        return value
+    if kind is tuple:
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+            raise ConfigError(f"{where} is not allowed: must be a list")
+        items = tuple(value)
+        element = type(f.default[0]) if f.default else None
+        for item in items:
+            if element is float and isinstance(item, int) and not isinstance(item, bool):
+                continue
+            if element is not None and (not isinstance(item, element) or isinstance(item, bool)
+                                        and element is not bool):
+                raise ConfigError(f"{where} is not allowed: every element must be a "
+                                  f"{element.__name__}")
+        return tuple(float(i) for i in items) if element is float else items
+    return value
+
+
+@dataclass(frozen=True)
+class ArmConfig(_Section):
+    """Planar 2-DoF arm (Sec. 3.2, eqs. 24-25, SPEC §1). SI units."""
+
+    _name = "arm"
+    M_s: float = param(0.9, "upper-arm mass M_s [kg] (unused by eq. 24)", "> 0", _positive)
+    L_s: float = param(0.25, "upper-arm length L_s [m]", "> 0", _positive)
+    S_s: float = param(0.11, "shoulder to upper-arm centre of mass S_s [m] (unused by eq. 24)",
+                       "> 0", _positive)
+    I_s: float = param(0.065, "upper-arm rotational inertia I_s [kg m^2]", "> 0", _positive)
+    B_s: float = param(0.08, "shoulder viscosity B_s [N m s/rad]", ">= 0", _non_negative)
+    M_e: float = param(1.1, "forearm mass M_e [kg]", "> 0", _positive)
+    L_e: float = param(0.35, "forearm length L_e [m]", "> 0", _positive)
+    S_e: float = param(0.15, "elbow to forearm centre of mass S_e [m]", "> 0", _positive)
+    I_e: float = param(0.1, "forearm rotational inertia I_e [kg m^2]", "> 0", _positive)
+    B_e: float = param(0.08, "elbow viscosity B_e [N m s/rad]", ">= 0", _non_negative)
+    K_p: float = param(25.0, "PD proportional gain K_p, eq. 25 [N m/rad]", ">= 0", _non_negative)
+    K_d: float = param(4.0, "PD derivative gain K_d, eq. 25 [N m s/rad]", ">= 0", _non_negative)
+    dt: float = param(0.01, "integration and control step [s] (one RK4 step per control step)",
+                      "> 0 and <= 0.1", lambda x: 0 < x <= 0.1)
+    shoulder_range_deg: tuple = param((-100.0, 30.0), "shoulder joint range [deg] "
+                                      "(0 = upper arm forward, anticlockwise positive)",
+                                      "[low, high] with low < high", _range_pair)
+    elbow_range_deg: tuple = param((0.0, 160.0), "elbow joint range [deg] (0 = straight arm)",
+                                   "[low, high] with low < high", _range_pair)
+    reach_radius: float = param(0.03, "hand-target distance that counts as reached [m]",
+                                "> 0", _positive)
+    timeout: int = param(600, "trial timeout T' [steps] (Table 2)", ">= 1", lambda x: x >= 1)
+
+
+@dataclass(frozen=True)
+class FeatureConfig(_Section):
+    """State features, eq. 1 (SPEC §2)."""
+
+    _name = "features"
+    grid_size: int = param(21, "centres per joint (D = grid_size^2; Table 2: 21)", ">= 2",
+                           lambda x: x >= 2)
+    sigma2: float = param(1.0, "width sigma_f^2 of eq. 1, in feature units", "> 0", _positive)
+    distance: str = param("euclidean", "'euclidean' (eq. 1 as printed, unsquared) or 'squared'",
+                          choices=("euclidean", "squared"))
+    units: str = param("degrees", "joint angle units of the feature space",
+                       choices=("degrees", "radians", "unit"))
+    tolerance: float = param(1e-12, "features below tolerance x the largest are set to 0 "
+                             "(error bound D x tolerance; 0 = dense, exact eq. 1)",
+                             ">= 0 and < 1e-3", lambda x: 0 <= x < 1e-3)
+
+
+@dataclass(frozen=True)
+class AgentConfig(_Section):
+    """TERL hyperparameters (Table 2) and every SPEC §3 switch. Defaults: ``reproduce``."""
+
+    _name = "agent"
+    n_experts: int = param(10, "E, experts in the actor and in the critic (TERL/TERLs)",
+                           ">= 1", lambda x: x >= 1)
+    kappa: float = param(0.01, "soft-max temperature kappa, eqs. 3 and 9", "> 0", _positive)
+    sigma2_actor_gating: float = param(0.5, "sigma_AG^2, eq. 14", "> 0", _positive)
+    sigma2_critic_gating: float = param(0.5, "sigma_CG^2, eq. 19", "> 0", _positive)
+    gamma: float = param(0.99, "discount factor gamma, eq. 12", "in (0, 1]", lambda x: 0 < x <= 1)
+    eta_actor_gating: float = param(3.0, "eta^AG, eq. 16", ">= 0", _non_negative)
+    eta_critic_gating: float = param(1.0, "eta^CG, eq. 21", ">= 0", _non_negative)
+    eta_actor: float = param(1.2, "eta^A, eq. 18", ">= 0", _non_negative)
+    eta_critic: float = param(0.012, "eta^C, eq. 22", ">= 0", _non_negative)
+    epsilon: float = param(10.0, "noise amplitude epsilon, eq. 23 (paper: 20; SPEC §3.2: 10)",
+                           ">= 0", _non_negative)
+    tau: float = param(0.01, "noise filter constant tau, eq. 23", "in (0, 1)", _unit_interval_open)
+    exploitation_steps: int = param(100, "M, last step of the exploitation phase (Sec. 2.3.8)",
+                                    ">= 0", _non_negative)
+    v: float = param(0.95, "u_t during the exploitation phase", "in [0, 1]", lambda x: 0 <= x <= 1)
+    beta: float = param(0.03, "decay of u_t in the exploration phase", "in [0, 1]",
+                        lambda x: 0 <= x <= 1)
+    zeta: float = param(6.0, "zeta of eq. 17", "> 1", lambda x: x > 1)
+    learning_ranks: int = param(4, "ranks 0 .. learning_ranks-1 learn, eq. 17 "
+                                "(4 gives the paper's 0.834, 0.139, 0.023, 0.004, 0, ...)",
+                                ">= 1", lambda x: x >= 1)
+    freeze_threshold: float = param(0.9, "prior above which an expert's learning rate is 0 "
+                                    "(Sec. 2.3.7)", "in (0, 1]", lambda x: 0 < x <= 1)
+    noise: str = param("centred", "executed action: 'centred' a = a^A + (1-u) a^N (SPEC §3.2) "
+                       "or 'eq7' a = u a^A + (1-u) a^N (as printed)", choices=("centred", "eq7"))
+    learn_actor_bias: bool = param(True, "train the actor bias with eq. 18, feature = 1 "
+                                   "(SPEC §3.1; printed eq. 18 has no bias update)")
+    learn_critic_bias: bool = param(False, "train the critic bias with eq. 22, feature = 1 "
+                                    "(off in both presets, as printed)")
+    eq16_posterior: str = param("h_t", "posterior in eq. 16: 'h_t' (SPEC §3.3) or 'h_t-1' "
+                                "(as printed)", choices=("h_t", "h_t-1"))
+    freeze_scope: str = param("other_tasks", "Sec. 2.3.7 freezing keyed on the prior of "
+                              "'other_tasks' (already trained; frozen experts leave the eq. 17 "
+                              "ranking, SPEC §3.4) or of the 'current_task' (literal)",
+                              choices=("other_tasks", "current_task"))
+    bootstrap_timeout: bool = param(False, "v_T = v(s_T) at timeout instead of 0 (eqs. 12-13 "
+                                    "set 0)")
+    noise_reset: bool = param(True, "reset the noise generator a^N to 0 at each trial start")
+    actor_weight_init: float = param(0.2, "TERL/SIM/EXP actor weights ~ U[-x, x]", ">= 0",
+                                     _non_negative)
+    actor_bias_init: float = param(0.1, "TERL/SIM/EXP actor biases ~ U[-x, x]", ">= 0",
+                                   _non_negative)
+    scattered_bias_init: float = param(1.0, "TERLs actor biases ~ U[-x, x] (weights 0)", ">= 0",
+                                       _non_negative)
+
+
+#: Preset name -> agent fields that differ from the defaults (= ``reproduce``).
+PRESETS: dict[str, dict[str, Any]] = {
+    "reproduce": {},
+    "paper": {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
+              "eq16_posterior": "h_t-1", "freeze_scope": "current_task"},
+}
+
+MODELS = ("SIM", "EXP", "TERL", "TERLs")
+
+
+def _known_models(models):
+    return len(models) >= 1 and all(m in MODELS for m in models) and len(set(models)) == len(models)
+
+
+def _seed_list(seeds):
+    return len(seeds) >= 1 and all(s >= 0 for s in seeds) and len(set(seeds)) == len(seeds)
+
+
+@dataclass(frozen=True)
+class ExperimentConfig(_Section):
+    """Which tasks, in which order, for how many trials, models and seeds (SPEC §5)."""
+
+    _name = "experiment"
+    name: str = param("similar", "experiment name (a protocol: same, similar, different)")
+    tasks: tuple = param(("C", "D"), "task (target) names learned in sequence",
+                         "a non-empty list of target names", lambda x: len(x) >= 1)
+    trials_per_task: tuple = param((400, 400), "learning trials of each task",
+                                   "a list of whole numbers >= 1, one per task",
+                                   lambda x: len(x) >= 1 and all(n >= 1 for n in x))
+    forgetting_trials: int = param(50, "frozen trials of every learned task after each task "
+                                   "(Fig. 4; 0 = no forgetting test)", ">= 0", _non_negative)
+    models: tuple = param(MODELS, "models to run", f"distinct names among {', '.join(MODELS)}",
+                          _known_models)
+    seeds: tuple = param(tuple(range(10)), "seeds, one lane per seed and model",
+                         "distinct whole numbers >= 0", _seed_list)
+
+
+FOUR_TARGETS = {"A": (0.35, 0.01), "B": (0.35, 0.01), "C": (0.39, 0.31), "D": (0.46, 0.27)}
+
+SECTIONS = {"experiment": ExperimentConfig, "arm": ArmConfig, "features": FeatureConfig,
+            "agent": AgentConfig}
+
+
+@dataclass(frozen=True)
+class Config:
+    """A complete, validated run configuration."""
+
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    features: FeatureConfig = field(default_factory=FeatureConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    targets: dict = field(default_factory=lambda: dict(FOUR_TARGETS))
+    preset: str = "reproduce"
+
+    def __post_init__(self):
+        if self.preset not in PRESETS:
+            raise ConfigError(f"preset = {self.preset!r} is not allowed: choose one of "
+                              f"{', '.join(map(repr, PRESETS))}")
+        targets = {}
+        for name, xy in self.targets.items():
+            if (isinstance(xy, (str, bytes)) or len(xy) != 2
+                    or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in xy)):
+                raise ConfigError(f"targets.{name} = {xy!r} is not allowed: must be [x, y] in metres")
+            targets[name] = (float(xy[0]), float(xy[1]))
+            self._check_reachable(name, targets[name])
+        object.__setattr__(self, "targets", targets)
+        exp = self.experiment
+        for task in exp.tasks:
+            if task not in targets:
+                raise ConfigError(f"experiment.tasks contains {task!r}, which is not a target: "
+                                  f"defined targets are {', '.join(targets)}")
+        if len(exp.trials_per_task) != len(exp.tasks):
+            raise ConfigError(f"experiment.trials_per_task = {list(exp.trials_per_task)} is not "
+                              f"allowed: needs one entry per task ({len(exp.tasks)})")
+
+    def _check_reachable(self, name, xy):
+        arm = self.arm
+        ik = inverse_kinematics(arm.L_s, arm.L_e, *xy)
+        lo_s, hi_s = arm.shoulder_range_deg
+        lo_e, hi_e = arm.elbow_range_deg
+        ok = ik is not None and lo_s <= math.degrees(ik[0]) <= hi_s and lo_e <= math.degrees(ik[1]) <= hi_e
+        if not ok:
+            raise ConfigError(f"targets.{name} = {list(xy)} is not allowed: it is outside the "
+                              f"arm's reach (links {arm.L_s} + {arm.L_e} m, shoulder "
+                              f"{list(arm.shoulder_range_deg)} deg, elbow "
+                              f"{list(arm.elbow_range_deg)} deg)")
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        """Distinct task names in order of first appearance (task index = position)."""
+        return tuple(dict.fromkeys(self.experiment.tasks))
+
+    def to_dict(self) -> dict:
+        out = {"preset": self.preset}
+        for name in SECTIONS:
+            out[name] = {f.name: _plain(getattr(getattr(self, name), f.name))
+                         for f in dataclasses.fields(getattr(self, name))}
+        out["targets"] = {k: list(v) for k, v in self.targets.items()}
+        return out
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Config":
+        data = dict(data)
+        unknown = set(data) - set(SECTIONS) - {"targets", "preset"}
+        if unknown:
+            raise ConfigError(f"unknown config section(s) {sorted(unknown)}; allowed: "
+                              f"{', '.join([*SECTIONS, 'targets', 'preset'])}")
+        kwargs = {"preset": data.get("preset", "reproduce")}
+        for name, section in SECTIONS.items():
+            values = data.get(name, {})
+            names = {f.name for f in dataclasses.fields(section)}
+            for key in values:
+                if key not in names:
+                    raise ConfigError(f"unknown config key '{name}.{key}'; allowed keys of "
+                                      f"[{name}]: {', '.join(sorted(names))}")
+            kwargs[name] = section(**values)
+        if "targets" in data:
+            kwargs["targets"] = data["targets"]
+        return cls(**kwargs)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Config":
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"config file {str(path)!r} does not exist") from None
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"config file {str(path)!r} is not valid TOML: {err}") from None
+        return cls.from_dict(data)
+
+
+def _plain(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+def parse_assignment(text: str) -> tuple[str, str, Any]:
+    """``section.key=value`` -> (section, key, value); value parsed as TOML, else a string."""
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise ConfigError(f"--set {text!r} is not allowed: use section.key=value, e.g. "
+                          f"agent.eta_actor=1.0")
+    key, raw = text.split("=", 1)
+    section, name = key.strip().split(".", 1)
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return section, name, value
+
+
+def apply_overrides(config: Config, assignments) -> Config:
+    """Return ``config`` with each ``section.key=value`` assignment applied and validated."""
+    data = config.to_dict()
+    for text in assignments:
+        section, name, value = parse_assignment(text)
+        if section == "targets":
+            data["targets"][name] = value
+            continue
+        if section not in SECTIONS:
+            raise ConfigError(f"unknown config section {section!r} in --set {text!r}; allowed: "
+                              f"{', '.join([*SECTIONS, 'targets'])}")
+        data[section][name] = value
+    return Config.from_dict(data)
+
+
+def with_preset(config: Config, preset: str) -> Config:
+    """``config`` with the agent fields of ``preset`` (others at their defaults)."""
+    if preset not in PRESETS:
+        raise ConfigError(f"preset = {preset!r} is not allowed: choose one of "
+                          f"{', '.join(map(repr, PRESETS))}")
+    data = config.to_dict()
+    agent = {f.name: _plain(f.default) for f in dataclasses.fields(AgentConfig)}
+    agent["n_experts"] = data["agent"]["n_experts"]
+    agent.update(PRESETS[preset])
+    data["agent"] = agent
+    data["preset"] = preset
+    return Config.from_dict(data)
+
+
+def field_docs() -> list[tuple[str, str, str]]:
+    """(key, default, doc) for every config field, for ``--help`` and the docs."""
+    rows = []
+    for name, section in SECTIONS.items():
+        for f in dataclasses.fields(section):
+            doc = f.metadata["doc"]
+            if f.metadata.get("allowed"):
+                doc += f"; allowed: {f.metadata['allowed']}"
+            if f.metadata.get("choices"):
+                doc += f"; one of {', '.join(f.metadata['choices'])}"
+            rows.append((f"{name}.{f.name}", repr(_plain(f.default)), doc))
+    rows.append(("targets.NAME", "A..D of SPEC §1", "target centre [x, y] in metres (shoulder frame)"))
+    return rows

@@ -1,0 +1,148 @@
+"""One lane: one model, one seed, the whole sequential protocol (SPEC §5).
+
+A lane learns the tasks of ``experiment.tasks`` in order; after each task it
+runs the forgetting test of Fig. 4: ``forgetting_trials`` trials of every task
+learned so far with all learning rates 0 and the noise schedule unchanged
+(phase ``before`` for the task just learned, ``after`` for the earlier ones).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyarrow as pa
+
+from ..agents.features import make_grid
+from ..agents.models import agent_params, initial_state
+from ..agents.terl import make_scratch
+from ..config import MODELS, Config
+from ..engine.planar import OUTCOMES, STATUS_OK, run_trials
+from ..envs.planar_arm import ArmParams
+from .store import lane_table
+
+#: trials per compiled call: the granularity of progress reports
+CHUNK = 50
+
+
+class NumericalError(RuntimeError):
+    """A lane produced NaN or inf; the message names the lane, task, trial and step."""
+
+
+def arm_params(config: Config, enforce_limits: bool = True) -> ArmParams:
+    a = config.arm
+    return ArmParams(L_s=a.L_s, L_e=a.L_e, S_e=a.S_e, M_e=a.M_e, I_s=a.I_s, I_e=a.I_e,
+                     B_s=a.B_s, B_e=a.B_e, K_p=a.K_p, K_d=a.K_d, dt=a.dt,
+                     shoulder_min=math.radians(a.shoulder_range_deg[0]),
+                     shoulder_max=math.radians(a.shoulder_range_deg[1]),
+                     elbow_min=math.radians(a.elbow_range_deg[0]),
+                     elbow_max=math.radians(a.elbow_range_deg[1]),
+                     enforce_limits=enforce_limits)
+
+
+def feature_grid(config: Config):
+    a, f = config.arm, config.features
+    low = np.radians([a.shoulder_range_deg[0], a.elbow_range_deg[0]])
+    high = np.radians([a.shoulder_range_deg[1], a.elbow_range_deg[1]])
+    return make_grid(low, high, f.grid_size, f.units, f.sigma2, f.distance == "squared",
+                     f.tolerance)
+
+
+def lane_generators(seed: int, model: str):
+    """(env, agent) generators of a lane, from the seed alone.
+
+    The environment stream (start postures) depends only on the seed, so all
+    models of a seed face the same sequence of start postures in their learning
+    trials; the agent stream (initialisation, noise) also depends on the model.
+    """
+    env = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
+    agent = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, MODELS.index(model))))
+    return env, agent
+
+
+class Lane:
+    """The arm, the agent and the generators of one (model, seed) lane."""
+
+    def __init__(self, config: Config, model: str, seed: int):
+        self.config, self.model, self.seed = config, model, seed
+        self.task_names = config.tasks
+        self.arm = arm_params(config)
+        self.grid = feature_grid(config)
+        n_features = self.grid.n_features
+        self.rng_env, self.rng_agent = lane_generators(seed, model)
+        self.hp = agent_params(model, config.agent)
+        self.agent = initial_state(model, config.agent, len(self.task_names), 2, n_features,
+                                   self.rng_agent)
+        self.n_experts = self.agent.W_A.shape[0]
+        self.buf = make_scratch(self.n_experts, self.grid)
+        self.targets = np.array([config.targets[name] for name in self.task_names])
+
+    def trials(self, tasks: np.ndarray, learning: bool) -> dict:
+        """Run one trial per task index in ``tasks``; return their records as arrays."""
+        n = len(tasks)
+        out = {"steps": np.zeros(n, np.int64), "reward": np.zeros(n),
+               "outcome": np.zeros(n, np.int64), "actor_prior": np.zeros((n, self.n_experts)),
+               "critic_prior": np.zeros((n, self.n_experts))}
+        done, status = run_trials(self.agent, self.hp, self.arm, self.grid, self.targets,
+                                  self.config.arm.reach_radius, self.config.arm.timeout,
+                                  tasks.astype(np.int64), learning, self.rng_env, self.rng_agent,
+                                  self.buf, out["steps"], out["reward"], out["outcome"],
+                                  out["actor_prior"], out["critic_prior"])
+        if status != STATUS_OK:
+            raise NumericalError(
+                f"lane {self.model} seed {self.seed}: a non-finite value (NaN or inf) appeared "
+                f"in trial {done} of this block (task {self.task_names[tasks[done]]}, "
+                f"{'learning' if learning else 'frozen'}); check the learning rates and "
+                f"initial weights in the config")
+        return out
+
+
+def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
+    """Run the whole protocol for one lane; return its per-trial table (see store.SCHEMA)."""
+    lane = Lane(config, model, seed)
+    exp = config.experiment
+    index = {name: k for k, name in enumerate(lane.task_names)}
+    columns: dict[str, list] = {name: [] for name in
+                                ("phase", "block", "task", "trial", "steps", "reward", "outcome",
+                                 "actor_prior", "critic_prior")}
+
+    def record(phase, block, task, out):
+        n = len(out["steps"])
+        columns["phase"] += [phase] * n
+        columns["block"] += [block] * n
+        columns["task"] += [task] * n
+        columns["trial"] += list(range(n))
+        for key in ("steps", "reward", "actor_prior", "critic_prior"):
+            columns[key] += list(out[key])
+        columns["outcome"] += [OUTCOMES[o] for o in out["outcome"]]
+
+    def block_of_trials(task, n, learning):
+        parts = []
+        for start in range(0, n, CHUNK):
+            size = min(CHUNK, n - start)
+            parts.append(lane.trials(np.full(size, index[task]), learning))
+            if progress is not None:
+                progress(size)
+        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+
+    learned: list[str] = []
+    for block, (task, n) in enumerate(zip(exp.tasks, exp.trials_per_task)):
+        record("learn", block, task, block_of_trials(task, n, learning=True))
+        if task not in learned:
+            learned.append(task)
+        if exp.forgetting_trials:
+            for earlier in learned:
+                phase = "before" if earlier == task else "after"
+                record(phase, block, earlier,
+                       block_of_trials(earlier, exp.forgetting_trials, learning=False))
+    return lane_table(config, model, seed, columns)
+
+
+def lane_trial_count(config: Config) -> int:
+    """Trials one lane runs (learning and forgetting test), for progress bars."""
+    exp = config.experiment
+    total, learned = 0, []
+    for task, n in zip(exp.tasks, exp.trials_per_task):
+        learned = learned if task in learned else [*learned, task]
+        total += n + exp.forgetting_trials * len(learned)
+    return total

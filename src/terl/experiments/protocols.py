@@ -1,0 +1,69 @@
+"""The paper's sequential tests on the planar arm (Sec. 3.2; SPEC §5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..config import Config, ConfigError, ExperimentConfig, apply_overrides, with_preset
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """One experiment of the paper: tasks in order and their trial counts."""
+
+    name: str
+    tasks: tuple[str, ...]
+    trials_per_task: tuple[int, ...]
+    figures: str  #: the paper figures it reproduces
+    description: str
+
+
+PROTOCOLS = {
+    "same": Protocol("same", ("A", "B"), (200, 200), "Fig. 3a, 4a, 5a",
+                     "A then B: the same sensorimotor mapping (same target, new task id)"),
+    "similar": Protocol("similar", ("C", "D"), (400, 400), "Fig. 3b, 4b, 5b",
+                        "C then D: similar mappings (targets 8.1 cm apart)"),
+    "different": Protocol("different", ("A", "D"), (700, 700), "Fig. 3c, 4c, 5c",
+                          "A then D: different mappings (targets 28 cm apart)"),
+}
+
+
+def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=None, models=None,
+                overrides=(), base: Config | None = None) -> Config:
+    """The validated config of ``experiment`` with the given preset, seeds, models and
+    ``section.key=value`` overrides (applied last).  ``base`` (e.g. a loaded TOML)
+    replaces the protocol defaults."""
+    if base is None:
+        if experiment not in PROTOCOLS:
+            raise ConfigError(f"experiment {experiment!r} is not allowed: choose one of "
+                              f"{', '.join(PROTOCOLS)}")
+        protocol = PROTOCOLS[experiment]
+        base = Config(experiment=ExperimentConfig(name=protocol.name, tasks=protocol.tasks,
+                                                  trials_per_task=protocol.trials_per_task))
+    config = with_preset(base, preset) if preset is not None else base
+    extra = []
+    if seeds is not None:
+        extra.append(f"experiment.seeds={list(seeds)}")
+    if models is not None:
+        extra.append(f"experiment.models={list(models)!r}".replace("'", '"'))
+    return apply_overrides(config, [*extra, *overrides])
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``N`` -> 0..N-1, ``A-B`` -> A..B inclusive, ``A,B,...`` -> that list."""
+    try:
+        if "," in text:
+            seeds = tuple(int(s) for s in text.split(",") if s.strip())
+        elif "-" in text.strip("-"):
+            a, b = text.split("-", 1)
+            seeds = tuple(range(int(a), int(b) + 1))
+        else:
+            n = int(text)
+            if n < 1:
+                raise ConfigError(f"--seeds {text!r} is not allowed: N must be >= 1")
+            seeds = tuple(range(n))
+    except ValueError:
+        raise ConfigError(f"--seeds {text!r} is not allowed: use N, A-B or A,B,...") from None
+    if not seeds or min(seeds) < 0:
+        raise ConfigError(f"--seeds {text!r} is not allowed: seeds are whole numbers >= 0")
+    return seeds

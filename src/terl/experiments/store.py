@@ -1,0 +1,133 @@
+"""The results store: one Parquet file per lane, with the run's metadata beside it.
+
+Layout of a run directory::
+
+    config.toml            the full config; `terl run --config config.toml` reruns it
+    run.json               config, seeds, package version, git revision, times, lanes done
+    lanes/MODEL__seedN.parquet   per-trial records of one lane (schema below)
+    summary.csv, *.png     written by `terl report`
+
+A lane file appears only complete: it is written under a temporary name and
+renamed into place (atomic on POSIX), so a half-written file is never taken for
+a finished lane.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import subprocess
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ..config import Config, ConfigError
+
+#: Per-trial columns of every lane file.
+SCHEMA = pa.schema([
+    pa.field("experiment", pa.string(), metadata={"doc": "experiment name (same, similar, ...)"}),
+    pa.field("preset", pa.string(), metadata={"doc": "agent preset (reproduce, paper)"}),
+    pa.field("model", pa.string(), metadata={"doc": "SIM, EXP, TERL or TERLs"}),
+    pa.field("seed", pa.int64(), metadata={"doc": "lane seed"}),
+    pa.field("phase", pa.string(), metadata={"doc": "learn, or the forgetting test's "
+                                             "before (task just learned) / after (earlier task)"}),
+    pa.field("block", pa.int64(), metadata={"doc": "position in experiment.tasks of the learning "
+                                            "block (learn) or of the block just finished (tests)"}),
+    pa.field("task", pa.string(), metadata={"doc": "task (target) name"}),
+    pa.field("trial", pa.int64(), metadata={"doc": "trial index within its block and phase"}),
+    pa.field("steps", pa.int64(), metadata={"doc": "reaching time in steps (timeout on failure)"}),
+    pa.field("reward", pa.float64(), metadata={"doc": "sum of rewards in the trial"}),
+    pa.field("outcome", pa.string(), metadata={"doc": "target or timeout"}),
+    pa.field("actor_prior", pa.list_(pa.float64()),
+             metadata={"doc": "actor priors g^AG of the trial's task at trial end (eq. 3)"}),
+    pa.field("critic_prior", pa.list_(pa.float64()),
+             metadata={"doc": "critic priors g^CG of the trial's task at trial end (eq. 9)"}),
+])
+
+
+def lane_table(config: Config, model: str, seed: int, columns: dict) -> pa.Table:
+    n = len(columns["steps"])
+    data = {"experiment": [config.experiment.name] * n, "preset": [config.preset] * n,
+            "model": [model] * n, "seed": [seed] * n, **columns}
+    data["actor_prior"] = [list(map(float, p)) for p in data["actor_prior"]]
+    data["critic_prior"] = [list(map(float, p)) for p in data["critic_prior"]]
+    return pa.Table.from_pydict(data, schema=SCHEMA)
+
+
+def lane_path(run_dir: Path, model: str, seed: int) -> Path:
+    return Path(run_dir) / "lanes" / f"{model}__seed{seed}.parquet"
+
+
+def write_lane(table: pa.Table, path: Path) -> None:
+    """Write a lane file atomically: temporary file, fsync, rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    pq.write_table(table, tmp)
+    with open(tmp, "rb") as handle:
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def load_results(run_dir: str | Path) -> pa.Table:
+    """All finished lanes of a run directory as one table (sorted by model, seed)."""
+    run_dir = Path(run_dir)
+    files = sorted((run_dir / "lanes").glob("*.parquet")) if (run_dir / "lanes").is_dir() else []
+    if not files:
+        raise FileNotFoundError(f"{str(run_dir)!r} holds no finished lane "
+                                f"(expected files lanes/*.parquet written by `terl run`)")
+    return pa.concat_tables([pq.read_table(f, schema=SCHEMA) for f in files])
+
+
+def git_revision() -> str:
+    """The git revision of the package source (``+dirty`` if modified), or ``unknown``."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                             text=True, timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return rev + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def prepare_run_dir(run_dir: Path, config: Config) -> None:
+    """Create ``run_dir`` for ``config``, or check it holds the same config (resume)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    saved = run_dir / "config.toml"
+    if saved.exists():
+        previous = Config.from_toml(saved)
+        if previous.to_dict() != config.to_dict():
+            raise ConfigError(f"{str(run_dir)!r} holds a run with a different config; resume it "
+                              f"with `--config {saved}` or choose another --out")
+    else:
+        tmp = saved.with_name(".config.toml.tmp")
+        tmp.write_text(config.to_toml())
+        os.replace(tmp, saved)
+
+
+def write_metadata(run_dir: Path, config: Config, started: str, finished: str | None,
+                   lanes_done: list[str], errors: list[str], workers: int) -> None:
+    import numba
+    import numpy
+
+    from .. import __version__
+    meta = {
+        "config": config.to_dict(), "seeds": list(config.experiment.seeds),
+        "models": list(config.experiment.models), "terl_version": __version__,
+        "git_revision": git_revision(), "python": platform.python_version(),
+        "numpy": numpy.__version__, "numba": numba.__version__,
+        "pyarrow": pa.__version__, "machine": platform.machine(),
+        "workers": workers, "started": started, "finished": finished,
+        "lanes_done": sorted(lanes_done), "errors": errors,
+    }
+    tmp = run_dir / ".run.json.tmp"
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, run_dir / "run.json")
+
+
+def now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
