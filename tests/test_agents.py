@@ -1,0 +1,78 @@
+"""Agent behaviour: freezing (Sec. 2.3.7), EXP's separate copies, learning."""
+
+import numpy as np
+import pytest
+
+from terl import make_config
+from terl.experiments.lane import Lane
+
+
+def short(models, preset="reproduce", **extra):
+    overrides = ["arm.timeout=300", *[f"{k}={v}" for k, v in extra.items()]]
+    return make_config("similar", preset=preset, seeds=[0], models=models, overrides=overrides)
+
+
+def snapshot(agent, e):
+    return agent.W_A[e].copy(), agent.b_A[e].copy(), agent.W_C[e].copy(), agent.b_C[e].copy()
+
+
+def test_frozen_expert_weights_do_not_change():  # SPEC §3.4
+    lane = Lane(short(["TERL"]), "TERL", 0)
+    lane.agent.W_AG[0, 3] = lane.agent.W_CG[0, 3] = 1.0  # prior of expert 3 for task 0 ~ 1
+    lane.agent.trained[0] = True
+    before = snapshot(lane.agent, 3)
+    others = lane.agent.W_A.copy()
+    lane.trials(np.full(10, 1), learning=True)  # learn task 1
+    for old, new in zip(before, snapshot(lane.agent, 3)):
+        np.testing.assert_array_equal(old, new)
+    assert not np.array_equal(others, lane.agent.W_A)  # the other experts did learn
+
+
+def test_literal_freezing_stops_the_current_tasks_main_expert():  # Sec. 2.3.7 as printed
+    lane = Lane(short(["TERL"], preset="paper"), "TERL", 0)
+    lane.agent.W_AG[0, 5] = lane.agent.W_CG[0, 5] = 1.0  # current task's prior of expert 5 ~ 1
+    before = snapshot(lane.agent, 5)
+    lane.trials(np.full(5, 0), learning=True)
+    for old, new in zip(before, snapshot(lane.agent, 5)):
+        np.testing.assert_array_equal(old, new)
+
+
+def test_exp_task_copies_do_not_interfere():  # SPEC §4
+    lane = Lane(short(["EXP"]), "EXP", 0)
+    copy_d = snapshot(lane.agent, 1)
+    lane.trials(np.full(10, 0), learning=True)
+    for old, new in zip(copy_d, snapshot(lane.agent, 1)):
+        np.testing.assert_array_equal(old, new)
+    copy_c = snapshot(lane.agent, 0)
+    lane.trials(np.full(10, 1), learning=True)
+    for old, new in zip(copy_c, snapshot(lane.agent, 0)):
+        np.testing.assert_array_equal(old, new)
+    assert not np.array_equal(copy_d[0], lane.agent.W_A[1])
+
+
+def test_frozen_trials_change_nothing():  # forgetting test: all learning rates 0
+    lane = Lane(short(["TERL"]), "TERL", 0)
+    lane.trials(np.full(5, 0), learning=True)
+    state = [a.copy() for a in lane.agent]
+    lane.trials(np.full(5, 0), learning=False)
+    for old, new in zip(state, lane.agent):
+        np.testing.assert_array_equal(old, new)
+
+
+def test_priors_sum_to_one_and_concentrate_while_learning():
+    lane = Lane(make_config("similar", seeds=[0], models=["TERL"]), "TERL", 0)
+    out = lane.trials(np.full(60, 0), learning=True)
+    np.testing.assert_allclose(out["actor_prior"].sum(axis=1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(out["critic_prior"].sum(axis=1), 1.0, atol=1e-12)
+    assert out["actor_prior"][-1].max() > 0.9  # a main expert has emerged
+
+
+@pytest.mark.parametrize("model", ["SIM", "TERL"])
+def test_reaching_time_falls_with_learning(model):
+    cfg = make_config("same", seeds=[0], models=[model])
+    first, last = [], []
+    for seed in (0, 1, 2):
+        out = Lane(cfg, model, seed).trials(np.zeros(150, np.int64), learning=True)
+        first.append(out["steps"][:30].mean())
+        last.append(out["steps"][-30:].mean())
+    assert np.mean(last) < 0.5 * np.mean(first), (first, last)
