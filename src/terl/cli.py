@@ -92,6 +92,10 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, workers,
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
     out = Path(out) if out else default_out(config)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise click.UsageError(f"cannot write the run directory '{out}': {err.strerror}") from None
     console.print(f"[bold]{config.experiment.name}[/] preset={config.preset} "
                   f"models={','.join(config.experiment.models)} "
                   f"seeds={len(config.experiment.seeds)} -> {out}")

@@ -1,0 +1,74 @@
+"""Smoke tests of every CLI entry point, in subprocesses as a user runs them."""
+
+import subprocess
+import sys
+
+import pytest
+
+from terl import load_results
+
+from conftest import tables_equal
+
+SMALL = ["--seeds", "2", "--models", "SIM,TERL", "--no-progress",
+         "--set", "experiment.trials_per_task=[8, 8]", "--set", "experiment.forgetting_trials=3"]
+
+
+def terl(*args):
+    return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True)
+
+
+@pytest.mark.parametrize("experiment", ["same", "similar", "different"])
+def test_run_report_and_rerun_from_saved_config(experiment, tmp_path):
+    out = tmp_path / "run"
+    result = terl("run", experiment, *SMALL, "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "first 50" in result.stdout and "Forgetting" in result.stdout
+    for name in ("config.toml", "run.json", "summary.csv", "forgetting.csv", "curves.png",
+                 "forgetting.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert len(list((out / "lanes").glob("*.parquet"))) == 4
+    (out / "curves.png").unlink()
+    again = terl("report", str(out))
+    assert again.returncode == 0 and (out / "curves.png").stat().st_size > 0
+    rerun = terl("run", "--config", str(out / "config.toml"), "--out", str(tmp_path / "rerun"),
+                 "--no-progress")
+    assert rerun.returncode == 0, rerun.stderr
+    assert tables_equal(load_results(out), load_results(tmp_path / "rerun"))
+
+
+def test_paper_preset_runs(tmp_path):
+    result = terl("run", "same", "--preset", "paper", *SMALL, "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    assert 'noise = "eq7"' in (tmp_path / "config.toml").read_text()
+
+
+def test_help_documents_every_config_field():
+    from terl.config import field_docs
+    text = terl("run", "--help").stdout
+    for key, _, _ in field_docs():
+        assert key in text, key
+    assert "--preset" in text and "reproduce" in text and "paper" in text
+
+
+@pytest.mark.parametrize("args,message", [
+    (["run", "bogus"], "'bogus' is not one of 'different', 'same', 'similar'"),
+    (["run", "same", "--out", "/dev/null/x"], "cannot write the run directory '/dev/null/x'"),
+    (["run", "same", "--models", "SIM,DQN"], "--models contains 'DQN'"),
+    (["run", "same", "--preset", "literal"], "Invalid value for '--preset'"),
+    (["run", "same", "--set", "agent.zeta=0.5"], "agent.zeta = 0.5 is not allowed: must be > 1"),
+    (["run", "same", "--seeds", "0"], "--seeds '0' is not allowed"),
+    (["run"], "give an EXPERIMENT"),
+    (["report", "/nonexistent"], "does not exist"),
+])
+def test_bad_input_fails_fast_with_a_clear_message(args, message):
+    result = terl(*args)
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+
+
+def test_config_command_prints_a_loadable_toml(tmp_path):
+    text = terl("config", "different", "--preset", "paper").stdout
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    from terl import Config
+    cfg = Config.from_toml(path)
+    assert cfg.preset == "paper" and cfg.experiment.tasks == ("A", "D")

@@ -1,0 +1,85 @@
+"""Configuration: presets, TOML round trip, and bad input rejected with clear messages."""
+
+import pytest
+
+from terl import Config, ConfigError, make_config
+from terl.config import PRESETS, apply_overrides
+from terl.experiments.protocols import parse_seeds
+
+
+def test_presets_differ_exactly_in_the_documented_switches():
+    reproduce, paper = make_config("same"), make_config("same", preset="paper")
+    diff = {k for k, v in reproduce.agent.__dict__.items() if getattr(paper.agent, k) != v}
+    assert diff == set(PRESETS["paper"]) == {"noise", "epsilon", "learn_actor_bias",
+                                             "eq16_posterior", "freeze_scope"}
+    assert reproduce.agent.learn_critic_bias is False and paper.agent.learn_critic_bias is False
+
+
+def test_toml_round_trip_is_exact(tmp_path):
+    cfg = make_config("different", preset="paper", seeds=[4, 7],
+                      overrides=["agent.eta_actor=1.5", "targets.E=[0.4, 0.1]"])
+    path = tmp_path / "c.toml"
+    path.write_text(cfg.to_toml())
+    assert Config.from_toml(path) == cfg
+
+
+def test_protocols():
+    assert make_config("same").experiment.trials_per_task == (200, 200)
+    assert make_config("similar").experiment.tasks == ("C", "D")
+    assert make_config("different").experiment.tasks == ("A", "D")
+    assert make_config("similar").experiment.seeds == tuple(range(10))
+
+
+@pytest.mark.parametrize("text,expected", [("3", (0, 1, 2)), ("2-4", (2, 3, 4)), ("5,1", (5, 1))])
+def test_seed_syntax(text, expected):
+    assert parse_seeds(text) == expected
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    ({"experiment": "bogus"}, "experiment 'bogus' is not allowed: choose one of same, similar"),
+    ({"preset": "literal"}, "preset = 'literal' is not allowed: choose one of 'reproduce', 'paper'"),
+    ({"models": ["SIM", "DQN"]}, "experiment.models = ('SIM', 'DQN') is not allowed: must be "
+                                 "distinct names among SIM, EXP, TERL, TERLs"),
+    ({"overrides": ["agent.foo=1"]}, "unknown config key 'agent.foo'; allowed keys of [agent]:"),
+    ({"overrides": ["experiment.trials_per_task=[-5, 10]"]},
+     "experiment.trials_per_task = (-5, 10) is not allowed: must be a list of whole numbers >= 1"),
+    ({"overrides": ["agent.n_experts=0"]}, "agent.n_experts = 0 is not allowed: must be >= 1"),
+    ({"overrides": ["agent.zeta=1.0"]}, "agent.zeta = 1.0 is not allowed: must be > 1"),
+    ({"overrides": ["agent.noise=gaussian"]},
+     "agent.noise = 'gaussian' is not allowed: choose one of 'centred', 'eq7'"),
+    ({"overrides": ["agent.eta_actor=fast"]}, "agent.eta_actor = 'fast' is not allowed: must be a "
+                                              "finite number"),
+    ({"overrides": ["targets.C=[0.9, 0.0]"]}, "targets.C = [0.9, 0.0] is not allowed: it is "
+                                              "outside the arm's reach"),
+    ({"overrides": ["experiment.tasks=['C', 'Q']"]}, "experiment.tasks contains 'Q', which is not "
+                                                     "a target"),
+    ({"overrides": ["experiment.trials_per_task=[5]"]}, "needs one entry per task (2)"),
+    ({"overrides": ["arm.timeout=0"]}, "arm.timeout = 0 is not allowed: must be >= 1"),
+    ({"overrides": ["features.tolerance=-1e-9"]}, "features.tolerance = -1e-09 is not allowed"),
+    ({"overrides": ["nosection.x=1"]}, "unknown config section 'nosection'"),
+    ({"overrides": ["eta_actor=1"]}, "use section.key=value"),
+])
+def test_bad_input_names_field_value_and_what_is_allowed(kwargs, message):
+    with pytest.raises(ConfigError) as err:
+        make_config(**{"experiment": "similar", **kwargs})
+    assert message in str(err.value)
+
+
+@pytest.mark.parametrize("text", ["0", "x", "-3", "1,-2"])
+def test_bad_seeds(text):
+    with pytest.raises(ConfigError, match="--seeds"):
+        parse_seeds(text)
+
+
+def test_unknown_keys_in_a_toml_file(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[agent]\nkapa = 0.1\n")
+    with pytest.raises(ConfigError, match="unknown config key 'agent.kapa'"):
+        Config.from_toml(path)
+    with pytest.raises(ConfigError, match="does not exist"):
+        Config.from_toml(tmp_path / "missing.toml")
+
+
+def test_override_keeps_other_fields():
+    cfg = apply_overrides(make_config("same"), ["agent.epsilon=20"])
+    assert cfg.agent.epsilon == 20.0 and cfg.agent.kappa == 0.01 and cfg.preset == "reproduce"

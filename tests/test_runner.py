@@ -1,0 +1,93 @@
+"""Runs on disk: resume after interruption, config checks, failing lanes."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from terl import ConfigError, load_results, make_config, run_experiment
+from terl.experiments.lane import NumericalError, run_lane
+from terl.experiments.runner import LaneErrors
+from terl.experiments.store import lane_path
+
+from conftest import tables_equal
+
+ARGS = ["run", "same", "--seeds", "3", "--models", "SIM,TERL", "--workers", "1", "--no-progress",
+        "--set", "experiment.trials_per_task=[150, 150]", "--set", "experiment.forgetting_trials=5"]
+
+
+def terl_cli(*args, **kwargs):
+    return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True,
+                          text=True, **kwargs)
+
+
+def test_resume_after_kill_equals_uninterrupted_run(tmp_path):
+    interrupted, clean = tmp_path / "interrupted", tmp_path / "clean"
+    proc = subprocess.Popen([sys.executable, "-m", "terl.cli", *ARGS, "--out", str(interrupted)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    lanes = interrupted / "lanes"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (lanes.is_dir() and any(lanes.glob("*.parquet"))):
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = sorted(p.name for p in lanes.glob("*.parquet"))
+    assert 1 <= len(done) < 6, done  # killed mid-run, with finished lanes on disk
+    (lanes / ".TERL__seed2.parquet.999.tmp").write_bytes(b"PAR1 half-written")  # stale temp file
+    meta = json.loads((interrupted / "run.json").read_text())
+    assert meta["finished"] is None
+    resumed = terl_cli(*ARGS, "--out", str(interrupted))
+    assert resumed.returncode == 0, resumed.stderr
+    assert terl_cli(*ARGS, "--out", str(clean)).returncode == 0
+    assert tables_equal(load_results(interrupted), load_results(clean))
+    meta = json.loads((interrupted / "run.json").read_text())
+    assert meta["finished"] and len(meta["lanes_done"]) == 6 and meta["git_revision"]
+
+
+def test_run_dir_with_another_config_is_refused(tiny_config, tmp_path):
+    run_experiment(tiny_config, tmp_path, workers=1, progress=False)
+    other = make_config("similar", seeds=[0], models=["SIM"],
+                        overrides=["experiment.trials_per_task=[3, 3]"])
+    with pytest.raises(ConfigError, match="different config"):
+        run_experiment(other, tmp_path, workers=1, progress=False)
+
+
+def test_finished_lanes_are_skipped(tiny_config, tmp_path):
+    first = run_experiment(tiny_config, tmp_path, workers=1, progress=False)
+    path = lane_path(tmp_path, "SIM", 0)
+    stamp = os.stat(path).st_mtime_ns
+    again = run_experiment(tiny_config, tmp_path, workers=2, progress=False)
+    assert os.stat(path).st_mtime_ns == stamp and tables_equal(first, again)
+
+
+def test_non_finite_values_stop_the_lane_with_a_clear_error(tmp_path):
+    cfg = make_config("similar", seeds=[0], models=["SIM"],
+                      overrides=["experiment.trials_per_task=[5, 5]", "agent.eta_critic=1e308"])
+    with pytest.raises(NumericalError, match=r"lane SIM seed 0: a non-finite value .* trial \d+ "
+                                             r"of this block \(task C, learning\)"):
+        run_lane(cfg, "SIM", 0)
+    with pytest.raises(LaneErrors, match="lane SIM seed 0"):
+        run_experiment(cfg, tmp_path, workers=2, progress=False)
+    assert json.loads((tmp_path / "run.json").read_text())["errors"]
+
+
+def test_a_failing_lane_keeps_the_finished_ones(tiny_config, tmp_path, monkeypatch):
+    import terl.experiments.runner as runner
+
+    def run_lane_failing_for_terl(config, model, seed, progress=None):
+        if model == "TERL":
+            raise NumericalError(f"lane {model} seed {seed}: a non-finite value")
+        return run_lane(config, model, seed, progress)
+
+    monkeypatch.setattr(runner, "run_lane", run_lane_failing_for_terl)
+    with pytest.raises(LaneErrors) as err:
+        run_experiment(tiny_config, tmp_path, workers=1, progress=False)
+    assert len(err.value.errors) == 2
+    assert lane_path(tmp_path, "SIM", 0).exists() and lane_path(tmp_path, "SIM", 1).exists()
+    assert not lane_path(tmp_path, "TERL", 0).exists()
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert len(meta["errors"]) == 2 and len(meta["lanes_done"]) == 2
