@@ -69,6 +69,10 @@ class _Section:
                                   f"must be {meta['allowed']}")
 
 
+def _is_number(x):
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
 def _coerce(section, f, value):
     """Coerce TOML/CLI values to the field's declared type, or fail clearly."""
     kind = type(f.default)
@@ -82,7 +86,7 @@ def _coerce(section, f, value):
             raise ConfigError(f"{where} is not allowed: must be a whole number")
         return value
     if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if not _is_number(value):
             raise ConfigError(f"{where} is not allowed: must be a finite number")
         return float(value)
     if kind is str:
@@ -93,15 +97,14 @@ def _coerce(section, f, value):
         if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
             raise ConfigError(f"{where} is not allowed: must be a list")
         items = tuple(value)
-        element = type(f.default[0]) if f.default else None
-        for item in items:
-            if element is float and isinstance(item, int) and not isinstance(item, bool):
-                continue
-            if element is not None and (not isinstance(item, element) or isinstance(item, bool)
-                                        and element is not bool):
-                raise ConfigError(f"{where} is not allowed: every element must be a "
-                                  f"{element.__name__}")
-        return tuple(float(i) for i in items) if element is float else items
+        element = type(f.default[0])
+        if element is float:
+            if not all(_is_number(i) for i in items):
+                raise ConfigError(f"{where} is not allowed: every element must be a number")
+            return tuple(float(i) for i in items)
+        if not all(isinstance(i, element) and not isinstance(i, bool) for i in items):
+            raise ConfigError(f"{where} is not allowed: every element must be a {element.__name__}")
+        return items
     return value
 
 
@@ -227,11 +230,16 @@ class ExperimentConfig(_Section):
     """Which tasks, in which order, for how many trials, models and seeds (SPEC §5)."""
 
     _name = "experiment"
-    name: str = param("similar", "experiment name (a protocol: same, similar, different)")
-    tasks: tuple = param(("C", "D"), "task (target) names learned in sequence",
+    name: str = param("similar", "experiment name (a protocol: same, similar, different, "
+                      "six-tasks, interleaved)")
+    schedule: str = param("sequential", "'sequential': the tasks in blocks, in order; "
+                          "'interleaved': one block whose trials each draw a task uniformly",
+                          choices=("sequential", "interleaved"))
+    tasks: tuple = param(("C", "D"), "task (target) names, in order",
                          "a non-empty list of target names", lambda x: len(x) >= 1)
-    trials_per_task: tuple = param((400, 400), "learning trials of each task",
-                                   "a list of whole numbers >= 1, one per task",
+    trials_per_task: tuple = param((400, 400), "learning trials of each task (interleaved: "
+                                   "one entry, the total number of trials)",
+                                   "a list of whole numbers >= 1",
                                    lambda x: len(x) >= 1 and all(n >= 1 for n in x))
     forgetting_trials: int = param(50, "frozen trials of every learned task after each task "
                                    "(Fig. 4; 0 = no forgetting test)", ">= 0", _non_negative)
@@ -241,7 +249,11 @@ class ExperimentConfig(_Section):
                          "distinct whole numbers >= 0", _seed_list)
 
 
+#: SPEC §1: the four-target tests (A = B: same mapping; C-D 8.1 cm; A-D 28 cm).
 FOUR_TARGETS = {"A": (0.35, 0.01), "B": (0.35, 0.01), "C": (0.39, 0.31), "D": (0.46, 0.27)}
+#: SPEC §1: the six-target test (Fig. 6), clusters {A, C, E} and {B, D, F}.
+SIX_TARGETS = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.41, 0.045), "D": (0.39, 0.30),
+               "E": (0.35, 0.08), "F": (0.40, 0.23)}
 
 SECTIONS = {"experiment": ExperimentConfig, "arm": ArmConfig, "features": FeatureConfig,
             "agent": AgentConfig}
@@ -264,8 +276,7 @@ class Config:
                               f"{', '.join(map(repr, PRESETS))}")
         targets = {}
         for name, xy in self.targets.items():
-            if (isinstance(xy, (str, bytes)) or len(xy) != 2
-                    or not all(isinstance(c, (int, float)) and math.isfinite(c) for c in xy)):
+            if isinstance(xy, (str, bytes)) or len(xy) != 2 or not all(map(_is_number, xy)):
                 raise ConfigError(f"targets.{name} = {xy!r} is not allowed: must be [x, y] in metres")
             targets[name] = (float(xy[0]), float(xy[1]))
             self._check_reachable(name, targets[name])
@@ -275,9 +286,13 @@ class Config:
             if task not in targets:
                 raise ConfigError(f"experiment.tasks contains {task!r}, which is not a target: "
                                   f"defined targets are {', '.join(targets)}")
-        if len(exp.trials_per_task) != len(exp.tasks):
+        if exp.schedule == "sequential" and len(exp.trials_per_task) != len(exp.tasks):
             raise ConfigError(f"experiment.trials_per_task = {list(exp.trials_per_task)} is not "
                               f"allowed: needs one entry per task ({len(exp.tasks)})")
+        if exp.schedule == "interleaved" and len(exp.trials_per_task) != 1:
+            raise ConfigError(f"experiment.trials_per_task = {list(exp.trials_per_task)} is not "
+                              f"allowed with schedule 'interleaved': needs one entry, the total "
+                              f"number of trials")
 
     def _check_reachable(self, name, xy):
         arm = self.arm

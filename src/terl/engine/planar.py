@@ -24,9 +24,28 @@ STATUS_NONFINITE = 1
 
 
 @jit
+def record_step(trace, t, buf, cur):
+    """Row t of a trial trace: posture (2), executed action (2), a^A (2), a^A_e (2E)."""
+    if t < trace.shape[0]:
+        trace[t, 0] = buf.theta[0]
+        trace[t, 1] = buf.theta[1]
+        trace[t, 2] = buf.a[cur, 0]
+        trace[t, 3] = buf.a[cur, 1]
+        trace[t, 4] = buf.a_A[0]
+        trace[t, 5] = buf.a_A[1]
+        for e in range(buf.a_E.shape[1]):
+            trace[t, 6 + 2 * e] = buf.a_E[cur, e, 0]
+            trace[t, 7 + 2 * e] = buf.a_E[cur, e, 1]
+
+
+@jit
 def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, learning,
-              rng_env, rng_agent, buf):
-    """One trial from a random start posture; returns (steps, reward, outcome, status)."""
+              rng_env, rng_agent, buf, trace):
+    """One trial from a random start posture; returns (steps, reward, outcome, status).
+
+    ``trace`` (rows, 6 + 2E) receives the trial step by step (:func:`record_step`)
+    up to its number of rows; pass a (0, 0) array for no trace.
+    """
     theta_s, theta_e = sample_start_posture(arm, rng_env, target_x, target_y, radius)
     dtheta_s = 0.0
     dtheta_e = 0.0
@@ -39,6 +58,7 @@ def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, l
     u = hp.v
     noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)
     executed_action(buf.a_A, buf.a_N, u, hp.centred_noise, buf.a[cur])
+    record_step(trace, 0, buf, cur)
     reward = 0.0
     for t in range(1, timeout + 1):
         prev = cur
@@ -68,13 +88,16 @@ def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, l
         u = exploitation_level(t, u, hp.v, hp.beta, hp.exploitation_steps)
         noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)
         executed_action(buf.a_A, buf.a_N, u, hp.centred_noise, buf.a[cur])
+        record_step(trace, t, buf, cur)
     return timeout, reward, OUTCOME_TIMEOUT, STATUS_OK
 
 
 @jit
 def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
-               rng_env, rng_agent, buf, steps, rewards, outcomes, prior_A, prior_C):
+               rng_env, rng_agent, buf, steps, rewards, outcomes, prior_A, prior_C, trace):
     """Run one trial per entry of ``tasks``; write per-trial records in place.
+
+    ``trace`` records the last trial (see :func:`run_trial`).
 
     Returns ``(n_done, status)``: on a non-finite value the block stops at
     trial ``n_done`` with ``status = STATUS_NONFINITE``.
@@ -82,7 +105,8 @@ def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
     for i in range(tasks.shape[0]):
         k = tasks[i]
         n, r, outcome, status = run_trial(agent, hp, arm, grid, targets[k, 0], targets[k, 1],
-                                          radius, timeout, k, learning, rng_env, rng_agent, buf)
+                                          radius, timeout, k, learning, rng_env, rng_agent, buf,
+                                          trace)
         if status != STATUS_OK:
             return i, status
         steps[i] = n

@@ -49,15 +49,17 @@ def feature_grid(config: Config):
 
 
 def lane_generators(seed: int, model: str):
-    """(env, agent) generators of a lane, from the seed alone.
+    """(env, agent, schedule) generators of a lane, from the seed alone.
 
-    The environment stream (start postures) depends only on the seed, so all
-    models of a seed face the same sequence of start postures in their learning
-    trials; the agent stream (initialisation, noise) also depends on the model.
+    The environment stream (start postures) and the schedule stream (the task
+    of each interleaved trial) depend only on the seed, so all models of a seed
+    face the same sequence of start postures and tasks in their learning trials;
+    the agent stream (initialisation, noise) also depends on the model.
     """
     env = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
     agent = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, MODELS.index(model))))
-    return env, agent
+    schedule = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
+    return env, agent, schedule
 
 
 class Lane:
@@ -69,7 +71,7 @@ class Lane:
         self.arm = arm_params(config)
         self.grid = feature_grid(config)
         n_features = self.grid.n_features
-        self.rng_env, self.rng_agent = lane_generators(seed, model)
+        self.rng_env, self.rng_agent, self.rng_schedule = lane_generators(seed, model)
         self.hp = agent_params(model, config.agent)
         self.agent = initial_state(model, config.agent, len(self.task_names), 2, n_features,
                                    self.rng_agent)
@@ -77,8 +79,13 @@ class Lane:
         self.buf = make_scratch(self.n_experts, self.grid)
         self.targets = np.array([config.targets[name] for name in self.task_names])
 
-    def trials(self, tasks: np.ndarray, learning: bool) -> dict:
-        """Run one trial per task index in ``tasks``; return their records as arrays."""
+    def trials(self, tasks: np.ndarray, learning: bool, trace: np.ndarray | None = None) -> dict:
+        """Run one trial per task index in ``tasks``; return their records as arrays.
+
+        ``trace``, an array of shape (rows, 6 + 2E), receives the last trial step
+        by step (posture, executed action, a^A, each expert's a^A_e; see
+        :func:`terl.engine.planar.record_step`).
+        """
         n = len(tasks)
         out = {"steps": np.zeros(n, np.int64), "reward": np.zeros(n),
                "outcome": np.zeros(n, np.int64), "actor_prior": np.zeros((n, self.n_experts)),
@@ -87,7 +94,8 @@ class Lane:
                                   self.config.arm.reach_radius, self.config.arm.timeout,
                                   tasks.astype(np.int64), learning, self.rng_env, self.rng_agent,
                                   self.buf, out["steps"], out["reward"], out["outcome"],
-                                  out["actor_prior"], out["critic_prior"])
+                                  out["actor_prior"], out["critic_prior"],
+                                  np.zeros((0, 0)) if trace is None else trace)
         if status != STATUS_OK:
             raise NumericalError(
                 f"lane {self.model} seed {self.seed}: a non-finite value (NaN or inf) appeared "
@@ -107,40 +115,52 @@ def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
                                  "actor_prior", "critic_prior")}
 
     def record(phase, block, task, out):
+        """Append a block's records; ``task`` is a name or (interleaved) one name per trial."""
         n = len(out["steps"])
         columns["phase"] += [phase] * n
         columns["block"] += [block] * n
-        columns["task"] += [task] * n
+        columns["task"] += [task] * n if isinstance(task, str) else list(task)
         columns["trial"] += list(range(n))
         for key in ("steps", "reward", "actor_prior", "critic_prior"):
             columns[key] += list(out[key])
         columns["outcome"] += [OUTCOMES[o] for o in out["outcome"]]
 
-    def block_of_trials(task, n, learning):
+    def block_of_trials(tasks, learning):
         parts = []
-        for start in range(0, n, CHUNK):
-            size = min(CHUNK, n - start)
-            parts.append(lane.trials(np.full(size, index[task]), learning))
+        for start in range(0, len(tasks), CHUNK):
+            chunk = tasks[start:start + CHUNK]
+            parts.append(lane.trials(chunk, learning))
             if progress is not None:
-                progress(size)
+                progress(len(chunk))
         return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
+    if exp.schedule == "interleaved":
+        tasks = lane.rng_schedule.integers(len(lane.task_names), size=exp.trials_per_task[0])
+        out = block_of_trials(tasks, learning=True)
+        record("learn", 0, [lane.task_names[k] for k in tasks], out)
+        if exp.forgetting_trials:
+            for task in lane.task_names:
+                record("before", 0, task, block_of_trials(
+                    np.full(exp.forgetting_trials, index[task]), learning=False))
+        return lane_table(config, model, seed, columns)
     learned: list[str] = []
     for block, (task, n) in enumerate(zip(exp.tasks, exp.trials_per_task)):
-        record("learn", block, task, block_of_trials(task, n, learning=True))
+        record("learn", block, task, block_of_trials(np.full(n, index[task]), learning=True))
         if task not in learned:
             learned.append(task)
         if exp.forgetting_trials:
             for earlier in learned:
                 phase = "before" if earlier == task else "after"
-                record(phase, block, earlier,
-                       block_of_trials(earlier, exp.forgetting_trials, learning=False))
+                record(phase, block, earlier, block_of_trials(
+                    np.full(exp.forgetting_trials, index[earlier]), learning=False))
     return lane_table(config, model, seed, columns)
 
 
 def lane_trial_count(config: Config) -> int:
     """Trials one lane runs (learning and forgetting test), for progress bars."""
     exp = config.experiment
+    if exp.schedule == "interleaved":
+        return exp.trials_per_task[0] + exp.forgetting_trials * len(config.tasks)
     total, learned = 0, []
     for task, n in zip(exp.tasks, exp.trials_per_task):
         learned = learned if task in learned else [*learned, task]

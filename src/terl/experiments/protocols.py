@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from ..config import Config, ConfigError, ExperimentConfig, apply_overrides, with_preset
+from ..config import FOUR_TARGETS, MODELS, SIX_TARGETS, AgentConfig, Config, ConfigError, \
+    ExperimentConfig, apply_overrides, with_preset
 
 
 @dataclass(frozen=True)
@@ -16,6 +17,11 @@ class Protocol:
     trials_per_task: tuple[int, ...]
     figures: str  #: the paper figures it reproduces
     description: str
+    targets: dict = field(default_factory=lambda: dict(FOUR_TARGETS))
+    n_experts: int = 10
+    schedule: str = "sequential"
+    forgetting_trials: int = 50
+    models: tuple[str, ...] = MODELS
 
 
 PROTOCOLS = {
@@ -25,6 +31,13 @@ PROTOCOLS = {
                         "C then D: similar mappings (targets 8.1 cm apart)"),
     "different": Protocol("different", ("A", "D"), (700, 700), "Fig. 3c, 4c, 5c",
                           "A then D: different mappings (targets 28 cm apart)"),
+    "six-tasks": Protocol("six-tasks", ("A", "B", "C", "D", "E", "F"), (500,) * 6, "Fig. 6-9",
+                          "six targets in two clusters, learned in order, E = 30",
+                          targets=dict(SIX_TARGETS), n_experts=30),
+    "interleaved": Protocol("interleaved", ("A", "B", "C", "D", "E", "F"), (1500,), "Fig. 10",
+                            "the six targets, one task drawn uniformly per trial, E = 30",
+                            targets=dict(SIX_TARGETS), n_experts=30, schedule="interleaved",
+                            forgetting_trials=0),
 }
 
 
@@ -38,8 +51,11 @@ def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=No
             raise ConfigError(f"experiment {experiment!r} is not allowed: choose one of "
                               f"{', '.join(PROTOCOLS)}")
         protocol = PROTOCOLS[experiment]
-        base = Config(experiment=ExperimentConfig(name=protocol.name, tasks=protocol.tasks,
-                                                  trials_per_task=protocol.trials_per_task))
+        base = Config(experiment=ExperimentConfig(
+            name=protocol.name, schedule=protocol.schedule, tasks=protocol.tasks,
+            trials_per_task=protocol.trials_per_task, forgetting_trials=protocol.forgetting_trials,
+            models=protocol.models), targets=protocol.targets,
+            agent=AgentConfig(n_experts=protocol.n_experts))
     config = with_preset(base, preset) if preset is not None else base
     extra = []
     if seeds is not None:

@@ -1,4 +1,4 @@
-"""Run every lane (models x seeds) of a config, in parallel, resumably.
+"""Run every lane (models x seeds) of one or several configs, in parallel, resumably.
 
 Lanes are independent: each has its own agent and generators derived from its
 seed alone (:func:`terl.experiments.lane.lane_generators`), so its results are
@@ -12,7 +12,9 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue as queue_module
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
@@ -21,7 +23,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
 
 from ..config import Config
 from .lane import NumericalError, lane_trial_count, run_lane
-from .store import load_results, lane_path, now, prepare_run_dir, write_lane, write_metadata
+from .store import load_results, lane_path, now, prepare_run_dir, previous_lane_seconds, \
+    write_lane, write_metadata
 
 
 class LaneErrors(RuntimeError):
@@ -40,19 +43,44 @@ def _init_worker(progress_queue):
     _progress_queue = progress_queue
 
 
-def _lane_job(config_dict: dict, model: str, seed: int, out_dir: str | None):
-    """Worker entry point: run one lane and write its file."""
-    config = Config.from_dict(config_dict)
-    report = (lambda n: _progress_queue.put(n)) if _progress_queue is not None else None
+def _run_and_store(config: Config, model: str, seed: int, out_dir: Path | None, report):
+    """Run one lane, write its file if ``out_dir``; return (table or None, seconds)."""
+    start = time.perf_counter()
     table = run_lane(config, model, seed, progress=report)
     if out_dir is not None:
-        write_lane(table, lane_path(Path(out_dir), model, seed))
-        return None
-    return table
+        write_lane(table, lane_path(out_dir, model, seed))
+        table = None
+    return table, time.perf_counter() - start
+
+
+def _lane_job(config_dict: dict, model: str, seed: int, out_dir: str | None):
+    """Worker entry point."""
+    report = (lambda n: _progress_queue.put(n)) if _progress_queue is not None else None
+    return _run_and_store(Config.from_dict(config_dict), model, seed,
+                          Path(out_dir) if out_dir is not None else None, report)
 
 
 def default_workers() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+@dataclass
+class _Job:
+    """One config's lanes and its bookkeeping."""
+
+    config: Config
+    run_dir: Path | None
+    todo: list = field(default_factory=list)
+    done: list = field(default_factory=list)
+    seconds: dict = field(default_factory=dict)
+    tables: dict = field(default_factory=dict)
+    errors: list = field(default_factory=list)
+    started: str = ""
+
+    def save_metadata(self, workers, finished=None):
+        if self.run_dir is not None:
+            write_metadata(self.run_dir, self.config, self.started, finished, self.done,
+                           self.errors, workers, self.seconds)
 
 
 def run_experiment(config: Config, out_dir: str | Path | None = None, workers: int | None = None,
@@ -63,55 +91,66 @@ def run_experiment(config: Config, out_dir: str | Path | None = None, workers: i
     finished lanes of the same config); without, nothing is written.
     ``workers`` defaults to the number of cores.
     """
-    exp = config.experiment
-    lanes = [(model, seed) for model in exp.models for seed in exp.seeds]
-    run_dir = Path(out_dir) if out_dir is not None else None
-    if run_dir is not None:
-        prepare_run_dir(run_dir, config)
-        lanes_done = [f"{m}__seed{s}" for m, s in lanes if lane_path(run_dir, m, s).exists()]
-        todo = [(m, s) for m, s in lanes if not lane_path(run_dir, m, s).exists()]
-    else:
-        lanes_done, todo = [], lanes
-    workers = max(1, min(workers or default_workers(), len(todo) or 1))
-    started = now()
-    if run_dir is not None:
-        write_metadata(run_dir, config, started, None, lanes_done, [], workers)
-    tables, errors = {}, []
-    per_lane = lane_trial_count(config)
-    with Progress(TextColumn(f"{exp.name} [{config.preset}]"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("trials"), TimeElapsedColumn(), TimeRemainingColumn(),
-                  disable=not progress) as bar:
-        task = bar.add_task("trials", total=per_lane * len(todo))
+    return run_many([(config, out_dir)], workers, progress)[0]
 
-        def finished(model, seed, result):
-            lanes_done.append(f"{model}__seed{seed}")
-            if result is not None:
-                tables[(model, seed)] = result
-            if run_dir is not None:
-                write_metadata(run_dir, config, started, None, lanes_done, errors, workers)
+
+def run_many(runs, workers: int | None = None, progress: bool = True,
+             label: str | None = None) -> list[pa.Table]:
+    """Run several ``(config, out_dir)`` pairs through one pool and one progress bar."""
+    jobs = []
+    for config, out_dir in runs:
+        job = _Job(config, Path(out_dir) if out_dir is not None else None, started=now())
+        lanes = [(m, s) for m in config.experiment.models for s in config.experiment.seeds]
+        if job.run_dir is not None:
+            prepare_run_dir(job.run_dir, config)
+            job.done = [f"{m}__seed{s}" for m, s in lanes if lane_path(job.run_dir, m, s).exists()]
+            job.seconds = {k: v for k, v in previous_lane_seconds(job.run_dir).items()
+                           if k in job.done}
+        job.todo = [(m, s) for m, s in lanes if f"{m}__seed{s}" not in job.done]
+        jobs.append(job)
+    n_todo = sum(len(j.todo) for j in jobs)
+    workers = max(1, min(workers or default_workers(), n_todo or 1))
+    for job in jobs:
+        job.save_metadata(workers)
+    if label is None:
+        label = f"{jobs[0].config.experiment.name} [{jobs[0].config.preset}]" if len(jobs) == 1 \
+            else f"{len(jobs)} experiments"
+    total = sum(lane_trial_count(j.config) * len(j.todo) for j in jobs)
+    with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TextColumn("trials"),
+                  TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress) as bar:
+        task = bar.add_task("trials", total=total)
+
+        def finished(job, model, seed, result):
+            table, seconds = result
+            key = f"{model}__seed{seed}"
+            job.done.append(key)
+            job.seconds[key] = round(seconds, 3)
+            if table is not None:
+                job.tables[(model, seed)] = table
+            job.save_metadata(workers)
 
         if workers == 1:
-            for model, seed in todo:
-                try:
-                    table = run_lane(config, model, seed, progress=lambda n: bar.advance(task, n))
-                except NumericalError as err:
-                    errors.append(str(err))
-                    continue
-                if run_dir is not None:
-                    write_lane(table, lane_path(run_dir, model, seed))
-                finished(model, seed, None if run_dir is not None else table)
+            for job in jobs:
+                for model, seed in job.todo:
+                    try:
+                        result = _run_and_store(job.config, model, seed, job.run_dir,
+                                                lambda n: bar.advance(task, n))
+                    except NumericalError as err:
+                        job.errors.append(str(err))
+                        continue
+                    finished(job, model, seed, result)
         else:
-            _run_pool(config, todo, run_dir, workers, bar, task, finished, errors)
-    if run_dir is not None:
-        write_metadata(run_dir, config, started, now(), lanes_done, errors, workers)
+            _run_pool(jobs, workers, bar, task, finished)
+    for job in jobs:
+        job.save_metadata(workers, finished=now())
+    errors = [e for job in jobs for e in job.errors]
     if errors:
         raise LaneErrors(errors)
-    if run_dir is not None:
-        return load_results(run_dir)
-    return pa.concat_tables([tables[lane] for lane in todo])
+    return [load_results(j.run_dir) if j.run_dir is not None
+            else pa.concat_tables([j.tables[lane] for lane in j.todo]) for j in jobs]
 
 
-def _run_pool(config, todo, run_dir, workers, bar, task, finished, errors):
+def _run_pool(jobs, workers, bar, task, finished):
     ctx = mp.get_context("spawn")
     progress_queue = ctx.Queue()
 
@@ -122,24 +161,27 @@ def _run_pool(config, todo, run_dir, workers, bar, task, finished, errors):
             except queue_module.Empty:
                 return
 
-    config_dict = config.to_dict()
-    out = str(run_dir) if run_dir is not None else None
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(progress_queue,)) as pool:
-        futures = {pool.submit(_lane_job, config_dict, m, s, out): (m, s) for m, s in todo}
+        futures = {}
+        for job in jobs:
+            config_dict = job.config.to_dict()
+            out = str(job.run_dir) if job.run_dir is not None else None
+            for model, seed in job.todo:
+                futures[pool.submit(_lane_job, config_dict, model, seed, out)] = (job, model, seed)
         pending = set(futures)
         try:
             while pending:
                 done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                 drain()
                 for future in done:
-                    model, seed = futures[future]
+                    job, model, seed = futures[future]
                     try:
                         result = future.result()
                     except NumericalError as err:
-                        errors.append(str(err))
+                        job.errors.append(str(err))
                         continue
-                    finished(model, seed, result)
+                    finished(job, model, seed, result)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise

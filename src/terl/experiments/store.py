@@ -4,6 +4,7 @@ Layout of a run directory::
 
     config.toml            the full config; `terl run --config config.toml` reruns it
     run.json               config, seeds, package version, git revision, times, lanes done
+                           (with the wall seconds of each lane run in this session)
     lanes/MODEL__seedN.parquet   per-trial records of one lane (schema below)
     summary.csv, *.png     written by `terl report`
 
@@ -110,7 +111,8 @@ def prepare_run_dir(run_dir: Path, config: Config) -> None:
 
 
 def write_metadata(run_dir: Path, config: Config, started: str, finished: str | None,
-                   lanes_done: list[str], errors: list[str], workers: int) -> None:
+                   lanes_done: list[str], errors: list[str], workers: int,
+                   lane_seconds: dict | None = None) -> None:
     import numba
     import numpy
 
@@ -123,10 +125,19 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
         "pyarrow": pa.__version__, "machine": platform.machine(),
         "workers": workers, "started": started, "finished": finished,
         "lanes_done": sorted(lanes_done), "errors": errors,
+        "lane_seconds": dict(sorted((lane_seconds or {}).items())),
     }
     tmp = run_dir / ".run.json.tmp"
     tmp.write_text(json.dumps(meta, indent=2))
     os.replace(tmp, run_dir / "run.json")
+
+
+def previous_lane_seconds(run_dir: Path) -> dict:
+    """Lane wall times recorded in an existing ``run.json`` (empty if none)."""
+    try:
+        return json.loads((Path(run_dir) / "run.json").read_text()).get("lane_seconds", {})
+    except (OSError, ValueError):
+        return {}
 
 
 def now() -> str:
