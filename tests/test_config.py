@@ -36,7 +36,7 @@ def test_seed_syntax(text, expected):
 
 
 @pytest.mark.parametrize("kwargs,message", [
-    ({"experiment": "bogus"}, "experiment 'bogus' is not allowed: choose one of same, similar"),
+    ({"experiment": "bogus"}, "experiment 'bogus' is not allowed: choose one of same, similar, different, six-tasks"),
     ({"preset": "literal"}, "preset = 'literal' is not allowed: choose one of 'reproduce', 'paper'"),
     ({"models": ["SIM", "DQN"]}, "experiment.models = ('SIM', 'DQN') is not allowed: must be "
                                  "distinct names among SIM, EXP, TERL, TERLs"),
