@@ -112,6 +112,83 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, workers,
     console.print(f"figures: {paths['curves']}, {paths['forgetting_plot']}")
 
 
+def _seeds_or_default(seeds):
+    from .experiments.reproduce import PAPER_SEEDS
+    return parse_seeds(seeds) if seeds else PAPER_SEEDS
+
+
+@main.command()
+@click.option("--only", help="comma-separated subset of same,similar,different,six-tasks,"
+                             "interleaved [default: all]")
+@click.option("--seeds", help="N, A-B or A,B,... [default: the committed seeds 0-9]")
+@click.option("--preset", type=click.Choice(sorted(PRESETS)), default="reproduce",
+              show_default=True)
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="override a config field in every experiment (see `terl run --help`)")
+@click.option("--out", type=click.Path(file_okay=False), default="runs/reproduce",
+              show_default=True, help="one run directory per experiment + report/; resumable")
+@click.option("--results-md", type=click.Path(dir_okay=False),
+              help="also write the report as Markdown here [default: docs/results.md when "
+                   "./docs exists and every experiment runs with the committed seeds]")
+@click.option("--workers", type=click.IntRange(min=1), help="parallel lanes [default: cores]")
+@click.option("--no-progress", is_flag=True)
+def reproduce(only, seeds, preset, overrides, out, results_md, workers, no_progress):
+    """Run every 2D experiment of the paper and write a self-contained report.
+
+    OUT/report/ receives report.md, report.html (figures inline), verdicts.json
+    (one entry per Table 1 cell), fig3-fig10 and reaching.gif.
+    """
+    from .experiments import reproduce as R
+
+    console = Console()
+    try:
+        experiments = R.parse_only(only)
+        seed_list = _seeds_or_default(seeds)
+        R.reproduction_configs(experiments, seed_list, preset, overrides)  # validate first
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
+    if results_md is None and Path("docs").is_dir() and experiments == R.EXPERIMENTS \
+            and seed_list == R.PAPER_SEEDS and not overrides and preset == "reproduce":
+        results_md = "docs/results.md"
+    command = "terl reproduce " + " ".join(sys.argv[2:])
+    result = R.reproduce(out, experiments, seed_list, preset, overrides, workers,
+                         not no_progress, command.strip(), results_md)
+    for cell in result["cells"]:
+        mark = "[green]✓[/]" if cell["match"] else "[red]✗[/]"
+        console.print(f"{cell['test']:>9} {cell['model']:>5} {cell['criterion']:<15} "
+                      f"ours {cell['ours']}  paper {cell['paper']}  {mark}  p={cell['p_value']}")
+    console.print(f"report: {result['report']}, {result['html']}, {result['verdicts']}"
+                  + (f"; {results_md}" if results_md else ""))
+
+
+@main.command()
+@click.option("--seeds", help="N, A-B or A,B,... [default: the committed seeds 0-9]")
+@click.option("--only", help="comma-separated subset of same,similar,different [default: all]")
+@click.option("--out", type=click.Path(file_okay=False), default="runs/ablate", show_default=True)
+@click.option("--workers", type=click.IntRange(min=1))
+@click.option("--no-progress", is_flag=True)
+def ablate(seeds, only, out, workers, no_progress):
+    """Each SPEC §3 switch (and the paper preset) against `reproduce`, same seeds.
+
+    Writes OUT/ablation.md, .csv and .json: per switch and test, TERL's and
+    EXP's second-task first-50 reaching time and SIM's and TERL's forgetting.
+    """
+    from .experiments.ablation import TESTS, ablate as run_ablation
+
+    try:
+        seed_list = _seeds_or_default(seeds)
+        tests = tuple(t.strip() for t in only.split(",")) if only else TESTS
+        for t in tests:
+            if t not in TESTS:
+                raise ConfigError(f"--only contains {t!r}, which is not allowed: choose among "
+                                  f"{', '.join(TESTS)}")
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
+    result = run_ablation(out, seed_list, tests, workers, not no_progress)
+    Console().print(result["markdown"])
+    Console().print(f"written: {result['path']}")
+
+
 @main.command(name="report")
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
 @click.option("--window", default=10, show_default=True, type=click.IntRange(min=1),

@@ -35,34 +35,29 @@ def _band(ax, x, per_seed, colour, label):
         ax.fill_between(x, mean - half, mean + half, color=colour, alpha=0.2, lw=0)
 
 
-def plot_learning_curves(table: pa.Table, path: str | Path, window: int = 10) -> Path:
-    """Reaching time per trial of each learning block, mean +/- 95% CI over seeds (Fig. 3)."""
+def learning_panels(table: pa.Table) -> list[tuple[int, str]]:
+    """The (block, task) panels of a run's learning curves, in order."""
+    return sorted({(block, task) for _, block, task in curves(table)})
+
+
+def draw_learning_curves(axes, table: pa.Table, window: int = 10, models=None) -> None:
+    """Reaching time per trial of each learning (block, task), one panel each, on ``axes``."""
     data = curves(table)
-    blocks = sorted({(block, task) for _, block, task in data})
-    fig, axes = plt.subplots(1, len(blocks), figsize=(4.2 * len(blocks), 3.4), squeeze=False,
-                             sharey=True)
     experiment = str(table.column("experiment")[0])
-    for ax, (block, task) in zip(axes[0], blocks):
+    for ax, (block, task) in zip(axes, learning_panels(table)):
         for (model, b, t), steps in data.items():
-            if (b, t) == (block, task):
+            if (b, t) == (block, task) and (models is None or model in models):
                 _band(ax, np.arange(1, steps.shape[1] + 1), smooth(steps, window),
                       COLOURS.get(model, "k"), f"{model} (n={steps.shape[0]})")
-        ax.set_title(f"{experiment}: task {task} (block {block + 1})")
-        ax.set_xlabel("trial")
+        ax.set_title(f"{experiment}: task {task}" + (f" (block {block + 1})" if block else "")
+                     if experiment != "interleaved" else f"interleaved: task {task}")
+        ax.set_xlabel("trial" if experiment != "interleaved" else f"trial of task {task}")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel(f"reaching time [steps], {window}-trial mean")
-    axes[0, -1].legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
 
 
-def plot_forgetting(table: pa.Table, path: str | Path) -> Path:
-    """Frozen-test reaching time of earlier tasks before and after later learning (Fig. 4)."""
+def draw_forgetting(ax, table: pa.Table) -> None:
+    """Frozen-test reaching time of earlier tasks before / after later learning (Fig. 4)."""
     rows = forgetting_table(table).to_pylist()
-    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * max(len(rows), 1), 3.4))
     if rows:
         x = np.arange(len(rows))
         ax.bar(x - 0.2, [r["before"] for r in rows], 0.4, yerr=[r["before_ci"] for r in rows],
@@ -73,12 +68,33 @@ def plot_forgetting(table: pa.Table, path: str | Path) -> Path:
         ax.legend(fontsize=8)
     else:
         ax.text(0.5, 0.5, "no forgetting test in this run", ha="center", transform=ax.transAxes)
-    experiment = str(table.column("experiment")[0])
-    ax.set_title(f"{experiment}: first task, before / after the next")
+    ax.set_title(f"{table.column('experiment')[0]}: before / after the next task")
     ax.set_ylabel("reaching time [steps], frozen trials")
     ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
+
+
+def save(fig, path: str | Path) -> Path:
     path = Path(path)
+    fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def plot_learning_curves(table: pa.Table, path: str | Path, window: int = 10) -> Path:
+    """Reaching time per trial of each learning block, mean +/- 95% CI over seeds (Fig. 3)."""
+    panels = learning_panels(table)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False,
+                             sharey=True)
+    draw_learning_curves(axes[0], table, window)
+    axes[0, 0].set_ylabel(f"reaching time [steps], {window}-trial mean")
+    axes[0, -1].legend(fontsize=8)
+    return save(fig, path)
+
+
+def plot_forgetting(table: pa.Table, path: str | Path) -> Path:
+    """Fig. 4 style bars for one run."""
+    n = max(forgetting_table(table).num_rows, 1)
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * n, 3.4))
+    draw_forgetting(ax, table)
+    return save(fig, path)

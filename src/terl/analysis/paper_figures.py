@@ -1,0 +1,208 @@
+"""The paper's figures, each named after the figure it reproduces (Figs. 3-5, 7-10)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pyarrow as pa
+from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.patches import Circle
+
+from ..config import Config
+from ..envs.planar_arm import desired_posture, hand_position
+from ..experiments.lane import Lane
+from .figures import COLOURS, draw_forgetting, draw_learning_curves, learning_panels, save
+from .metrics import bootstrap_ci
+from .summary import curves, model_order
+
+SEQUENTIAL = ("same", "similar", "different")
+
+
+def fig3(tables: dict[str, pa.Table], path, window: int = 10) -> Path:
+    """Fig. 3: reaching-time curves of the three sequential tests, both tasks each."""
+    tests = [t for t in SEQUENTIAL if t in tables]
+    fig, axes = plt.subplots(len(tests), 2, figsize=(9, 3.1 * len(tests)), squeeze=False)
+    for row, test in zip(axes, tests):
+        draw_learning_curves(row, tables[test], window)
+        row[0].set_ylabel("reaching time [steps]")
+    axes[0, 1].legend(fontsize=7)
+    return save(fig, path)
+
+
+def fig4(tables: dict[str, pa.Table], path) -> Path:
+    """Fig. 4: the first task's performance before / after learning the second."""
+    tests = [t for t in SEQUENTIAL if t in tables]
+    fig, axes = plt.subplots(1, len(tests), figsize=(5 * len(tests), 3.6), squeeze=False)
+    for ax, test in zip(axes[0], tests):
+        draw_forgetting(ax, tables[test])
+    return save(fig, path)
+
+
+def fig5(tables: dict[str, pa.Table], path, seed: int = 0, model: str = "TERL") -> Path:
+    """Fig. 5: the three highest actor priors at the end of each task, one seed.
+
+    Each point is one expert's prior (g^AG) for the task in the last learning
+    trial of its block, labelled with the expert's number: the same expert
+    serving both tasks shows reuse, distinct experts show separate skills.
+    """
+    tests = [t for t in SEQUENTIAL if t in tables]
+    fig, axes = plt.subplots(1, len(tests), figsize=(3.6 * len(tests), 3.4), squeeze=False,
+                             sharey=True)
+    for ax, test in zip(axes[0], tests):
+        table = tables[test]
+        c = {k: np.asarray(table.column(k).to_pylist(), dtype=object) for k in
+             ("model", "seed", "phase", "block", "task")}
+        priors = table.column("actor_prior").to_pylist()
+        for x, (block, task) in enumerate(learning_panels(table)):
+            rows = np.flatnonzero((c["model"] == model) & (c["seed"] == seed)
+                                  & (c["phase"] == "learn") & (c["block"] == block))
+            if not len(rows):
+                continue
+            g = np.asarray(priors[rows[-1]])
+            for rank, e in enumerate(np.argsort(-g)[:3]):
+                ax.scatter(x, g[e], s=60 - 15 * rank, color=plt.cm.tab10(e % 10), zorder=3)
+                ax.annotate(f"e{e}", (x, g[e]), xytext=(6, -3 + 8 * rank),
+                            textcoords="offset points", fontsize=8)
+            ax.set_xticks(range(len(learning_panels(table))),
+                          [f"task {t}" for _, t in learning_panels(table)])
+        ax.set_title(f"{test}: {model} seed {seed}")
+        ax.set_xlim(-0.5, 1.5)
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("actor prior g^AG (three highest)")
+    return save(fig, path)
+
+
+def fig8(table: pa.Table, path, window: int = 10) -> Path:
+    """Fig. 8: the six-task test, one panel per task (learned in order)."""
+    return _panel_grid(table, path, window)
+
+
+def fig10(table: pa.Table, path, window: int = 10) -> Path:
+    """Fig. 10: the interleaved test, one panel per task (its own trials, in order)."""
+    return _panel_grid(table, path, window)
+
+
+def _panel_grid(table, path, window):
+    panels = learning_panels(table)
+    cols = 3
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.1 * rows), squeeze=False,
+                             sharey=True)
+    draw_learning_curves(axes.ravel(), table, window)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    axes[0, 0].set_ylabel("reaching time [steps]")
+    axes[0, -1].legend(fontsize=7)
+    return save(fig, path)
+
+
+def overall_performance(table: pa.Table) -> list[dict]:
+    """Fig. 9's measure: per model, the sum over tasks of the integral (sum over trials) of
+    the reaching-time curve (lower = better), per seed, with its bootstrap CI; also the
+    mean reaching time over all learning trials."""
+    data = curves(table)
+    rows = []
+    for model in model_order({m for m, _, _ in data}):
+        per_seed = sum(steps.sum(axis=1) for (m, _, _), steps in data.items() if m == model)
+        trials = sum(steps.shape[1] for (m, _, _), steps in data.items() if m == model)
+        mean, low, high = bootstrap_ci(per_seed)
+        rows.append({"model": model, "total_steps": mean, "total_steps_low": low,
+                     "total_steps_high": high, "mean_steps": mean / trials, "trials": trials})
+    return rows
+
+
+def fig9(table: pa.Table, path) -> Path:
+    """Fig. 9: overall performance in the six-task test (sum over tasks of the curve integral)."""
+    rows = overall_performance(table)
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    x = np.arange(len(rows))
+    means = np.array([r["total_steps"] for r in rows])
+    err = np.array([[r["total_steps"] - r["total_steps_low"] for r in rows],
+                    [r["total_steps_high"] - r["total_steps"] for r in rows]])
+    ax.bar(x, means, yerr=err, capsize=4, color=[COLOURS.get(r["model"], "k") for r in rows])
+    ax.set_xticks(x, [r["model"] for r in rows])
+    ax.set_ylabel("sum over tasks of reaching time [steps]\n(lower is better)")
+    ax.set_title("six tasks: overall performance (95% bootstrap CI)")
+    ax.grid(alpha=0.3, axis="y")
+    return save(fig, path)
+
+
+# --- the arm, drawn ------------------------------------------------------------
+
+def _arm_points(arm, theta_s, theta_e):
+    elbow = (arm.L_s * math.cos(theta_s), arm.L_s * math.sin(theta_s))
+    return [0.0, elbow[0], hand_position(arm, theta_s, theta_e)[0]], \
+        [0.0, elbow[1], hand_position(arm, theta_s, theta_e)[1]]
+
+
+def _draw_arm(ax, arm, theta, **style):
+    xs, ys = _arm_points(arm, theta[0], theta[1])
+    return ax.plot(xs, ys, **style)[0]
+
+
+def _desired(arm, action):
+    return desired_posture(arm, float(action[0]), float(action[1]))
+
+
+def draw_snapshot(ax, lane: Lane, row: np.ndarray, task: int, title: str) -> None:
+    """Current posture, each expert's suggested posture (numbered), MIX and GHOST (Fig. 7)."""
+    arm = lane.arm
+    for name, (x, y) in zip(lane.task_names, lane.targets):
+        ax.add_patch(Circle((x, y), lane.config.arm.reach_radius,
+                            color="tab:red" if name == lane.task_names[task] else "0.8"))
+    for e in range(lane.n_experts):
+        theta = _desired(arm, row[6 + 2 * e: 8 + 2 * e])
+        _draw_arm(ax, arm, theta, color="0.6", lw=0.8)
+        ax.annotate(str(e), hand_position(arm, *theta), fontsize=7, color="0.3")
+    _draw_arm(ax, arm, _desired(arm, row[4:6]), color="tab:blue", lw=2, ls="--", label="MIX")
+    _draw_arm(ax, arm, _desired(arm, row[2:4]), color="tab:orange", lw=2, ls=":", label="GHOST")
+    _draw_arm(ax, arm, row[0:2], color="k", lw=3, marker="o", label="current")
+    ax.set_xlim(-0.45, 0.65)
+    ax.set_ylim(-0.55, 0.6)
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=9)
+
+
+def _trace_lane(config: Config, model: str, seed: int, task: int, trained_trials: int,
+                learning_trace: bool):
+    lane = Lane(config, model, seed)
+    if trained_trials:
+        lane.trials(np.full(trained_trials, task), learning=True)
+    trace = np.zeros((config.arm.timeout + 1, 6 + 2 * lane.n_experts))
+    out = lane.trials(np.full(1, task), learning=learning_trace, trace=trace)
+    return lane, trace[: out["steps"][0] + 1]
+
+
+def fig7(config: Config, path, seed: int = 0, trained_trials: int = 3, step: int = 150) -> Path:
+    """Fig. 7: arm snapshots for TERL and TERLs early in training (task of block 1)."""
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.4))
+    for ax, model in zip(axes, ("TERL", "TERLs")):
+        lane, trace = _trace_lane(config, model, seed, 0, trained_trials, learning_trace=True)
+        t = min(step, len(trace) - 1)
+        draw_snapshot(ax, lane, trace[t], 0, f"{model}, trial {trained_trials + 1}, step {t} "
+                                              f"(seed {seed})")
+    axes[1].legend(fontsize=7, loc="lower left")
+    return save(fig, path)
+
+
+def reaching_gif(config: Config, path, seed: int = 0, trained_trials: int = 150,
+                 every: int = 2) -> Path:
+    """An animated GIF of a trained TERL reaching (frozen trial), expert postures shown."""
+    lane, trace = _trace_lane(config, "TERL", seed, 0, trained_trials, learning_trace=False)
+    fig, ax = plt.subplots(figsize=(4, 4), dpi=70)
+    frames = range(0, len(trace), every)
+
+    def draw(t):
+        ax.clear()
+        draw_snapshot(ax, lane, trace[t], 0, f"TERL after {trained_trials} trials: step {t}")
+        return []
+
+    animation = FuncAnimation(fig, draw, frames=frames, blit=False)
+    path = Path(path)
+    animation.save(path, writer=PillowWriter(fps=25))
+    plt.close(fig)
+    return path

@@ -1,0 +1,166 @@
+"""The self-contained report of `terl reproduce`: report.md, report.html, verdicts.json, figures."""
+
+from __future__ import annotations
+
+import base64
+import json
+import platform
+import re
+from pathlib import Path
+
+import numba
+import numpy as np
+import pyarrow as pa
+from markdown_it import MarkdownIt
+
+from .. import __version__
+from ..config import Config
+from ..experiments.store import git_revision, now
+from . import paper_figures as P
+from .metrics import task_metrics
+from .verdicts import table1
+
+FIGURES = {"fig3": "Fig. 3 — reaching time in the three sequential tests",
+           "fig4": "Fig. 4 — forgetting: the first task before / after the second",
+           "fig5": "Fig. 5 — the three highest actor priors after each task (TERL, seed 0)",
+           "fig7": "Fig. 7 — arm, expert postures (numbered), MIX and GHOST early in training",
+           "fig8": "Fig. 8 — six tasks learned in sequence",
+           "fig9": "Fig. 9 — six tasks: overall performance",
+           "fig10": "Fig. 10 — six tasks interleaved"}
+
+
+def _ci(row, name, digits=0):
+    if name not in row or row[name] is None or row[name] != row[name]:
+        return "—"
+    fmt = f"{{:.{digits}f}}"
+    return f"{fmt.format(row[name])} [{fmt.format(row[name + '_low'])}, " \
+           f"{fmt.format(row[name + '_high'])}]"
+
+
+def metrics_markdown(name: str, table: pa.Table, timeout: int) -> str:
+    rows = task_metrics(table, timeout)
+    lines = [f"### {name}", "",
+             "| model | block | task | first 50 | last 50 | AUC | jumpstart vs EXP | "
+             "forward transfer vs EXP | forgetting |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['model']} | {r['block'] + 1} | {r['task']} | {_ci(r, 'first50')} | "
+                     f"{_ci(r, 'last50')} | {_ci(r, 'auc', 3)} | {_ci(r, 'jumpstart')} | "
+                     f"{_ci(r, 'forward_transfer', 3)} | {_ci(r, 'forgetting', 3)} |")
+    return "\n".join(lines) + "\n"
+
+
+def verdicts_markdown(cells: list[dict]) -> str:
+    lines = ["| test | model | criterion | ours | paper | | statistic | p |",
+             "|---|---|---|---|---|---|---|---|"]
+    for c in cells:
+        stat = "—" if c["t"] is None else f"t = {c['t']:.2f}"
+        p = "—" if c["p_value"] is None else f"{c['p_value']:.3g}"
+        values = ", ".join(f"{k.replace('_mean', '')} {v:.0f}" for k, v in c.items()
+                           if k.endswith("_mean"))
+        lines.append(f"| {c['test']} | {c['model']} | {c['criterion']} | **{c['ours']}** | "
+                     f"{c['paper']} | {'✓' if c['match'] else '✗'} | {stat} ({values}) | {p} |")
+    n_match = sum(c["match"] for c in cells)
+    lines.append("")
+    lines.append(f"{n_match} of {len(cells)} cells match the paper's Table 1.")
+    return "\n".join(lines) + "\n"
+
+
+def overall_markdown(table: pa.Table) -> str:
+    rows = P.overall_performance(table)
+    lines = ["| model | sum over tasks of reaching time [steps] (95% CI) | mean per trial |",
+             "|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['model']} | {r['total_steps']:.0f} [{r['total_steps_low']:.0f}, "
+                     f"{r['total_steps_high']:.0f}] | {r['mean_steps']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def draw_figures(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config]) -> dict:
+    """Write every figure that the present experiments allow; return {name: path}."""
+    paths = {}
+    if any(t in tables for t in P.SEQUENTIAL):
+        paths["fig3"] = P.fig3(tables, out / "fig3.png")
+        paths["fig4"] = P.fig4(tables, out / "fig4.png")
+        paths["fig5"] = P.fig5(tables, out / "fig5.png")
+    snapshot_config = configs.get("similar") or next(iter(configs.values()))
+    paths["fig7"] = P.fig7(snapshot_config, out / "fig7.png")
+    paths["gif"] = P.reaching_gif(snapshot_config, out / "reaching.gif")
+    if "six-tasks" in tables:
+        paths["fig8"] = P.fig8(tables["six-tasks"], out / "fig8.png")
+        paths["fig9"] = P.fig9(tables["six-tasks"], out / "fig9.png")
+    if "interleaved" in tables:
+        paths["fig10"] = P.fig10(tables["interleaved"], out / "fig10.png")
+    return paths
+
+
+def build_markdown(tables, configs, cells, paths, command, title_note="") -> str:
+    seeds = sorted({s for c in configs.values() for s in c.experiment.seeds})
+    parts = [f"# TERL: reproduction of the paper's 2D evaluation{title_note}", "",
+             f"- command: `{command}`",
+             f"- generated: {now()}; terl {__version__}, git {git_revision()}, "
+             f"Python {platform.python_version()}, NumPy {np.__version__}, Numba {numba.__version__}",
+             f"- seeds: {', '.join(map(str, seeds))}; preset: "
+             f"{', '.join(sorted({c.preset for c in configs.values()}))}",
+             f"- experiments: {', '.join(tables)}", "",
+             "## Table 1 — verdicts", "",
+             "Learning speed: second task, first 50 trials, Welch t-test against EXP (α = 0.05): "
+             "G faster, N not different, B slower (EXP: N by definition). Forgetting: first "
+             "task's frozen trials after vs before the second task, paired t-test: B if "
+             "significantly worse, else G.", "", verdicts_markdown(cells) if cells else "(no "
+             "sequential test in this run)", ""]
+    if "six-tasks" in tables:
+        parts += ["## Six tasks — overall performance (Fig. 9)", "",
+                  overall_markdown(tables["six-tasks"]), ""]
+    parts += ["## Figures", ""]
+    for name, caption in FIGURES.items():
+        if name in paths:
+            parts += [f"### {caption}", "", f"![{caption}]({paths[name].name})", ""]
+    if "gif" in paths:
+        parts += ["### A trained TERL reaching (frozen trial)", "",
+                  f"![TERL reaching]({paths['gif'].name})", ""]
+    parts += ["## Metrics per task", "",
+              "Mean over seeds [95% bootstrap CI]. Reaching times in steps; AUC, forward "
+              "transfer and forgetting on the normalised performance 1 − steps/timeout "
+              "(Continual World's definitions; forgetting = before − after, at the end of the "
+              "sequence). Jumpstart = EXP's first-10 mean − the model's.", ""]
+    for name, table in tables.items():
+        parts.append(metrics_markdown(name, table, configs[name].arm.timeout))
+    parts += ["## Configurations", ""]
+    for name, config in configs.items():
+        parts += [f"<details><summary>{name}</summary>", "", "```toml", config.to_toml(), "```",
+                  "", "</details>", ""]
+    return "\n".join(parts)
+
+
+def to_html(markdown: str, folder: Path) -> str:
+    """HTML with every referenced image embedded (the file opens anywhere)."""
+    body = MarkdownIt("commonmark", {"html": True}).enable("table").render(markdown)
+
+    def embed(match):
+        path = folder / match.group(1)
+        if not path.exists():
+            return match.group(0)
+        mime = "image/gif" if path.suffix == ".gif" else "image/png"
+        return f'src="data:{mime};base64,{base64.b64encode(path.read_bytes()).decode()}"'
+
+    body = re.sub(r'src="([^"/:]+\.(?:png|gif))"', embed, body)
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
+             "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #ccc;"
+             "padding:2px 6px}img{max-width:100%}code{background:#f4f4f4}")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>TERL reproduction</title>"
+            f"<style>{style}</style></head><body>{body}</body></html>")
+
+
+def write_reproduction_report(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
+                              command: str) -> dict:
+    """Write report.md, report.html, verdicts.json and the figures into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    cells = table1(tables)
+    paths = draw_figures(out, tables, configs)
+    (out / "verdicts.json").write_text(json.dumps(cells, indent=2))
+    markdown = build_markdown(tables, configs, cells, paths, command)
+    (out / "report.md").write_text(markdown)
+    (out / "report.html").write_text(to_html(markdown, out))
+    return {"report": out / "report.md", "html": out / "report.html",
+            "verdicts": out / "verdicts.json", "cells": cells, "markdown": markdown, **paths}

@@ -1,0 +1,99 @@
+"""The paper's Table 1 rebuilt from our data, with the statistic behind each letter.
+
+Learning speed (L.), for SIM, EXP and TERL on the second task of the *same*,
+*similar* and *different* tests: the per-seed mean reaching time over its
+first 50 trials against EXP's, Welch's t-test at alpha = 0.05 — ``G``
+significantly faster than EXP, ``B`` significantly slower, ``N`` not
+different; EXP itself is ``N`` by definition.
+
+Catastrophic forgetting (C.f.): the first task's frozen-test reaching time
+after learning the second task against right after learning it, paired t-test
+over seeds — ``B`` if significantly worse after, else ``G``.
+
+A cell where our letter differs from the paper's is reported as such; the
+criterion is never adjusted to make it pass.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pyarrow as pa
+from scipy import stats
+
+from .summary import curves
+
+ALPHA = 0.05
+WINDOW = 50
+TESTS = ("same", "similar", "different")
+VERDICT_MODELS = ("SIM", "EXP", "TERL")
+
+#: Table 1 of the paper: (test, model) -> (learning speed, catastrophic forgetting).
+PAPER_TABLE1 = {
+    ("same", "SIM"): ("G", "G"), ("same", "EXP"): ("N", "G"), ("same", "TERL"): ("G", "G"),
+    ("similar", "SIM"): ("G", "B"), ("similar", "EXP"): ("N", "G"), ("similar", "TERL"): ("G", "G"),
+    ("different", "SIM"): ("B", "B"), ("different", "EXP"): ("N", "G"),
+    ("different", "TERL"): ("N", "G"),
+}
+
+
+def _finite(x: float) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def learning_letter(model_first50, exp_first50, alpha: float = ALPHA) -> tuple[str, float, float]:
+    """(letter, Welch t statistic, p-value); lower reaching time = faster = G."""
+    t, p = stats.ttest_ind(model_first50, exp_first50, equal_var=False)
+    if not (p < alpha):  # also when the test is undefined (no variance)
+        return "N", float(t), float(p)
+    return ("G" if np.mean(model_first50) < np.mean(exp_first50) else "B"), float(t), float(p)
+
+
+def forgetting_letter(before, after, alpha: float = ALPHA) -> tuple[str, float, float]:
+    """(letter, paired t statistic, p-value); B only if significantly worse after."""
+    t, p = stats.ttest_rel(after, before)
+    worse = np.mean(after) > np.mean(before)
+    return ("B" if p < alpha and worse else "G"), float(t), float(p)
+
+
+def table1(tables: dict[str, pa.Table]) -> list[dict]:
+    """One entry per Table 1 cell present in ``tables`` ({test name: results table})."""
+    cells = []
+    for test in TESTS:
+        if test not in tables:
+            continue
+        learn, before, after = curves(tables[test]), curves(tables[test], "before"), \
+            curves(tables[test], "after")
+        for model in VERDICT_MODELS:
+            paper_l, paper_c = PAPER_TABLE1[(test, model)]
+            second = learn.get((model, 1, _task(learn, 1)))
+            exp_second = learn.get(("EXP", 1, _task(learn, 1)))
+            if second is not None and exp_second is not None:
+                m, e = second[:, :WINDOW].mean(axis=1), exp_second[:, :WINDOW].mean(axis=1)
+                if model == "EXP":
+                    letter, t, p = "N", float("nan"), float("nan")
+                else:
+                    letter, t, p = learning_letter(m, e)
+                cells.append(_cell(test, model, "learning speed", letter, paper_l,
+                                   "Welch t (second task, first 50 trials vs EXP)", t, p,
+                                   {"model_mean": float(m.mean()), "exp_mean": float(e.mean())}))
+            first_task = _task(learn, 0)
+            b, a = before.get((model, 0, first_task)), after.get((model, 1, first_task))
+            if b is not None and a is not None:
+                bm, am = b.mean(axis=1), a.mean(axis=1)
+                letter, t, p = forgetting_letter(bm, am)
+                cells.append(_cell(test, model, "forgetting", letter, paper_c,
+                                   "paired t (first task after vs before, frozen trials)", t, p,
+                                   {"before_mean": float(bm.mean()), "after_mean": float(am.mean())}))
+    return cells
+
+
+def _task(learn: dict, block: int) -> str | None:
+    return next((task for (_, b, task) in learn if b == block), None)
+
+
+def _cell(test, model, criterion, ours, paper, statistic, t, p, values) -> dict:
+    return {"test": test, "model": model, "criterion": criterion, "ours": ours, "paper": paper,
+            "match": ours == paper, "statistic": statistic, "t": _finite(t), "p_value": _finite(p),
+            **values}
