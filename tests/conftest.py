@@ -19,3 +19,21 @@ def tables_equal(a, b) -> bool:
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+def synthetic_table(experiment: str, blocks: dict):
+    """A results table from hand-made curves: {(model, phase, block, task): (seeds, trials)}."""
+    import pyarrow as pa
+
+    from terl.experiments.store import SCHEMA
+
+    rows = []
+    for (model, phase, block, task), steps in blocks.items():
+        for seed, curve in enumerate(np.asarray(steps)):
+            for trial, n in enumerate(curve):
+                rows.append({"experiment": experiment, "preset": "reproduce", "model": model,
+                             "seed": seed, "phase": phase, "block": block, "task": task,
+                             "trial": trial, "steps": int(n), "reward": float(n < 600),
+                             "outcome": "target" if n < 600 else "timeout",
+                             "actor_prior": [1.0], "critic_prior": [1.0]})
+    return pa.Table.from_pylist(rows, schema=SCHEMA)

@@ -76,3 +76,17 @@ def test_reaching_time_falls_with_learning(model):
         first.append(out["steps"][:30].mean())
         last.append(out["steps"][-30:].mean())
     assert np.mean(last) < 0.5 * np.mean(first), (first, last)
+
+
+def test_forgetting_test_replays_the_same_trials_so_exp_is_unchanged_exactly():
+    from terl.experiments.lane import run_lane
+
+    cfg = make_config("similar", seeds=[0], models=["EXP", "SIM"],
+                      overrides=["experiment.trials_per_task=[40, 40]",
+                                 "experiment.forgetting_trials=10"])
+    for model, identical in (("EXP", True), ("SIM", False)):
+        table = run_lane(cfg, model, 0)
+        phase = np.asarray(table.column("phase").to_pylist())
+        steps = table.column("steps").to_numpy()
+        before, after = steps[phase == "before"][:10], steps[phase == "after"]
+        assert np.array_equal(before, after) == identical, (model, before, after)

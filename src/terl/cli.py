@@ -130,9 +130,12 @@ def _seeds_or_default(seeds):
 @click.option("--results-md", type=click.Path(dir_okay=False),
               help="also write the report as Markdown here [default: docs/results.md when "
                    "./docs exists and every experiment runs with the committed seeds]")
+@click.option("--trials-per-task", type=int, help="for a quick look: N trials per task "
+              "(interleaved: N x 6) instead of the paper's counts")
 @click.option("--workers", type=click.IntRange(min=1), help="parallel lanes [default: cores]")
 @click.option("--no-progress", is_flag=True)
-def reproduce(only, seeds, preset, overrides, out, results_md, workers, no_progress):
+def reproduce(only, seeds, preset, overrides, out, results_md, trials_per_task, workers,
+              no_progress):
     """Run every 2D experiment of the paper and write a self-contained report.
 
     OUT/report/ receives report.md, report.html (figures inline), verdicts.json
@@ -144,15 +147,17 @@ def reproduce(only, seeds, preset, overrides, out, results_md, workers, no_progr
     try:
         experiments = R.parse_only(only)
         seed_list = _seeds_or_default(seeds)
-        R.reproduction_configs(experiments, seed_list, preset, overrides)  # validate first
+        R.reproduction_configs(experiments, seed_list, preset, overrides,
+                               trials_per_task)  # validate before any work
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
     if results_md is None and Path("docs").is_dir() and experiments == R.EXPERIMENTS \
-            and seed_list == R.PAPER_SEEDS and not overrides and preset == "reproduce":
+            and seed_list == R.PAPER_SEEDS and not overrides and preset == "reproduce" \
+            and trials_per_task is None:
         results_md = "docs/results.md"
     command = "terl reproduce " + " ".join(sys.argv[2:])
     result = R.reproduce(out, experiments, seed_list, preset, overrides, workers,
-                         not no_progress, command.strip(), results_md)
+                         not no_progress, command.strip(), results_md, trials_per_task)
     for cell in result["cells"]:
         mark = "[green]✓[/]" if cell["match"] else "[red]✗[/]"
         console.print(f"{cell['test']:>9} {cell['model']:>5} {cell['criterion']:<15} "
@@ -165,9 +170,12 @@ def reproduce(only, seeds, preset, overrides, out, results_md, workers, no_progr
 @click.option("--seeds", help="N, A-B or A,B,... [default: the committed seeds 0-9]")
 @click.option("--only", help="comma-separated subset of same,similar,different [default: all]")
 @click.option("--out", type=click.Path(file_okay=False), default="runs/ablate", show_default=True)
+@click.option("--trials-per-task", type=int, help="for a quick look: N trials per task")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="override a config field in every variant")
 @click.option("--workers", type=click.IntRange(min=1))
 @click.option("--no-progress", is_flag=True)
-def ablate(seeds, only, out, workers, no_progress):
+def ablate(seeds, only, out, trials_per_task, overrides, workers, no_progress):
     """Each SPEC §3 switch (and the paper preset) against `reproduce`, same seeds.
 
     Writes OUT/ablation.md, .csv and .json: per switch and test, TERL's and
@@ -182,9 +190,12 @@ def ablate(seeds, only, out, workers, no_progress):
             if t not in TESTS:
                 raise ConfigError(f"--only contains {t!r}, which is not allowed: choose among "
                                   f"{', '.join(TESTS)}")
+        from .experiments.ablation import ablation_configs
+        ablation_configs(seed_list, tests, trials_per_task, overrides)  # validate before any work
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
-    result = run_ablation(out, seed_list, tests, workers, not no_progress)
+    result = run_ablation(out, seed_list, tests, workers, not no_progress, trials_per_task,
+                          overrides)
     Console().print(result["markdown"])
     Console().print(f"written: {result['path']}")
 

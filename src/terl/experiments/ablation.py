@@ -11,7 +11,7 @@ from pathlib import Path
 from ..analysis.metrics import bootstrap_ci
 from ..analysis.summary import curves
 from .protocols import make_config
-from .reproduce import PAPER_SEEDS
+from .reproduce import PAPER_SEEDS, trial_overrides
 from .runner import run_many
 
 TESTS = ("same", "similar", "different")
@@ -73,13 +73,19 @@ def ablation_markdown(rows: list[dict], seeds) -> str:
     return "\n".join(lines) + "\n"
 
 
+def ablation_configs(seeds=PAPER_SEEDS, tests=TESTS, trials_per_task=None, overrides=()) -> dict:
+    """{(variant, test): config} of every run of the ablation."""
+    return {(variant, test): make_config(
+        test, preset=preset, seeds=seeds, models=MODELS,
+        overrides=[*trial_overrides(test, trials_per_task), *overrides, *switch])
+        for variant, (preset, switch) in VARIANTS.items() for test in tests}
+
+
 def ablate(out_dir="runs/ablate", seeds=PAPER_SEEDS, tests=TESTS, workers=None,
-           progress=True) -> dict:
+           progress=True, trials_per_task: int | None = None, overrides=()) -> dict:
     """Run every variant x test (resumable) and write ablation.md/.csv/.json into ``out_dir``."""
     out = Path(out_dir)
-    configs = {(variant, test): make_config(test, preset=preset, seeds=seeds, models=MODELS,
-                                            overrides=overrides)
-               for variant, (preset, overrides) in VARIANTS.items() for test in tests}
+    configs = ablation_configs(seeds, tests, trials_per_task, overrides)
     results = run_many([(c, out / _slug(v) / t) for (v, t), c in configs.items()], workers,
                        progress, label="ablate")
     rows = ablation_rows(dict(zip(configs, results)))

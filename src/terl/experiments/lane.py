@@ -62,6 +62,15 @@ def lane_generators(seed: int, model: str):
     return env, agent, schedule
 
 
+def forgetting_test_generators(seed: int, task: int):
+    """(env, agent) generators of a forgetting test of ``task``: the same for every test of
+    that task in the lane (and for every model), so the before and after tests replay the
+    same start postures and noise draws and differ only by what the agent has learned."""
+    env = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3, task)))
+    agent = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(4, task)))
+    return env, agent
+
+
 class Lane:
     """The arm, the agent and the generators of one (model, seed) lane."""
 
@@ -79,20 +88,23 @@ class Lane:
         self.buf = make_scratch(self.n_experts, self.grid)
         self.targets = np.array([config.targets[name] for name in self.task_names])
 
-    def trials(self, tasks: np.ndarray, learning: bool, trace: np.ndarray | None = None) -> dict:
+    def trials(self, tasks: np.ndarray, learning: bool, trace: np.ndarray | None = None,
+               generators=None) -> dict:
         """Run one trial per task index in ``tasks``; return their records as arrays.
 
         ``trace``, an array of shape (rows, 6 + 2E), receives the last trial step
         by step (posture, executed action, a^A, each expert's a^A_e; see
-        :func:`terl.engine.planar.record_step`).
+        :func:`terl.engine.planar.record_step`).  ``generators`` (env, agent)
+        replace the lane's own streams (forgetting tests).
         """
+        rng_env, rng_agent = generators or (self.rng_env, self.rng_agent)
         n = len(tasks)
         out = {"steps": np.zeros(n, np.int64), "reward": np.zeros(n),
                "outcome": np.zeros(n, np.int64), "actor_prior": np.zeros((n, self.n_experts)),
                "critic_prior": np.zeros((n, self.n_experts))}
         done, status = run_trials(self.agent, self.hp, self.arm, self.grid, self.targets,
                                   self.config.arm.reach_radius, self.config.arm.timeout,
-                                  tasks.astype(np.int64), learning, self.rng_env, self.rng_agent,
+                                  tasks.astype(np.int64), learning, rng_env, rng_agent,
                                   self.buf, out["steps"], out["reward"], out["outcome"],
                                   out["actor_prior"], out["critic_prior"],
                                   np.zeros((0, 0)) if trace is None else trace)
@@ -126,10 +138,12 @@ def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
         columns["outcome"] += [OUTCOMES[o] for o in out["outcome"]]
 
     def block_of_trials(tasks, learning):
+        # a forgetting test (one task, learning off) replays that task's own test streams
+        generators = None if learning else forgetting_test_generators(seed, int(tasks[0]))
         parts = []
         for start in range(0, len(tasks), CHUNK):
             chunk = tasks[start:start + CHUNK]
-            parts.append(lane.trials(chunk, learning))
+            parts.append(lane.trials(chunk, learning, generators=generators))
             if progress is not None:
                 progress(len(chunk))
         return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}

@@ -7,7 +7,7 @@ import shutil
 from pathlib import Path
 
 from ..config import ConfigError
-from .protocols import make_config
+from .protocols import PROTOCOLS, make_config
 from .runner import run_many
 
 #: The committed seed list of every reproduction (10 seeds, SPEC §5).
@@ -26,15 +26,29 @@ def parse_only(text: str | None) -> tuple[str, ...]:
     return names
 
 
+def trial_overrides(name: str, trials_per_task: int | None) -> tuple[str, ...]:
+    """``--trials-per-task N``: every task of ``name`` gets N trials (interleaved: N x tasks)."""
+    if trials_per_task is None:
+        return ()
+    if trials_per_task < 1:
+        raise ConfigError(f"--trials-per-task {trials_per_task} is not allowed: must be >= 1")
+    protocol = PROTOCOLS[name]
+    counts = [trials_per_task * len(protocol.tasks)] if protocol.schedule == "interleaved" \
+        else [trials_per_task] * len(protocol.tasks)
+    return (f"experiment.trials_per_task={counts}",)
+
+
 def reproduction_configs(experiments=EXPERIMENTS, seeds=PAPER_SEEDS, preset="reproduce",
-                         overrides=()):
-    return {name: make_config(name, preset=preset, seeds=seeds, overrides=overrides)
+                         overrides=(), trials_per_task: int | None = None):
+    return {name: make_config(name, preset=preset, seeds=seeds,
+                              overrides=[*trial_overrides(name, trials_per_task), *overrides])
             for name in experiments}
 
 
 def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEEDS,
               preset="reproduce", overrides=(), workers=None, progress=True,
-              command="terl reproduce", results_md: str | Path | None = None) -> dict:
+              command="terl reproduce", results_md: str | Path | None = None,
+              trials_per_task: int | None = None) -> dict:
     """Run (or resume) the experiments into ``out_dir/NAME`` and write ``out_dir/report``.
 
     With ``results_md`` the report is also written there as Markdown, its
@@ -43,7 +57,7 @@ def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEE
     from ..analysis.reproduction import write_reproduction_report
 
     out = Path(out_dir)
-    configs = reproduction_configs(experiments, seeds, preset, overrides)
+    configs = reproduction_configs(experiments, seeds, preset, overrides, trials_per_task)
     tables = dict(zip(configs, run_many([(c, out / name) for name, c in configs.items()],
                                         workers, progress, label="reproduce")))
     result = write_reproduction_report(out / "report", tables, configs, command)
