@@ -64,6 +64,8 @@ def test_forgetting_letters():
     assert forgetting_letter(before, before + 200 + rng.normal(0, 10, 10))[0] == "B"
     assert forgetting_letter(before, before + rng.normal(0, 5, 10))[0] == "G"
     assert forgetting_letter(before, before - 30 + rng.normal(0, 5, 10))[0] == "G"  # better after
+    letter, t, p = forgetting_letter(before, before.copy())  # unchanged skill, same trials
+    assert letter == "G" and np.isnan(t) and np.isnan(p)
 
 
 def test_table1_from_synthetic_similar_test():

@@ -51,7 +51,12 @@ def learning_letter(model_first50, exp_first50, alpha: float = ALPHA) -> tuple[s
 
 
 def forgetting_letter(before, after, alpha: float = ALPHA) -> tuple[str, float, float]:
-    """(letter, paired t statistic, p-value); B only if significantly worse after."""
+    """(letter, paired t statistic, p-value); B only if significantly worse after.
+
+    Identical before and after (an unchanged skill replayed on the same trials) is G
+    with no statistic."""
+    if np.array_equal(after, before):
+        return "G", float("nan"), float("nan")
     t, p = stats.ttest_rel(after, before)
     worse = np.mean(after) > np.mean(before)
     return ("B" if p < alpha and worse else "G"), float(t), float(p)

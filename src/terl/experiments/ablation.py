@@ -17,20 +17,18 @@ from .runner import run_many
 TESTS = ("same", "similar", "different")
 MODELS = ("SIM", "EXP", "TERL")
 
-#: variant -> (preset, overrides). Each single switch is the literal value of one field.
+#: variant -> (directory, preset, overrides). Each single switch is the literal value of
+#: one field (SPEC §3), all else as in `reproduce`.
 VARIANTS = {
-    "reproduce": ("reproduce", ()),
-    "paper (all switches)": ("paper", ()),
-    "noise: eq. 7 mixture": ("reproduce", ("agent.noise='eq7'",)),
-    "epsilon = 20": ("reproduce", ("agent.epsilon=20.0",)),
-    "no actor-bias learning": ("reproduce", ("agent.learn_actor_bias=false",)),
-    "eq. 16 with h_{t-1}": ("reproduce", ("agent.eq16_posterior='h_t-1'",)),
-    "freezing on current task": ("reproduce", ("agent.freeze_scope='current_task'",)),
+    "reproduce": ("reproduce", "reproduce", ()),
+    "paper (all switches)": ("paper", "paper", ()),
+    "noise: eq. 7 mixture": ("noise-eq7", "reproduce", ("agent.noise='eq7'",)),
+    "epsilon = 20": ("epsilon-20", "reproduce", ("agent.epsilon=20.0",)),
+    "no actor-bias learning": ("no-actor-bias", "reproduce", ("agent.learn_actor_bias=false",)),
+    "eq. 16 with h_{t-1}": ("eq16-h-t-1", "reproduce", ("agent.eq16_posterior='h_t-1'",)),
+    "freezing on current task": ("freeze-current-task", "reproduce",
+                                 ("agent.freeze_scope='current_task'",)),
 }
-
-
-def _slug(name: str) -> str:
-    return "".join(ch if ch.isalnum() else "-" for ch in name).strip("-").lower()
 
 
 def _stat(values):
@@ -56,7 +54,7 @@ def ablation_rows(tables: dict) -> list[dict]:
 
 
 def _fmt(s):
-    return f"{s['mean']:.0f} [{s['low']:.0f}, {s['high']:.0f}]"
+    return f"{round(s['mean'])} [{round(s['low'])}, {round(s['high'])}]"
 
 
 def ablation_markdown(rows: list[dict], seeds) -> str:
@@ -78,7 +76,7 @@ def ablation_configs(seeds=PAPER_SEEDS, tests=TESTS, trials_per_task=None, overr
     return {(variant, test): make_config(
         test, preset=preset, seeds=seeds, models=MODELS,
         overrides=[*trial_overrides(test, trials_per_task), *overrides, *switch])
-        for variant, (preset, switch) in VARIANTS.items() for test in tests}
+        for variant, (_, preset, switch) in VARIANTS.items() for test in tests}
 
 
 def ablate(out_dir="runs/ablate", seeds=PAPER_SEEDS, tests=TESTS, workers=None,
@@ -86,7 +84,7 @@ def ablate(out_dir="runs/ablate", seeds=PAPER_SEEDS, tests=TESTS, workers=None,
     """Run every variant x test (resumable) and write ablation.md/.csv/.json into ``out_dir``."""
     out = Path(out_dir)
     configs = ablation_configs(seeds, tests, trials_per_task, overrides)
-    results = run_many([(c, out / _slug(v) / t) for (v, t), c in configs.items()], workers,
+    results = run_many([(c, out / VARIANTS[v][0] / t) for (v, t), c in configs.items()], workers,
                        progress, label="ablate")
     rows = ablation_rows(dict(zip(configs, results)))
     (out / "ablation.json").write_text(json.dumps(rows, indent=2))
