@@ -20,6 +20,7 @@ import json
 import os
 import platform
 import subprocess
+import warnings
 from pathlib import Path
 
 import pyarrow as pa
@@ -104,6 +105,11 @@ def prepare_run_dir(run_dir: Path, config: Config) -> None:
         if previous.to_dict() != config.to_dict():
             raise ConfigError(f"{str(run_dir)!r} holds a run with a different config; resume it "
                               f"with `--config {saved}` or choose another --out")
+        started_at = _recorded_revision(run_dir)
+        if started_at not in (None, git_revision()):
+            warnings.warn(f"resuming {str(run_dir)!r}, started at git revision {started_at}, "
+                          f"with revision {git_revision()}: lanes finished before keep the "
+                          f"results of the older code", stacklevel=2)
     else:
         tmp = saved.with_name(".config.toml.tmp")
         tmp.write_text(config.to_toml())
@@ -130,6 +136,13 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
     tmp = run_dir / ".run.json.tmp"
     tmp.write_text(json.dumps(meta, indent=2))
     os.replace(tmp, run_dir / "run.json")
+
+
+def _recorded_revision(run_dir: Path) -> str | None:
+    try:
+        return json.loads((Path(run_dir) / "run.json").read_text()).get("git_revision")
+    except (OSError, ValueError):
+        return None
 
 
 def previous_lane_seconds(run_dir: Path) -> dict:
