@@ -10,7 +10,7 @@ import click
 from rich.console import Console
 
 from .config import MODELS, PRESETS, Config, ConfigError, field_docs
-from .experiments.protocols import PROTOCOLS, make_config, parse_seeds
+from .experiments.protocols import PROTOCOLS, make_config, parse_choices, parse_seeds
 
 
 def _fields_epilog() -> str:
@@ -27,17 +27,6 @@ def _fields_epilog() -> str:
         f"{p.name}: {' -> '.join(f'{t} {n}' for t, n in zip(p.tasks, p.trials_per_task))} "
         f"({p.figures})" for p in PROTOCOLS.values()))
     return "\n".join(lines)
-
-
-def _models(text: str | None):
-    if text is None:
-        return None
-    models = tuple(m.strip() for m in text.split(",") if m.strip())
-    for m in models:
-        if m not in MODELS:
-            raise ConfigError(f"--models contains {m!r}, which is not allowed: choose among "
-                              f"{', '.join(MODELS)}")
-    return models
 
 
 def default_out(config: Config) -> Path:
@@ -88,7 +77,8 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, workers,
         config = make_config(experiment or base.experiment.name,
                              preset=preset if (preset or base is not None) else "reproduce",
                              seeds=parse_seeds(seeds) if seeds else None,
-                             models=_models(models), overrides=overrides, base=base)
+                             models=parse_choices(models, "--models", MODELS),
+                             overrides=overrides, base=base)
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
     out = Path(out) if out else default_out(config)
@@ -145,7 +135,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, trials_per_task, 
 
     console = Console()
     try:
-        experiments = R.parse_only(only)
+        experiments = parse_choices(only, "--only", R.EXPERIMENTS, R.EXPERIMENTS)
         seed_list = _seeds_or_default(seeds)
         R.reproduction_configs(experiments, seed_list, preset, overrides,
                                trials_per_task)  # validate before any work
@@ -188,11 +178,7 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, workers, no
 
     try:
         seed_list = _seeds_or_default(seeds)
-        tests = tuple(t.strip() for t in only.split(",")) if only else TESTS
-        for t in tests:
-            if t not in TESTS:
-                raise ConfigError(f"--only contains {t!r}, which is not allowed: choose among "
-                                  f"{', '.join(TESTS)}")
+        tests = parse_choices(only, "--only", TESTS, TESTS)
         from .experiments.ablation import ablation_configs
         ablation_configs(seed_list, tests, trials_per_task, overrides)  # validate before any work
     except ConfigError as err:

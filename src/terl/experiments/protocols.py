@@ -83,3 +83,15 @@ def parse_seeds(text: str) -> tuple[int, ...]:
     if not seeds or min(seeds) < 0:
         raise ConfigError(f"--seeds {text!r} is not allowed: seeds are whole numbers >= 0")
     return seeds
+
+
+def parse_choices(text: str | None, option: str, allowed, default=None):
+    """A comma-separated ``text`` of names among ``allowed`` (``default`` when empty)."""
+    if not text:
+        return default
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    for name in names:
+        if name not in allowed:
+            raise ConfigError(f"{option} contains {name!r}, which is not allowed: choose among "
+                              f"{', '.join(allowed)}")
+    return names

@@ -15,17 +15,6 @@ PAPER_SEEDS = tuple(range(10))
 EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved")
 
 
-def parse_only(text: str | None) -> tuple[str, ...]:
-    if not text:
-        return EXPERIMENTS
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
-    for n in names:
-        if n not in EXPERIMENTS:
-            raise ConfigError(f"--only contains {n!r}, which is not allowed: choose among "
-                              f"{', '.join(EXPERIMENTS)}")
-    return names
-
-
 def trial_overrides(name: str, trials_per_task: int | None) -> tuple[str, ...]:
     """``--trials-per-task N``: every task of ``name`` gets N trials (interleaved: N x tasks)."""
     if trials_per_task is None:
