@@ -207,6 +207,45 @@ class AgentConfig(_Section):
                                        _non_negative)
 
 
+def _four(x):
+    return len(x) == 4
+
+
+def _three(x):
+    return len(x) == 3
+
+
+@dataclass(frozen=True)
+class ICubConfig(_Section):
+    """The iCub right arm in MuJoCo (Sec. 3.5, SPEC §7). Robot root frame: x backward,
+    y right, z up [m]; angles in degrees; joints J0-J3 = shoulder pitch, roll, yaw, elbow."""
+
+    _name = "icub"
+    variant: str = param("iCubGenova04", "icub-models robot variant (iCubGazeboV2_5 pads small "
+                         "inertias)")
+    action_low_deg: tuple = param((-80.0, 10.0, -10.0, 20.0), "J0-J3 desired angle for action 0",
+                                  "4 numbers", _four)
+    action_high_deg: tuple = param((-15.0, 110.0, 75.0, 85.0), "J0-J3 desired angle for action 1",
+                                   "4 numbers", _four)
+    start_posture_deg: tuple = param((-90.0, 100.0, 90.0, 6.0), "J0-J3 at every trial start "
+                                     "(Sec. 3.5)", "4 numbers", _four)
+    kp: tuple = param((20.0, 20.0, 10.0, 8.0), "PD position gains of J0-J3 [N m/rad] "
+                      "(critically damped)", "4 numbers > 0", lambda x: _four(x) and min(x) > 0)
+    timestep: float = param(0.002, "MuJoCo time step [s]", "in (0, 0.01]", lambda x: 0 < x <= 0.01)
+    substeps: int = param(5, "MuJoCo steps per control step (5 x 2 ms = the paper's 10 ms)",
+                          ">= 1", lambda x: x >= 1)
+    sphere_A: tuple = param((-0.33, 0.25, 0.20), "obstacle sphere A centre [m]", "3 numbers", _three)
+    sphere_B: tuple = param((-0.36, 0.14, 0.21), "target sphere B centre [m]", "3 numbers", _three)
+    sphere_C: tuple = param((-0.37, 0.07, 0.22), "target sphere C centre [m]", "3 numbers", _three)
+    sphere_radius: float = param(0.0175, "sphere radius [m] (diameter 3.5 cm)", "> 0", _positive)
+    touch: str = param("palm", "what touches a sphere: 'palm' (a sphere of palm_radius at the "
+                       "hand frame) or 'hand_mesh' (the hand and wrist collision hulls, which "
+                       "cannot tell B from C)", choices=("palm", "hand_mesh"))
+    palm_radius: float = param(0.02, "radius of the palm touch sphere [m]", "> 0", _positive)
+    obstacle_reward: float = param(-0.5, "reward for touching the obstacle A (Sec. 3.5)")
+    timeout: int = param(800, "trial timeout T' [steps] (Table 2, 3D)", ">= 1", lambda x: x >= 1)
+
+
 #: Preset name -> agent fields that differ from the defaults (= ``reproduce``).
 PRESETS: dict[str, dict[str, Any]] = {
     "reproduce": {},
@@ -256,7 +295,7 @@ SIX_TARGETS = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.41, 0.045), "D": (0
                "E": (0.35, 0.08), "F": (0.40, 0.23)}
 
 SECTIONS = {"experiment": ExperimentConfig, "arm": ArmConfig, "features": FeatureConfig,
-            "agent": AgentConfig}
+            "agent": AgentConfig, "icub": ICubConfig}
 
 
 @dataclass(frozen=True)
@@ -267,6 +306,7 @@ class Config:
     arm: ArmConfig = field(default_factory=ArmConfig)
     features: FeatureConfig = field(default_factory=FeatureConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
+    icub: ICubConfig = field(default_factory=ICubConfig)
     targets: dict = field(default_factory=lambda: dict(FOUR_TARGETS))
     preset: str = "reproduce"
 

@@ -1,0 +1,104 @@
+"""The iCub 3D arm: model built from the installed packages, PD holding, touches, env API."""
+
+import os
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import terl  # noqa: F401  (registers the environments)
+from terl import Config
+from terl.config import apply_overrides
+from terl.envs.icub import ARM_JOINTS, ICubModelError, ICubScene, build_model, \
+    check_spheres_reachable, closest_posture
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return ICubScene(Config().icub)
+
+
+def test_model_builds_from_the_installed_packages_with_four_joints(scene):
+    model = build_model(Config().icub, cache=False)
+    assert model.nu == 4 and model.nq == 4 and model.nv == 4
+    ranges = {name: np.degrees(model.jnt_range[model.joint(name).id]) for name in ARM_JOINTS}
+    np.testing.assert_allclose(ranges["r_shoulder_yaw"], [-37.0, 100.0])  # widened to iKin's
+    np.testing.assert_allclose(ranges["r_elbow"], [5.5, 106.0])
+    ctrl = np.degrees(model.actuator_ctrlrange)
+    np.testing.assert_allclose(ctrl, [[-80, -15], [10, 110], [-10, 75], [20, 85]], atol=1e-9)
+    assert model.opt.timestep == 0.002 and (model.actuator_gainprm[:, 0] == [20, 20, 10, 8]).all()
+
+
+def test_start_posture_is_the_papers(scene):
+    angles = scene.reset()
+    np.testing.assert_allclose(np.degrees(angles), [-90.0, 100.0, 90.0, 6.0])
+    assert scene.touched() is None
+
+
+def test_holding_a_posture_settles_within_one_degree_under_gravity(scene):
+    scene.reset()
+    action = np.array([0.3, 0.6, 0.4, 0.7])
+    for _ in range(300):  # 3 s
+        angles, velocities, _ = scene.step(action)
+    desired = scene.desired_angles(action)
+    assert np.abs(np.degrees(angles - desired)).max() < 1.0 and np.abs(velocities).max() < 0.05
+
+
+def run_to(env, start_deg, target_deg):
+    env.reset(options={"task": "B", "posture": start_deg})
+    scene = env.unwrapped.scene
+    action = (np.radians(target_deg) - scene.low) / (scene.high - scene.low)
+    total, terminated, truncated, info = 0.0, False, False, {}
+    while not (terminated or truncated):
+        _, reward, terminated, truncated, info = env.step(action.astype(np.float32))
+        total += reward
+    return total, terminated, info
+
+
+@pytest.mark.parametrize("sphere,reward,outcome", [("B", 1.0, "target"), ("A", -0.5, "obstacle")])
+def test_commanding_a_sphere_posture_touches_it(scene, sphere, reward, outcome):
+    posture, gap = closest_posture(scene, scene.centres["ABC".index(sphere)])
+    start = posture + np.array([0.0, 0.0, 0.0, -25.0])  # elbow bent back: away from the spheres
+    env = gym.make("terl/ICubReach-v0")
+    env.reset(options={"posture": start})
+    assert env.unwrapped.scene.touched() is None
+    total, terminated, info = run_to(env, start, posture)
+    assert terminated and info["outcome"] == outcome and info["touched"] == sphere
+    assert total == reward
+
+
+def test_check_env_and_reset_options():
+    env = gym.make("terl/ICubReach-v0")
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.spec.max_episode_steps == 800
+    obs, _ = env.reset(options={"task": "C", "posture": (-50.0, 60.0, 30.0, 50.0)})
+    assert obs["task"] == 1
+    np.testing.assert_allclose(np.degrees(obs["angles"]), [-50, 60, 30, 50])
+    with pytest.raises(ValueError, match="posture"):
+        env.reset(options={"posture": (0.0, 0.0, 0.0, 200.0)})
+
+
+def test_bad_icub_config_is_rejected():
+    with pytest.raises(ICubModelError, match="icub.variant = 'iCubMars01' is not allowed"):
+        build_model(apply_overrides(Config(), ["icub.variant='iCubMars01'"]).icub, cache=False)
+    with pytest.raises(ICubModelError, match=r"icub.action_high_deg\[3\] = 120.0 deg is not allowed"):
+        build_model(apply_overrides(Config(), ["icub.action_high_deg=[-15, 110, 75, 120]"]).icub,
+                    cache=False)
+    far = ICubScene(apply_overrides(Config(), ["icub.sphere_C=[0.5, 0.0, 0.2]"]).icub)
+    with pytest.raises(ICubModelError, match="icub.sphere_C = .* outside the reachable workspace"):
+        check_spheres_reachable(far)
+
+
+def test_default_spheres_are_reachable(scene):
+    check_spheres_reachable(scene)
+
+
+def test_rendering_gives_a_frame_or_names_the_fix():
+    code = ("from terl import Config; from terl.envs.icub import ICubScene; s = ICubScene(Config().icub); "
+            "s.reset(); f = s.render(160, 120); print(f.shape, f.std() > 0)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            env={k: v for k, v in os.environ.items() if k != "MUJOCO_GL"})
+    assert "(120, 160, 3) True" in result.stdout or "MUJOCO_GL=egl" in result.stderr, result.stderr
