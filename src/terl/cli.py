@@ -10,7 +10,8 @@ import click
 from rich.console import Console
 
 from .config import MODELS, PRESETS, Config, ConfigError, field_docs
-from .experiments.protocols import PROTOCOLS, make_config, parse_choices, parse_seeds
+from .experiments.protocols import PROTOCOLS, make_config, parse_choices, parse_seeds, \
+    trial_overrides
 
 
 def _fields_epilog() -> str:
@@ -54,10 +55,13 @@ def main():
 @click.option("--out", type=click.Path(file_okay=False),
               help="run directory [default: runs/EXPERIMENT-PRESET-CONFIGHASH]; rerunning "
                    "into it resumes")
+@click.option("--trials-per-task", type=int, help="N learning trials per task instead of the "
+              "protocol's (interleaved: N x tasks)")
 @click.option("--workers", type=click.IntRange(min=1), help="parallel lanes [default: cores]")
 @click.option("--no-progress", is_flag=True, help="no progress bar")
-def run(experiment, seeds, models, preset, overrides, config_file, out, workers, no_progress):
-    """Run a sequential test (same, similar, different) and report it.
+def run(experiment, seeds, models, preset, overrides, config_file, out, trials_per_task, workers,
+        no_progress):
+    """Run one experiment of the paper (SPEC §5) and report it.
 
     Each model x seed is one lane; lanes run in parallel and are saved as
     soon as they finish (DIR/lanes/*.parquet), next to DIR/config.toml and
@@ -69,16 +73,17 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, workers,
     console = Console(stderr=False)
     try:
         if config_file is None and experiment is None:
-            raise ConfigError("give an EXPERIMENT (same, similar, different) or --config FILE")
+            raise ConfigError(f"give an EXPERIMENT ({', '.join(PROTOCOLS)}) or --config FILE")
         base = Config.from_toml(config_file) if config_file else None
         if base is not None and experiment is not None and experiment != base.experiment.name:
             raise ConfigError(f"EXPERIMENT {experiment!r} disagrees with the --config file's "
                               f"experiment.name = {base.experiment.name!r}")
-        config = make_config(experiment or base.experiment.name,
-                             preset=preset if (preset or base is not None) else "reproduce",
+        name = experiment or base.experiment.name
+        config = make_config(name, preset=preset if (preset or base is not None) else "reproduce",
                              seeds=parse_seeds(seeds) if seeds else None,
                              models=parse_choices(models, "--models", MODELS),
-                             overrides=overrides, base=base)
+                             overrides=[*trial_overrides(name, trials_per_task), *overrides],
+                             base=base)
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
     out = Path(out) if out else default_out(config)

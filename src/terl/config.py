@@ -271,6 +271,8 @@ class ExperimentConfig(_Section):
     _name = "experiment"
     name: str = param("similar", "experiment name (a protocol: same, similar, different, "
                       "six-tasks, interleaved)")
+    plant: str = param("planar", "the arm: 'planar' (Sec. 3.2) or 'icub' (Sec. 3.5; tasks B "
+                       "and C, the [icub] section)", choices=("planar", "icub"))
     schedule: str = param("sequential", "'sequential': the tasks in blocks, in order; "
                           "'interleaved': one block whose trials each draw a task uniformly",
                           choices=("sequential", "interleaved"))
@@ -322,10 +324,11 @@ class Config:
             self._check_reachable(name, targets[name])
         object.__setattr__(self, "targets", targets)
         exp = self.experiment
+        names = ("B", "C") if exp.plant == "icub" else tuple(targets)
         for task in exp.tasks:
-            if task not in targets:
+            if task not in names:
                 raise ConfigError(f"experiment.tasks contains {task!r}, which is not a target: "
-                                  f"defined targets are {', '.join(targets)}")
+                                  f"defined targets are {', '.join(names)}")
         if exp.schedule == "sequential" and len(exp.trials_per_task) != len(exp.tasks):
             raise ConfigError(f"experiment.trials_per_task = {list(exp.trials_per_task)} is not "
                               f"allowed: needs one entry per task ({len(exp.tasks)})")

@@ -421,3 +421,51 @@ def begin_trial(agent, hp, task, learning, buf):
         agent.trained[task] = True
     if hp.noise_reset:
         buf.a_N[:] = 0.0
+
+
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+
+
+@jit(inline=True)
+def agent_start(agent, hp, grid, task, learning, buf, rng_agent):
+    """Step 0 of a trial on the posture in ``buf.theta``: the first action into ``buf.a[0]``.
+
+    Returns u_0.
+    """
+    begin_trial(agent, hp, task, learning, buf)
+    forward(agent, hp, grid, task, buf, 0)
+    buf.h_A[0, :] = buf.g_A[0]  # h_0 = g_0: no evidence yet
+    noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)
+    executed_action(buf.a_A, buf.a_N, hp.v, hp.centred_noise, buf.a[0])
+    return hp.v
+
+
+@jit(inline=True)
+def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, timed_out, u):
+    """Step t >= 1, after the plant executed ``buf.a[1 - cur]`` and ``buf.theta`` holds s_t.
+
+    ``ended``: the trial ended by an event (target or any touch), so v_T = 0
+    and no forward pass is needed; ``timed_out``: t = T'.  Computes delta_t
+    (eqs. 12-13), learns (if ``learning``) and, unless the trial is over, writes
+    the next action into ``buf.a[cur]``.  Returns (status, u_t).
+    """
+    prev = 1 - cur
+    terminal = ended or (timed_out and not hp.bootstrap_timeout)  # eqs. 12-13: v_T = 0
+    if not ended:
+        forward(agent, hp, grid, task, buf, cur)
+    delta = td_error(t, terminal, r, buf.v[cur], buf.v[prev], hp.gamma)  # eq. 12
+    for e in range(buf.td_E.shape[0]):  # eq. 13
+        buf.td_E[e] = td_error(t, terminal, r, buf.v_E[cur, e], buf.v_E[prev, e], hp.gamma)
+    if not math.isfinite(delta):
+        return STATUS_NONFINITE, u
+    for j in range(buf.a_A.shape[0]):
+        if not math.isfinite(buf.a_A[j]):
+            return STATUS_NONFINITE, u
+    if learning:
+        learn(agent, hp, task, buf, prev, cur, delta)
+    if not (ended or timed_out):
+        u = exploitation_level(t, u, hp.v, hp.beta, hp.exploitation_steps)
+        noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)
+        executed_action(buf.a_A, buf.a_N, u, hp.centred_noise, buf.a[cur])
+    return STATUS_OK, u

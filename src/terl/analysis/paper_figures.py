@@ -150,8 +150,8 @@ def _desired(arm, action):
 
 def draw_snapshot(ax, lane: Lane, row: np.ndarray, task: int, title: str) -> None:
     """Current posture, each expert's suggested posture (numbered), MIX and GHOST (Fig. 7)."""
-    arm = lane.arm
-    for name, (x, y) in zip(lane.task_names, lane.targets):
+    arm = lane.plant.arm
+    for name, (x, y) in zip(lane.task_names, lane.plant.targets):
         ax.add_patch(Circle((x, y), lane.config.arm.reach_radius,
                             color="tab:red" if name == lane.task_names[task] else "0.8"))
     for e in range(lane.n_experts):

@@ -267,7 +267,7 @@ class ICubScene:
 
     def desired_angles(self, action) -> np.ndarray:
         """Action in [0, 1]^4 (clipped) mapped linearly onto the action ranges [rad]."""
-        return self.low + np.clip(action, 0.0, 1.0) * (self.high - self.low)
+        return self.low + np.minimum(np.maximum(action, 0.0), 1.0) * (self.high - self.low)
 
     def step(self, action):
         """One control step; returns (angles [rad], velocities [rad/s], touched sphere or None)."""
@@ -283,8 +283,9 @@ class ICubScene:
     def touched(self) -> str | None:
         """The sphere touched now (the nearest if several), or None."""
         if self.icub.touch == "palm":
-            gaps = np.linalg.norm(self.centres - self.hand(), axis=1) \
-                - self.icub.sphere_radius - self.icub.palm_radius
+            offset = self.centres - self.data.site_xpos[self.site]
+            gaps = np.sqrt((offset * offset).sum(axis=1)) - self.icub.sphere_radius \
+                - self.icub.palm_radius
         else:
             gaps = np.array([min(self.mujoco.mj_geomDistance(self.model, self.data, h, s, 0.05,
                                                              None) for h in self.hand_geoms)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 from ..analysis.metrics import bootstrap_ci
 from ..analysis.summary import curves
-from .protocols import make_config
-from .reproduce import PAPER_SEEDS, trial_overrides
+from .protocols import make_config, trial_overrides
+from .reproduce import PAPER_SEEDS
 from .runner import run_many
 
 TESTS = ("same", "similar", "different")

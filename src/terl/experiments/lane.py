@@ -17,7 +17,8 @@ from ..agents.features import make_grid
 from ..agents.models import agent_params, initial_state
 from ..agents.terl import make_scratch
 from ..config import MODELS, Config
-from ..engine.planar import OUTCOMES, STATUS_OK, run_trials
+from ..agents.terl import STATUS_OK
+from ..engine.planar import OUTCOMES, run_trials
 from ..envs.planar_arm import ArmParams
 from .store import lane_table
 
@@ -40,12 +41,53 @@ def arm_params(config: Config, enforce_limits: bool = True) -> ArmParams:
                      enforce_limits=enforce_limits)
 
 
-def feature_grid(config: Config):
-    a, f = config.arm, config.features
-    low = np.radians([a.shoulder_range_deg[0], a.elbow_range_deg[0]])
-    high = np.radians([a.shoulder_range_deg[1], a.elbow_range_deg[1]])
+def feature_grid(config: Config, low, high):
+    """Eq. 1's grid over the joint box [low, high] (rad) of the plant."""
+    f = config.features
     return make_grid(low, high, f.grid_size, f.units, f.sigma2, f.distance == "squared",
                      f.tolerance)
+
+
+class PlanarPlant:
+    """The planar arm behind the plant interface; its trials run in the compiled loop."""
+
+    n_joints = 2
+
+    def __init__(self, config: Config, task_names):
+        a = config.arm
+        self.arm = arm_params(config)
+        self.targets = np.array([config.targets[name] for name in task_names])
+        self.radius, self.timeout = a.reach_radius, a.timeout
+        self.low = np.radians([a.shoulder_range_deg[0], a.elbow_range_deg[0]])
+        self.high = np.radians([a.shoulder_range_deg[1], a.elbow_range_deg[1]])
+
+    def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
+        if hand is not None:
+            raise ValueError("hand trajectories are recorded for the iCub plant only")
+        return run_trials(lane.agent, lane.hp, self.arm, lane.grid, self.targets, self.radius,
+                          self.timeout, tasks, learning, rng_env, rng_agent, lane.buf,
+                          out["steps"], out["reward"], out["outcome"], out["actor_prior"],
+                          out["critic_prior"], trace)
+
+
+class ICubPlant:
+    """The iCub arm in MuJoCo behind the plant interface (Python loop, compiled agent)."""
+
+    n_joints = 4
+
+    def __init__(self, config: Config, task_names):
+        from ..envs.icub import ICubScene
+
+        self.scene = ICubScene(config.icub)
+        self.timeout = config.icub.timeout
+        self.low, self.high = self.scene.low, self.scene.high  # features span the action box
+
+    def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
+        from ..engine import icub
+        return icub.run_trials(lane, tasks, learning, rng_agent, out, trace, hand)
+
+
+PLANTS = {"planar": PlanarPlant, "icub": ICubPlant}
 
 
 def lane_generators(seed: int, model: str):
@@ -77,37 +119,33 @@ class Lane:
     def __init__(self, config: Config, model: str, seed: int):
         self.config, self.model, self.seed = config, model, seed
         self.task_names = config.tasks
-        self.arm = arm_params(config)
-        self.grid = feature_grid(config)
-        n_features = self.grid.n_features
+        self.plant = PLANTS[config.experiment.plant](config, self.task_names)
+        self.grid = feature_grid(config, self.plant.low, self.plant.high)
         self.rng_env, self.rng_agent, self.rng_schedule = lane_generators(seed, model)
         self.hp = agent_params(model, config.agent)
-        self.agent = initial_state(model, config.agent, len(self.task_names), 2, n_features,
-                                   self.rng_agent)
+        self.agent = initial_state(model, config.agent, len(self.task_names),
+                                   self.plant.n_joints, self.grid.n_features, self.rng_agent)
         self.n_experts = self.agent.W_A.shape[0]
         self.buf = make_scratch(self.n_experts, self.grid)
-        self.targets = np.array([config.targets[name] for name in self.task_names])
 
     def trials(self, tasks: np.ndarray, learning: bool, trace: np.ndarray | None = None,
-               generators=None) -> dict:
+               generators=None, hand: np.ndarray | None = None) -> dict:
         """Run one trial per task index in ``tasks``; return their records as arrays.
 
-        ``trace``, an array of shape (rows, 6 + 2E), receives the last trial step
+        ``trace``, an array of shape (rows, 3J + EJ), receives the last trial step
         by step (posture, executed action, a^A, each expert's a^A_e; see
         :func:`terl.engine.planar.record_step`).  ``generators`` (env, agent)
-        replace the lane's own streams (forgetting tests).
+        replace the lane's own streams (forgetting tests); ``hand`` (rows, 3)
+        receives the iCub hand position per step of the last trial.
         """
         rng_env, rng_agent = generators or (self.rng_env, self.rng_agent)
         n = len(tasks)
         out = {"steps": np.zeros(n, np.int64), "reward": np.zeros(n),
                "outcome": np.zeros(n, np.int64), "actor_prior": np.zeros((n, self.n_experts)),
                "critic_prior": np.zeros((n, self.n_experts))}
-        done, status = run_trials(self.agent, self.hp, self.arm, self.grid, self.targets,
-                                  self.config.arm.reach_radius, self.config.arm.timeout,
-                                  tasks.astype(np.int64), learning, rng_env, rng_agent,
-                                  self.buf, out["steps"], out["reward"], out["outcome"],
-                                  out["actor_prior"], out["critic_prior"],
-                                  np.zeros((0, 0)) if trace is None else trace)
+        done, status = self.plant.run(self, tasks.astype(np.int64), learning, rng_env,
+                                      rng_agent, out, np.zeros((0, 0)) if trace is None else trace,
+                                      hand)
         if status != STATUS_OK:
             raise NumericalError(
                 f"lane {self.model} seed {self.seed}: a non-finite value (NaN or inf) appeared "

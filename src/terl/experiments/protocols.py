@@ -22,6 +22,9 @@ class Protocol:
     schedule: str = "sequential"
     forgetting_trials: int = 50
     models: tuple[str, ...] = MODELS
+    plant: str = "planar"
+    #: the protocol's own parameter values (Table 2's 3D column), applied after the preset
+    overrides: tuple[str, ...] = ()
 
 
 PROTOCOLS = {
@@ -38,6 +41,12 @@ PROTOCOLS = {
                             "the six targets, one task drawn uniformly per trial, E = 30",
                             targets=dict(SIX_TARGETS), n_experts=30, schedule="interleaved",
                             forgetting_trials=0),
+    "icub": Protocol("icub", ("B", "C"), (5000, 5000), "Fig. 11-14",
+                     "iCub right arm: reach B then C around obstacle A, TERL vs EXP",
+                     models=("TERL", "EXP"), plant="icub",
+                     overrides=("features.grid_size=8", "agent.sigma2_actor_gating=0.3",
+                                "agent.sigma2_critic_gating=0.3", "agent.eta_actor=2.0",
+                                "agent.eta_critic=0.2")),
 }
 
 
@@ -46,17 +55,22 @@ def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=No
     """The validated config of ``experiment`` with the given preset, seeds, models and
     ``section.key=value`` overrides (applied last).  ``base`` (e.g. a loaded TOML)
     replaces the protocol defaults."""
+    protocol_overrides: tuple[str, ...] = ()
     if base is None:
         if experiment not in PROTOCOLS:
             raise ConfigError(f"experiment {experiment!r} is not allowed: choose one of "
                               f"{', '.join(PROTOCOLS)}")
         protocol = PROTOCOLS[experiment]
         base = Config(experiment=ExperimentConfig(
-            name=protocol.name, schedule=protocol.schedule, tasks=protocol.tasks,
-            trials_per_task=protocol.trials_per_task, forgetting_trials=protocol.forgetting_trials,
-            models=protocol.models), targets=protocol.targets,
-            agent=AgentConfig(n_experts=protocol.n_experts))
+            name=protocol.name, plant=protocol.plant, schedule=protocol.schedule,
+            tasks=protocol.tasks, trials_per_task=protocol.trials_per_task,
+            forgetting_trials=protocol.forgetting_trials, models=protocol.models),
+            targets=protocol.targets, agent=AgentConfig(n_experts=protocol.n_experts))
+        protocol_overrides = protocol.overrides
+    elif preset is not None and base.experiment.name in PROTOCOLS:
+        protocol_overrides = PROTOCOLS[base.experiment.name].overrides
     config = with_preset(base, preset) if preset is not None else base
+    config = apply_overrides(config, protocol_overrides)
     extra = []
     if seeds is not None:
         extra.append(f"experiment.seeds={list(seeds)}")
@@ -95,3 +109,15 @@ def parse_choices(text: str | None, option: str, allowed, default=None):
             raise ConfigError(f"{option} contains {name!r}, which is not allowed: choose among "
                               f"{', '.join(allowed)}")
     return names
+
+
+def trial_overrides(name: str, trials_per_task: int | None) -> tuple[str, ...]:
+    """``--trials-per-task N``: every task of ``name`` gets N trials (interleaved: N x tasks)."""
+    if trials_per_task is None:
+        return ()
+    if trials_per_task < 1:
+        raise ConfigError(f"--trials-per-task {trials_per_task} is not allowed: must be >= 1")
+    protocol = PROTOCOLS[name]
+    counts = [trials_per_task * len(protocol.tasks)] if protocol.schedule == "interleaved" \
+        else [trials_per_task] * len(protocol.tasks)
+    return (f"experiment.trials_per_task={counts}",)

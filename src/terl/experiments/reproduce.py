@@ -6,25 +6,12 @@ import re
 import shutil
 from pathlib import Path
 
-from ..config import ConfigError
-from .protocols import PROTOCOLS, make_config
+from .protocols import make_config, trial_overrides
 from .runner import run_many
 
 #: The committed seed list of every reproduction (10 seeds, SPEC §5).
 PAPER_SEEDS = tuple(range(10))
 EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved")
-
-
-def trial_overrides(name: str, trials_per_task: int | None) -> tuple[str, ...]:
-    """``--trials-per-task N``: every task of ``name`` gets N trials (interleaved: N x tasks)."""
-    if trials_per_task is None:
-        return ()
-    if trials_per_task < 1:
-        raise ConfigError(f"--trials-per-task {trials_per_task} is not allowed: must be >= 1")
-    protocol = PROTOCOLS[name]
-    counts = [trials_per_task * len(protocol.tasks)] if protocol.schedule == "interleaved" \
-        else [trials_per_task] * len(protocol.tasks)
-    return (f"experiment.trials_per_task={counts}",)
 
 
 def reproduction_configs(experiments=EXPERIMENTS, seeds=PAPER_SEEDS, preset="reproduce",

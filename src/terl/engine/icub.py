@@ -1,0 +1,89 @@
+"""The iCub trial loop: MuJoCo plant (:class:`terl.envs.icub.ICubScene`) + one agent.
+
+MuJoCo steps from Python, so this loop is Python; each step calls the same
+compiled agent functions as the planar loop (:func:`terl.agents.terl.agent_start`,
+:func:`terl.agents.terl.agent_step`), through the two thin compiled entry
+points below.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._jit import jit
+from ..agents.terl import STATUS_OK, agent_start, agent_step, current_priors
+from .planar import OUTCOME_OBSTACLE, OUTCOME_OTHER, OUTCOME_TARGET, OUTCOME_TIMEOUT, record_step
+
+TASK_SPHERES = ("B", "C")
+
+
+@jit
+def start(agent, hp, grid, task, learning, buf, rng_agent):
+    """Compiled entry point of :func:`terl.agents.terl.agent_start`."""
+    return agent_start(agent, hp, grid, task, learning, buf, rng_agent)
+
+
+@jit
+def step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, timed_out, u, trace):
+    """Compiled entry point of :func:`terl.agents.terl.agent_step` (and the trace row)."""
+    status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended,
+                           timed_out, u)
+    if not (ended or timed_out):
+        record_step(trace, t, buf, cur)
+    return status, u
+
+
+@jit
+def priors(agent, hp, task, g_A, g_C):
+    current_priors(agent, hp, task, g_A, g_C)
+
+
+def outcome_of(touched: str | None, task: int) -> int:
+    if touched is None:
+        return OUTCOME_TIMEOUT
+    if touched == "A":
+        return OUTCOME_OBSTACLE
+    return OUTCOME_TARGET if touched == TASK_SPHERES[task] else OUTCOME_OTHER
+
+
+def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):
+    """One trial from the start posture; returns (steps, reward, outcome, status).
+
+    ``hand`` (rows, 3), if given, receives the hand position [m] per step.
+    """
+    scene, buf, icub = lane.plant.scene, lane.buf, lane.config.icub
+    rewards = {OUTCOME_TARGET: 1.0, OUTCOME_OBSTACLE: icub.obstacle_reward}
+    args = (lane.agent, lane.hp, lane.grid, task, learning, buf, rng_agent)
+    buf.theta[:] = scene.reset()
+    if hand is not None:
+        hand[0] = scene.hand()
+    u = start(*args)
+    if trace.shape[0]:
+        record_step(trace, 0, buf, 0)
+    reward, cur = 0.0, 0
+    for t in range(1, icub.timeout + 1):
+        prev, cur = cur, 1 - cur
+        angles, _, touched = scene.step(buf.a[prev])
+        outcome = outcome_of(touched, task)
+        r = rewards.get(outcome, 0.0)
+        reward += r
+        buf.theta[:] = angles
+        if hand is not None and t < len(hand):
+            hand[t] = scene.hand()
+        status, u = step(*args, t, cur, r, touched is not None, t == icub.timeout, u, trace)
+        if status != STATUS_OK:
+            return t, reward, OUTCOME_TIMEOUT, status
+        if touched is not None:
+            return t, reward, outcome, STATUS_OK
+    return icub.timeout, reward, OUTCOME_TIMEOUT, STATUS_OK
+
+
+def run_trials(lane, tasks, learning, rng_agent, out, trace, hand=None):
+    """The iCub counterpart of :func:`terl.engine.planar.run_trials` (same records)."""
+    for i, k in enumerate(tasks):
+        n, r, outcome, status = run_trial(lane, int(k), learning, rng_agent, trace, hand)
+        if status != STATUS_OK:
+            return i, status
+        out["steps"][i], out["reward"][i], out["outcome"][i] = n, r, outcome
+        priors(lane.agent, lane.hp, int(k), out["actor_prior"][i], out["critic_prior"][i])
+    return len(tasks), STATUS_OK
