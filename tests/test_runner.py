@@ -9,10 +9,12 @@ import time
 
 import pytest
 
-from terl import ConfigError, load_results, make_config, run_experiment
-from terl.experiments.lane import NumericalError, run_lane
+import numpy as np
+
+from terl import Config, ConfigError, load_results, make_config, run_experiment
+from terl.experiments.lane import NumericalError, run_lane, run_lane_with_agent
 from terl.experiments.runner import LaneErrors
-from terl.experiments.store import lane_path
+from terl.experiments.store import lane_path, load_agent
 
 from conftest import tables_equal
 
@@ -46,6 +48,11 @@ def test_resume_after_kill_equals_uninterrupted_run(tmp_path):
     assert tables_equal(load_results(interrupted), load_results(clean))
     meta = json.loads((interrupted / "run.json").read_text())
     assert meta["finished"] and len(meta["lanes_done"]) == 6 and meta["git_revision"]
+    saved = load_agent(interrupted, "TERL", 1)  # the final parameters are saved beside
+    _, agent = run_lane_with_agent(Config.from_toml(interrupted / "config.toml"), "TERL", 1)
+    assert set(saved) == set(agent._fields)
+    for name, value in agent._asdict().items():
+        np.testing.assert_array_equal(saved[name], value)
 
 
 def test_run_dir_with_another_config_is_refused(tiny_config, tmp_path):
@@ -81,9 +88,9 @@ def test_a_failing_lane_keeps_the_finished_ones(tiny_config, tmp_path, monkeypat
     def run_lane_failing_for_terl(config, model, seed, progress=None):
         if model == "TERL":
             raise NumericalError(f"lane {model} seed {seed}: a non-finite value")
-        return run_lane(config, model, seed, progress)
+        return run_lane_with_agent(config, model, seed, progress)
 
-    monkeypatch.setattr(runner, "run_lane", run_lane_failing_for_terl)
+    monkeypatch.setattr(runner, "run_lane_with_agent", run_lane_failing_for_terl)
     with pytest.raises(LaneErrors) as err:
         run_experiment(tiny_config, tmp_path, workers=1, progress=False)
     assert len(err.value.errors) == 2

@@ -157,6 +157,11 @@ class Lane:
 
 def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
     """Run the whole protocol for one lane; return its per-trial table (see store.SCHEMA)."""
+    return run_lane_with_agent(config, model, seed, progress)[0]
+
+
+def run_lane_with_agent(config: Config, model: str, seed: int, progress=None):
+    """:func:`run_lane`, also returning the lane's final :class:`AgentState`."""
     lane = Lane(config, model, seed)
     exp = config.experiment
     index = {name: k for k, name in enumerate(lane.task_names)}
@@ -194,7 +199,7 @@ def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
             for task in lane.task_names:
                 record("before", 0, task, block_of_trials(
                     np.full(exp.forgetting_trials, index[task]), learning=False))
-        return lane_table(config, model, seed, columns)
+        return lane_table(config, model, seed, columns), lane.agent
     learned: list[str] = []
     for block, (task, n) in enumerate(zip(exp.tasks, exp.trials_per_task)):
         record("learn", block, task, block_of_trials(np.full(n, index[task]), learning=True))
@@ -205,7 +210,7 @@ def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
                 phase = "before" if earlier == task else "after"
                 record(phase, block, earlier, block_of_trials(
                     np.full(exp.forgetting_trials, index[earlier]), learning=False))
-    return lane_table(config, model, seed, columns)
+    return lane_table(config, model, seed, columns), lane.agent
 
 
 def lane_trial_count(config: Config) -> int:

@@ -22,9 +22,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
     TimeElapsedColumn, TimeRemainingColumn
 
 from ..config import Config
-from .lane import NumericalError, lane_trial_count, run_lane
-from .store import load_results, lane_path, now, prepare_run_dir, previous_lane_seconds, \
-    write_lane, write_metadata
+from .lane import NumericalError, lane_trial_count, run_lane_with_agent
+from .store import agent_path, lane_path, load_results, now, prepare_run_dir, \
+    previous_lane_seconds, write_agent, write_lane, write_metadata
 
 
 class LaneErrors(RuntimeError):
@@ -46,9 +46,10 @@ def _init_worker(progress_queue):
 def _run_and_store(config: Config, model: str, seed: int, out_dir: Path | None, report):
     """Run one lane, write its file if ``out_dir``; return (table or None, seconds)."""
     start = time.perf_counter()
-    table = run_lane(config, model, seed, progress=report)
+    table, agent = run_lane_with_agent(config, model, seed, progress=report)
     if out_dir is not None:
-        write_lane(table, lane_path(out_dir, model, seed))
+        write_agent(agent, agent_path(out_dir, model, seed))  # before the lane file: a
+        write_lane(table, lane_path(out_dir, model, seed))   # finished lane has both
         table = None
     return table, time.perf_counter() - start
 

@@ -6,6 +6,7 @@ Layout of a run directory::
     run.json               config, seeds, package version, git revision, times, lanes done
                            (with the wall seconds of each lane run in this session)
     lanes/MODEL__seedN.parquet   per-trial records of one lane (schema below)
+    lanes/MODEL__seedN.agent.npz the lane's final agent parameters (AgentState fields)
     summary.csv, *.png     written by `terl report`
 
 A lane file appears only complete: it is written under a temporary name and
@@ -61,6 +62,28 @@ def lane_table(config: Config, model: str, seed: int, columns: dict) -> pa.Table
 
 def lane_path(run_dir: Path, model: str, seed: int) -> Path:
     return Path(run_dir) / "lanes" / f"{model}__seed{seed}.parquet"
+
+
+def agent_path(run_dir: Path, model: str, seed: int) -> Path:
+    return Path(run_dir) / "lanes" / f"{model}__seed{seed}.agent.npz"
+
+
+def write_agent(agent, path: Path) -> None:
+    """Save the final agent parameters atomically (``numpy.savez``, one array per field)."""
+    import numpy as np
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
+    np.savez(tmp, **agent._asdict())
+    os.replace(tmp, path)
+
+
+def load_agent(run_dir: Path, model: str, seed: int) -> dict:
+    """The saved final parameters of a lane, {field: array}."""
+    import numpy as np
+
+    with np.load(agent_path(run_dir, model, seed)) as data:
+        return {key: data[key] for key in data.files}
 
 
 def write_lane(table: pa.Table, path: Path) -> None:
