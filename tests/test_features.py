@@ -58,3 +58,22 @@ def test_zero_tolerance_is_dense_and_exact(rng):
     f, nnz = run_features(grid, theta)
     assert nnz == 441 and math.isinf(grid.log_inv_tolerance)
     np.testing.assert_allclose(f, exact_eq1(grid, theta), rtol=1e-12, atol=1e-300)
+
+
+def test_four_dimensional_grid_within_bound(rng):  # the iCub's 8^4 features
+    low, high = np.radians([-80.0, 10.0, -10.0, 20.0]), np.radians([-15.0, 110.0, 75.0, 85.0])
+    tol = 1e-12
+    grid = make_grid(low, high, 8, "degrees", 1.0, False, tol)
+    for _ in range(5):
+        theta = low + rng.random(4) * (high - low)
+        idx, val = np.zeros(grid.n_features, np.int64), np.zeros(grid.n_features)
+        nnz = features(grid, theta, np.zeros(4), np.zeros((3, 4), np.int64), np.zeros((4, 8)),
+                       idx, val)
+        f = np.zeros(grid.n_features)
+        f[idx[:nnz]] = val[:nnz]
+        c = grid.centres()
+        points = np.stack(np.meshgrid(*c, indexing="ij"), -1).reshape(-1, 4)
+        expo = np.sqrt((((points - np.degrees(theta)) ** 2).sum(-1)))
+        exact = np.exp(-(expo - expo.min()))
+        exact /= exact.sum()
+        assert nnz < grid.n_features and np.abs(f - exact).max() <= grid.n_features * tol

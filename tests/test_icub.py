@@ -102,3 +102,22 @@ def test_rendering_gives_a_frame_or_names_the_fix():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             env={k: v for k, v in os.environ.items() if k != "MUJOCO_GL"})
     assert "(120, 160, 3) True" in result.stdout or "MUJOCO_GL=egl" in result.stderr, result.stderr
+
+
+def test_a_short_icub_run_executes_end_to_end(tmp_path):
+    from terl import make_config, run_experiment
+    from terl.analysis.report import report
+
+    config = make_config("icub", seeds=[0], overrides=["experiment.trials_per_task=[4, 4]",
+                                                       "experiment.forgetting_trials=2",
+                                                       "icub.timeout=120"])
+    assert config.agent.eta_actor == 2.0 and config.agent.sigma2_actor_gating == 0.3  # Table 2, 3D
+    assert config.features.grid_size == 8 and config.experiment.models == ("TERL", "EXP")
+    table = run_experiment(config, tmp_path, workers=1, progress=False)
+    assert set(table.column("outcome").to_pylist()) <= {"target", "obstacle", "other", "timeout"}
+    assert set(table.column("task").to_pylist()) == {"B", "C"}
+    rewards = dict(zip(table.column("outcome").to_pylist(), table.column("reward").to_pylist()))
+    assert rewards.get("obstacle", -0.5) == -0.5 and rewards.get("target", 1.0) == 1.0
+    paths = report(tmp_path)
+    for name in ("fig12", "fig13", "fig14"):
+        assert paths[name].stat().st_size > 10_000

@@ -350,6 +350,11 @@ class Config:
                               f"{list(arm.elbow_range_deg)} deg)")
 
     @property
+    def timeout(self) -> int:
+        """The trial timeout T' of the experiment's plant [steps]."""
+        return self.icub.timeout if self.experiment.plant == "icub" else self.arm.timeout
+
+    @property
     def tasks(self) -> tuple[str, ...]:
         """Distinct task names in order of first appearance (task index = position)."""
         return tuple(dict.fromkeys(self.experiment.tasks))

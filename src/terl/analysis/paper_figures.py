@@ -12,9 +12,11 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.patches import Circle
 
 from ..config import Config
+from ..engine.planar import OUTCOMES
 from ..envs.planar_arm import desired_posture, hand_position
 from ..experiments.lane import Lane
-from .figures import COLOURS, draw_forgetting, draw_learning_curves, learning_panels, save
+from .figures import COLOURS, draw_forgetting, draw_learning_curves, learning_panels, save, \
+    smooth
 from .metrics import bootstrap_ci
 from .summary import curves, model_order
 
@@ -206,3 +208,110 @@ def reaching_gif(config: Config, path, seed: int = 0, trained_trials: int = 150,
     animation.save(path, writer=PillowWriter(fps=25))
     plt.close(fig)
     return path
+
+
+# --- the iCub experiment (Sec. 3.5) ---------------------------------------------
+
+def _icub_panels(table, value: str, label: str, path, window: int) -> Path:
+    """(a) TERL on B then C, one axis; (b) TERL vs EXP on C — ``value`` per trial."""
+    data = curves(table, value=value)
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 3.6))
+    offset = 0
+    for (model, block, task), values in sorted(data.items(), key=lambda kv: kv[0][1]):
+        if model != "TERL":
+            continue
+        x = offset + np.arange(1, values.shape[1] + 1)
+        _band_mean(left, x, smooth(values, window), COLOURS["TERL"], f"TERL, task {task}",
+                   alpha=1.0 if block else 0.6)
+        offset += values.shape[1]
+    left.set_title("TERL: task B, then task C")
+    second = sorted({(b, t) for _, b, t in data if b > 0})
+    for model in ("TERL", "EXP"):
+        for (block, task) in second[:1]:
+            if (model, block, task) in data:
+                values = data[(model, block, task)]
+                _band_mean(right, np.arange(1, values.shape[1] + 1), smooth(values, window),
+                           COLOURS[model], f"{model} (n={values.shape[0]})")
+                right.set_title(f"task {task}: TERL vs EXP")
+    for ax in (left, right):
+        ax.set_xlabel("trial")
+        ax.set_ylabel(f"{label}, {window}-trial mean")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return save(fig, path)
+
+
+def _band_mean(ax, x, per_seed, colour, label, alpha=1.0):
+    from .figures import _band
+    _band(ax, x, per_seed, colour, label)
+    ax.lines[-1].set_alpha(alpha)
+
+
+def fig12(table: pa.Table, path, window: int = 100) -> Path:
+    """Fig. 12: reward per trial (smoothed over 100 trials), mean over seeds."""
+    return _icub_panels(table, "reward", "reward", path, window)
+
+
+def fig13(table: pa.Table, path, window: int = 100) -> Path:
+    """Fig. 13: reaching time per trial (smoothed over 100 trials), mean over seeds."""
+    return _icub_panels(table, "steps", "reaching time [steps]", path, window)
+
+
+def trained_lane(config: Config, run_dir: Path, model: str = "TERL", seed: int = 0) -> Lane:
+    """A lane holding the saved final parameters of (model, seed) from ``run_dir``."""
+    from ..experiments.store import load_agent
+
+    lane = Lane(config, model, seed)
+    for name, value in load_agent(run_dir, model, seed).items():
+        getattr(lane.agent, name)[...] = value
+    return lane
+
+
+def fig14(config: Config, run_dir: Path, path, seed: int = 0) -> Path:
+    """Fig. 14: hand trajectories of the trained TERL (frozen trials) for B and C around A."""
+    lane = trained_lane(config, run_dir, "TERL", seed)
+    icub = config.icub
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    u = np.linspace(0, 2 * np.pi, 24)
+    w = np.linspace(0, np.pi, 12)
+    for name, colour in (("A", "tab:red"), ("B", "tab:green"), ("C", "tab:blue")):
+        c = np.array(getattr(icub, f"sphere_{name}"))
+        r = icub.sphere_radius
+        ax.plot_surface(c[0] + r * np.outer(np.cos(u), np.sin(w)),
+                        c[1] + r * np.outer(np.sin(u), np.sin(w)),
+                        c[2] + r * np.outer(np.ones_like(u), np.cos(w)), color=colour, alpha=0.5)
+        ax.text(*(c + [0, 0, 0.03]), name)
+    for k, (task, colour) in enumerate((("B", "tab:green"), ("C", "tab:blue"))):
+        hand = np.full((icub.timeout + 1, 3), np.nan)
+        out = lane.trials(np.full(1, k), learning=False, hand=hand)
+        path_xyz = hand[: out["steps"][0] + 1]
+        ax.plot(*path_xyz.T, color=colour, lw=2,
+                label=f"task {task}: {OUTCOMES[out['outcome'][0]]} in {out['steps'][0]} steps")
+    ax.scatter(*path_xyz[0], color="k", s=20, label="start")
+    limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
+    ax.set_box_aspect(limits[:, 1] - limits[:, 0])  # metres are metres on every axis
+    ax.set_xlabel("x [m] (backward)")
+    ax.set_ylabel("y [m] (right)")
+    ax.set_zlabel("z [m]")
+    ax.set_title(f"trained TERL, seed {seed}: hand trajectories")
+    ax.legend(fontsize=7, loc="upper left")
+    return save(fig, path)
+
+
+def fig11(config: Config, path) -> Path | None:
+    """Fig. 11: the rendered scene at the start posture (None if no GL backend works)."""
+    from ..envs.icub import ICubScene
+
+    scene = ICubScene(config.icub)
+    scene.reset()
+    try:
+        frame = scene.render(800, 600)
+    except RuntimeError as err:
+        print(f"Fig. 11 skipped: {err}")
+        return None
+    fig, ax = plt.subplots(figsize=(8, 6))
+    ax.imshow(frame)
+    ax.set_axis_off()
+    ax.set_title("iCub right arm, obstacle A (red), targets B (green) and C (blue)")
+    return save(fig, path)

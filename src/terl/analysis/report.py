@@ -9,6 +9,7 @@ import pyarrow as pa
 from rich.console import Console
 from rich.table import Table
 
+from ..config import Config
 from ..experiments.store import load_results
 from .figures import plot_forgetting, plot_learning_curves
 from .summary import forgetting_table, summary_table
@@ -45,7 +46,8 @@ def _write_csv(table: pa.Table, path: Path) -> None:
 
 def report(run_dir: str | Path, console: Console | None = None, window: int = 10) -> dict:
     """Print the summary of ``run_dir`` and write ``summary.csv``, ``forgetting.csv``,
-    ``curves.png`` (Fig. 3 style) and ``forgetting.png`` (Fig. 4 style) into it."""
+    ``curves.png`` (Fig. 3 style) and ``forgetting.png`` (Fig. 4 style) into it; for the
+    iCub also ``fig11.png`` ... ``fig14.png`` (Sec. 3.5)."""
     run_dir = Path(run_dir)
     table = load_results(run_dir)
     summary, forgetting = summary_table(table), forgetting_table(table)
@@ -55,4 +57,8 @@ def report(run_dir: str | Path, console: Console | None = None, window: int = 10
     _write_csv(forgetting, paths["forgetting"])
     paths["curves"] = plot_learning_curves(table, run_dir / "curves.png", window)
     paths["forgetting_plot"] = plot_forgetting(table, run_dir / "forgetting.png")
+    config = Config.from_toml(run_dir / "config.toml")
+    if config.experiment.plant == "icub":
+        from .reproduction import icub_figures
+        paths.update(icub_figures(run_dir, table, config, run_dir))
     return paths

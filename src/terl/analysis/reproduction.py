@@ -18,6 +18,7 @@ from ..config import Config
 from ..experiments.store import git_revision, now
 from . import paper_figures as P
 from .metrics import task_metrics
+from .summary import curves
 from .verdicts import table1
 
 FIGURES = {"fig3": "Fig. 3 — reaching time in the three sequential tests",
@@ -26,7 +27,11 @@ FIGURES = {"fig3": "Fig. 3 — reaching time in the three sequential tests",
            "fig7": "Fig. 7 — arm, expert postures (numbered), MIX and GHOST early in training",
            "fig8": "Fig. 8 — six tasks learned in sequence",
            "fig9": "Fig. 9 — six tasks: overall performance",
-           "fig10": "Fig. 10 — six tasks interleaved"}
+           "fig10": "Fig. 10 — six tasks interleaved",
+           "fig11": "Fig. 11 — the iCub scene: obstacle A (red), targets B (green), C (blue)",
+           "fig12": "Fig. 12 — iCub: reward per trial (100-trial mean)",
+           "fig13": "Fig. 13 — iCub: reaching time per trial (100-trial mean)",
+           "fig14": "Fig. 14 — iCub: hand trajectories of the trained TERL"}
 
 
 def _ci(row, name, digits=0):
@@ -76,14 +81,34 @@ def overall_markdown(table: pa.Table) -> str:
     return "\n".join(lines) + "\n"
 
 
-def draw_figures(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config]) -> dict:
+def icub_markdown(table: pa.Table) -> str:
+    """Mean reward per trial over the first and last 500 trials of B and C, per model."""
+    from .metrics import bootstrap_ci
+    lines = ["| model | task | first 500: mean reward (95% CI) | last 500 | first 500: reaching "
+             "time |", "|---|---|---|---|---|"]
+    rewards, steps = curves(table, value="reward"), curves(table)
+    for (model, block, task), values in rewards.items():
+        first, low, high = bootstrap_ci(values[:, :500].mean(axis=1))
+        last = values[:, -500:].mean()
+        lines.append(f"| {model} | {task} | {first:.3f} [{low:.3f}, {high:.3f}] | {last:.3f} | "
+                     f"{steps[(model, block, task)][:, :500].mean():.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def draw_figures(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
+                 run_dirs: dict[str, Path]) -> dict:
     """Write every figure that the present experiments allow; return {name: path}."""
     paths = {}
+    if "icub" in tables:
+        paths.update(icub_figures(out, tables["icub"], configs["icub"], run_dirs["icub"]))
+    planar = {name: c for name, c in configs.items() if c.experiment.plant == "planar"}
+    if not planar:
+        return paths
     if any(t in tables for t in P.SEQUENTIAL):
         paths["fig3"] = P.fig3(tables, out / "fig3.png")
         paths["fig4"] = P.fig4(tables, out / "fig4.png")
         paths["fig5"] = P.fig5(tables, out / "fig5.png")
-    snapshot_config = configs.get("similar") or next(iter(configs.values()))
+    snapshot_config = planar.get("similar") or next(iter(planar.values()))
     paths["fig7"] = P.fig7(snapshot_config, out / "fig7.png")
     paths["gif"] = P.reaching_gif(snapshot_config, out / "reaching.gif")
     if "six-tasks" in tables:
@@ -94,9 +119,19 @@ def draw_figures(out: Path, tables: dict[str, pa.Table], configs: dict[str, Conf
     return paths
 
 
+def icub_figures(out: Path, table: pa.Table, config: Config, run_dir: Path) -> dict:
+    """Figs. 11-14 of the 3D experiment (Fig. 11 only where a GL backend works)."""
+    paths = {"fig12": P.fig12(table, out / "fig12.png"), "fig13": P.fig13(table, out / "fig13.png"),
+             "fig14": P.fig14(config, run_dir, out / "fig14.png")}
+    scene = P.fig11(config, out / "fig11.png")
+    if scene is not None:
+        paths["fig11"] = scene
+    return paths
+
+
 def build_markdown(tables, configs, cells, paths, command, title_note="") -> str:
     seeds = sorted({s for c in configs.values() for s in c.experiment.seeds})
-    parts = [f"# TERL: reproduction of the paper's 2D evaluation{title_note}", "",
+    parts = [f"# TERL: reproduction of the paper's evaluation{title_note}", "",
              f"- command: `{command}`",
              f"- generated: {now()}; terl {__version__}, git {git_revision()}, "
              f"Python {platform.python_version()}, NumPy {np.__version__}, Numba {numba.__version__}",
@@ -112,6 +147,9 @@ def build_markdown(tables, configs, cells, paths, command, title_note="") -> str
     if "six-tasks" in tables:
         parts += ["## Six tasks — overall performance (Fig. 9)", "",
                   overall_markdown(tables["six-tasks"]), ""]
+    if "icub" in tables:
+        parts += ["## iCub — reward over the first 500 trials of each task", "",
+                  icub_markdown(tables["icub"]), ""]
     parts += ["## Figures", ""]
     for name, caption in FIGURES.items():
         if name in paths:
@@ -125,7 +163,7 @@ def build_markdown(tables, configs, cells, paths, command, title_note="") -> str
               "(Continual World's definitions; forgetting = before − after, at the end of the "
               "sequence). Jumpstart = EXP's first-10 mean − the model's.", ""]
     for name, table in tables.items():
-        parts.append(metrics_markdown(name, table, configs[name].arm.timeout))
+        parts.append(metrics_markdown(name, table, configs[name].timeout))
     parts += ["## Configurations", ""]
     for name, config in configs.items():
         parts += [f"<details><summary>{name}</summary>", "", "```toml", config.to_toml(), "```",
@@ -153,11 +191,11 @@ def to_html(markdown: str, folder: Path) -> str:
 
 
 def write_reproduction_report(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
-                              command: str) -> dict:
+                              command: str, run_dirs: dict[str, Path]) -> dict:
     """Write report.md, report.html, verdicts.json and the figures into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     cells = table1(tables)
-    paths = draw_figures(out, tables, configs)
+    paths = draw_figures(out, tables, configs, run_dirs)
     (out / "verdicts.json").write_text(json.dumps(cells, indent=2))
     markdown = build_markdown(tables, configs, cells, paths, command)
     (out / "report.md").write_text(markdown)

@@ -24,9 +24,9 @@ def mean_ci(values) -> tuple[float, float]:
     return float(values.mean()), float(half)
 
 
-def _columns(table: pa.Table) -> dict:
+def _columns(table: pa.Table, value: str) -> dict:
     return {name: table.column(name).to_numpy(zero_copy_only=False)
-            for name in ("experiment", "model", "seed", "phase", "block", "task", "trial", "steps")}
+            for name in ("experiment", "model", "seed", "phase", "block", "task", "trial", value)}
 
 
 def model_order(models) -> list[str]:
@@ -34,9 +34,9 @@ def model_order(models) -> list[str]:
     return [m for m in MODELS if m in present]
 
 
-def curves(table: pa.Table, phase: str = "learn") -> dict:
-    """{(model, block, task): array (seeds, trials) of steps}, seeds in ascending order."""
-    c = _columns(table)
+def curves(table: pa.Table, phase: str = "learn", value: str = "steps") -> dict:
+    """{(model, block, task): array (seeds, trials) of ``value``}, seeds in ascending order."""
+    c = _columns(table, value)
     out = {}
     mask_phase = c["phase"] == phase
     for model in model_order(np.unique(c["model"])):
@@ -45,7 +45,7 @@ def curves(table: pa.Table, phase: str = "learn") -> dict:
             mb = m & (c["block"] == block)
             for task in np.unique(c["task"][mb]):
                 mt = mb & (c["task"] == task)
-                rows = [c["steps"][mt & (c["seed"] == s)][np.argsort(c["trial"][mt & (c["seed"] == s)])]
+                rows = [c[value][mt & (c["seed"] == s)][np.argsort(c["trial"][mt & (c["seed"] == s)])]
                         for s in np.unique(c["seed"][mt])]
                 n = min(len(r) for r in rows)
                 out[(model, int(block), str(task))] = np.stack([r[:n] for r in rows])

@@ -1,8 +1,9 @@
 """The paper's Table 1 rebuilt from our data, with the statistic behind each letter.
 
 Learning speed (L.), for SIM, EXP and TERL on the second task of the *same*,
-*similar* and *different* tests: the per-seed mean reaching time over its
-first 50 trials against EXP's, Welch's t-test at alpha = 0.05 — ``G``
+*similar* and *different* tests (and TERL and EXP on task C of the 3D *icub*
+test): the per-seed mean reaching time over its first 50 trials (icub: 500)
+against EXP's, Welch's t-test at alpha = 0.05 — ``G``
 significantly faster than EXP, ``B`` significantly slower, ``N`` not
 different; EXP itself is ``N`` by definition.
 
@@ -26,7 +27,9 @@ from .summary import curves
 
 ALPHA = 0.05
 WINDOW = 50
-TESTS = ("same", "similar", "different")
+#: the 3D test compares the first 500 of its 5000 trials per task
+WINDOWS = {"icub": 500}
+TESTS = ("same", "similar", "different", "icub")
 VERDICT_MODELS = ("SIM", "EXP", "TERL")
 
 #: Table 1 of the paper: (test, model) -> (learning speed, catastrophic forgetting).
@@ -35,6 +38,8 @@ PAPER_TABLE1 = {
     ("similar", "SIM"): ("G", "B"), ("similar", "EXP"): ("N", "G"), ("similar", "TERL"): ("G", "G"),
     ("different", "SIM"): ("B", "B"), ("different", "EXP"): ("N", "G"),
     ("different", "TERL"): ("N", "G"),
+    # Sec. 3.5 (Figs. 12-13): TERL learns C much faster than EXP and keeps B.
+    ("icub", "EXP"): ("N", "G"), ("icub", "TERL"): ("G", "G"),
 }
 
 
@@ -70,18 +75,21 @@ def table1(tables: dict[str, pa.Table]) -> list[dict]:
             continue
         learn, before, after = curves(tables[test]), curves(tables[test], "before"), \
             curves(tables[test], "after")
+        window = WINDOWS.get(test, WINDOW)
         for model in VERDICT_MODELS:
+            if (test, model) not in PAPER_TABLE1:
+                continue
             paper_l, paper_c = PAPER_TABLE1[(test, model)]
             second = learn.get((model, 1, _task(learn, 1)))
             exp_second = learn.get(("EXP", 1, _task(learn, 1)))
             if second is not None and exp_second is not None:
-                m, e = second[:, :WINDOW].mean(axis=1), exp_second[:, :WINDOW].mean(axis=1)
+                m, e = second[:, :window].mean(axis=1), exp_second[:, :window].mean(axis=1)
                 if model == "EXP":
                     letter, t, p = "N", float("nan"), float("nan")
                 else:
                     letter, t, p = learning_letter(m, e)
                 cells.append(_cell(test, model, "learning speed", letter, paper_l,
-                                   "Welch t (second task, first 50 trials vs EXP)", t, p,
+                                   f"Welch t (second task, first {window} trials vs EXP)", t, p,
                                    {"model_mean": float(m.mean()), "exp_mean": float(e.mean())}))
             first_task = _task(learn, 0)
             b, a = before.get((model, 0, first_task)), after.get((model, 1, first_task))

@@ -42,6 +42,8 @@ HAND_SITE = "r_hand_dh_frame"
 HAND_MESH_BODIES = ("r_wrist_1", "r_hand")
 SPHERES = ("A", "B", "C")
 SPHERE_RGBA = {"A": (0.9, 0.1, 0.1, 1), "B": (0.1, 0.8, 0.1, 1), "C": (0.1, 0.3, 0.9, 1)}
+#: bump when build_spec changes: part of the model cache key
+BUILDER_VERSION = 2
 GL_HELP = ("offscreen rendering needs an OpenGL backend: set MUJOCO_GL=egl (Debian packages "
            "libegl1 libegl-mesa0) or MUJOCO_GL=osmesa (libosmesa6); learning runs do not need it")
 
@@ -134,6 +136,7 @@ def build_spec(icub):
     right /= np.linalg.norm(right)
     spec.worldbody.add_camera(name="front", pos=position,
                               xyaxes=np.concatenate([right, np.cross(right, forward)]), fovy=45)
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
     spec.option.timestep = icub.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
@@ -163,7 +166,7 @@ def _cache_path(icub) -> Path:
     import mujoco
 
     from ..config import _plain
-    key = repr((mujoco.__version__, getattr(icub_models, "__version__", ""),
+    key = repr((BUILDER_VERSION, mujoco.__version__, getattr(icub_models, "__version__", ""),
                 sorted((k, _plain(v)) for k, v in vars(icub).items())))
     root = Path(os.environ.get("TERL_CACHE", Path.home() / ".cache" / "terl"))
     return root / f"icub-{hashlib.sha256(key.encode()).hexdigest()[:16]}.mjb"

@@ -11,7 +11,7 @@ from .runner import run_many
 
 #: The committed seed list of every reproduction (10 seeds, SPEC §5).
 PAPER_SEEDS = tuple(range(10))
-EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved")
+EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved", "icub")
 
 
 def reproduction_configs(experiments=EXPERIMENTS, seeds=PAPER_SEEDS, preset="reproduce",
@@ -34,9 +34,10 @@ def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEE
 
     out = Path(out_dir)
     configs = reproduction_configs(experiments, seeds, preset, overrides, trials_per_task)
-    tables = dict(zip(configs, run_many([(c, out / name) for name, c in configs.items()],
+    run_dirs = {name: out / name for name in configs}
+    tables = dict(zip(configs, run_many([(c, run_dirs[name]) for name, c in configs.items()],
                                         workers, progress, label="reproduce")))
-    result = write_reproduction_report(out / "report", tables, configs, command)
+    result = write_reproduction_report(out / "report", tables, configs, command, run_dirs)
     if results_md is not None:
         write_results_md(Path(results_md), result)
     return result
