@@ -121,3 +121,17 @@ def test_a_short_icub_run_executes_end_to_end(tmp_path):
     paths = report(tmp_path)
     for name in ("fig12", "fig13", "fig14"):
         assert paths[name].stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("setting,message", [
+    ("icub.sphere_B=[0.4, 0.4, 0.9]", "icub.sphere_B = [0.4, 0.4, 0.9] is not allowed: outside the "
+                                      "reachable workspace"),
+    ("icub.variant='iCubMars01'", "icub.variant = 'iCubMars01' is not allowed"),
+    ("icub.action_low_deg=[-100, 10, -10, 20]", "icub.action_low_deg[0] = -100.0 deg is not allowed"),
+])
+def test_cli_rejects_bad_icub_settings_before_running(setting, message, tmp_path):
+    result = subprocess.run([sys.executable, "-m", "terl.cli", "run", "icub", "--seeds", "1",
+                             "--set", setting, "--out", str(tmp_path), "--no-progress"],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and message in result.stderr, result.stderr
+    assert not (tmp_path / "lanes").exists()

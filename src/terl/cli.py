@@ -10,6 +10,7 @@ import click
 from rich.console import Console
 
 from .config import MODELS, PRESETS, Config, ConfigError, field_docs
+from .envs.icub import ICubModelError
 from .experiments.protocols import PROTOCOLS, make_config, parse_choices, parse_seeds, \
     trial_overrides
 
@@ -96,7 +97,7 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
                   f"seeds={len(config.experiment.seeds)} -> {out}")
     try:
         run_experiment(config, out, workers=workers, progress=not no_progress)
-    except ConfigError as err:
+    except (ConfigError, ICubModelError) as err:
         raise click.UsageError(str(err)) from None
     except LaneErrors as err:
         for message in err.errors:
@@ -151,8 +152,11 @@ def reproduce(only, seeds, preset, overrides, out, results_md, trials_per_task, 
             and trials_per_task is None:
         results_md = "docs/results.md"
     command = "terl reproduce " + " ".join(sys.argv[2:])
-    result = R.reproduce(out, experiments, seed_list, preset, overrides, workers,
-                         not no_progress, command.strip(), results_md, trials_per_task)
+    try:
+        result = R.reproduce(out, experiments, seed_list, preset, overrides, workers,
+                             not no_progress, command.strip(), results_md, trials_per_task)
+    except (ConfigError, ICubModelError) as err:
+        raise click.UsageError(str(err)) from None
     for cell in result["cells"]:
         mark = "[green]✓[/]" if cell["match"] else "[red]✗[/]"
         console.print(f"{cell['test']:>9} {cell['model']:>5} {cell['criterion']:<15} "

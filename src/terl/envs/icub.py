@@ -236,7 +236,7 @@ def check_spheres_reachable(scene) -> None:
         posture, gap = closest_posture(scene, centre)
         if gap > reach:
             raise ICubModelError(
-                f"icub.sphere_{name} = {list(centre)} is not allowed: outside the reachable "
+                f"icub.sphere_{name} = {centre.tolist()} is not allowed: outside the reachable "
                 f"workspace (the hand frame comes no closer than {gap * 100:.1f} cm within the "
                 f"action ranges, at {np.round(posture, 1).tolist()} deg; a touch needs "
                 f"{reach * 100:.2f} cm)")

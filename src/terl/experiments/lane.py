@@ -61,6 +61,10 @@ class PlanarPlant:
         self.low = np.radians([a.shoulder_range_deg[0], a.elbow_range_deg[0]])
         self.high = np.radians([a.shoulder_range_deg[1], a.elbow_range_deg[1]])
 
+    @staticmethod
+    def validate(config: Config) -> None:
+        """Nothing beyond the config's own checks (targets within reach)."""
+
     def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
         if hand is not None:
             raise ValueError("hand trajectories are recorded for the iCub plant only")
@@ -81,6 +85,12 @@ class ICubPlant:
         self.scene = ICubScene(config.icub)
         self.timeout = config.icub.timeout
         self.low, self.high = self.scene.low, self.scene.high  # features span the action box
+
+    @staticmethod
+    def validate(config: Config) -> None:
+        """Build the model (variant, joint ranges) and check every sphere can be touched."""
+        from ..envs.icub import ICubScene, check_spheres_reachable
+        check_spheres_reachable(ICubScene(config.icub))
 
     def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
         from ..engine import icub

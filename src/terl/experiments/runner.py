@@ -22,7 +22,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
     TimeElapsedColumn, TimeRemainingColumn
 
 from ..config import Config
-from .lane import NumericalError, lane_trial_count, run_lane_with_agent
+from .lane import PLANTS, NumericalError, lane_trial_count, run_lane_with_agent
 from .store import agent_path, lane_path, load_results, now, prepare_run_dir, \
     previous_lane_seconds, write_agent, write_lane, write_metadata
 
@@ -98,6 +98,8 @@ def run_experiment(config: Config, out_dir: str | Path | None = None, workers: i
 def run_many(runs, workers: int | None = None, progress: bool = True,
              label: str | None = None) -> list[pa.Table]:
     """Run several ``(config, out_dir)`` pairs through one pool and one progress bar."""
+    for config, _ in runs:  # before any work: what the config alone cannot check
+        PLANTS[config.experiment.plant].validate(config)
     jobs = []
     for config, out_dir in runs:
         job = _Job(config, Path(out_dir) if out_dir is not None else None, started=now())
