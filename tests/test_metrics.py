@@ -58,6 +58,13 @@ def test_learning_letters(shift, letter):
     assert learning_letter(model, exp)[0] == letter
 
 
+def test_learning_letter_on_rewards_prefers_higher():
+    rng = np.random.default_rng(4)
+    exp = rng.normal(0.9, 0.02, 10)
+    assert learning_letter(exp - 0.4, exp, higher_is_better=True)[0] == "B"
+    assert learning_letter(np.minimum(exp + 0.05, 1), exp, higher_is_better=True)[0] == "G"
+
+
 def test_forgetting_letters():
     rng = np.random.default_rng(2)
     before = rng.normal(45, 5, 10)

@@ -61,7 +61,7 @@ def verdicts_markdown(cells: list[dict]) -> str:
     for c in cells:
         stat = "—" if c["t"] is None else f"t = {c['t']:.2f}"
         p = "—" if c["p_value"] is None else f"{c['p_value']:.3g}"
-        values = ", ".join(f"{k.replace('_mean', '')} {v:.0f}" for k, v in c.items()
+        values = ", ".join(f"{k.replace('_mean', '')} {v:.3g}" for k, v in c.items()
                            if k.endswith("_mean"))
         lines.append(f"| {c['test']} | {c['model']} | {c['criterion']} | **{c['ours']}** | "
                      f"{c['paper']} | {'✓' if c['match'] else '✗'} | {stat} ({values}) | {p} |")

@@ -2,8 +2,8 @@
 
 Learning speed (L.), for SIM, EXP and TERL on the second task of the *same*,
 *similar* and *different* tests (and TERL and EXP on task C of the 3D *icub*
-test): the per-seed mean reaching time over its first 50 trials (icub: 500)
-against EXP's, Welch's t-test at alpha = 0.05 — ``G``
+test): the per-seed mean reaching time over its first 50 trials (icub: the
+mean reward over its first 500) against EXP's, Welch's t-test at alpha = 0.05 — ``G``
 significantly faster than EXP, ``B`` significantly slower, ``N`` not
 different; EXP itself is ``N`` by definition.
 
@@ -27,8 +27,10 @@ from .summary import curves
 
 ALPHA = 0.05
 WINDOW = 50
-#: the 3D test compares the first 500 of its 5000 trials per task
-WINDOWS = {"icub": 500}
+#: test -> (per-trial measure of learning speed, trials compared, higher is better).  The 3D
+#: test compares the reward of the first 500 of its 5000 trials: its trials also end when the
+#: hand touches the obstacle or the other target, so a short trial is not a success there.
+LEARNING_MEASURES = {"icub": ("reward", 500, True)}
 TESTS = ("same", "similar", "different", "icub")
 VERDICT_MODELS = ("SIM", "EXP", "TERL")
 
@@ -47,12 +49,15 @@ def _finite(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def learning_letter(model_first50, exp_first50, alpha: float = ALPHA) -> tuple[str, float, float]:
-    """(letter, Welch t statistic, p-value); lower reaching time = faster = G."""
+def learning_letter(model_first50, exp_first50, alpha: float = ALPHA,
+                    higher_is_better: bool = False) -> tuple[str, float, float]:
+    """(letter, Welch t statistic, p-value); G = significantly better than EXP (lower
+    reaching time, or higher reward with ``higher_is_better``)."""
     t, p = stats.ttest_ind(model_first50, exp_first50, equal_var=False)
     if not (p < alpha):  # also when the test is undefined (no variance)
         return "N", float(t), float(p)
-    return ("G" if np.mean(model_first50) < np.mean(exp_first50) else "B"), float(t), float(p)
+    better = np.mean(model_first50) < np.mean(exp_first50)
+    return ("G" if better != higher_is_better else "B"), float(t), float(p)
 
 
 def forgetting_letter(before, after, alpha: float = ALPHA) -> tuple[str, float, float]:
@@ -73,23 +78,25 @@ def table1(tables: dict[str, pa.Table]) -> list[dict]:
     for test in TESTS:
         if test not in tables:
             continue
+        measure, window, higher = LEARNING_MEASURES.get(test, ("steps", WINDOW, False))
         learn, before, after = curves(tables[test]), curves(tables[test], "before"), \
             curves(tables[test], "after")
-        window = WINDOWS.get(test, WINDOW)
+        speed = curves(tables[test], value=measure)
         for model in VERDICT_MODELS:
             if (test, model) not in PAPER_TABLE1:
                 continue
             paper_l, paper_c = PAPER_TABLE1[(test, model)]
-            second = learn.get((model, 1, _task(learn, 1)))
-            exp_second = learn.get(("EXP", 1, _task(learn, 1)))
+            second = speed.get((model, 1, _task(learn, 1)))
+            exp_second = speed.get(("EXP", 1, _task(learn, 1)))
             if second is not None and exp_second is not None:
                 m, e = second[:, :window].mean(axis=1), exp_second[:, :window].mean(axis=1)
                 if model == "EXP":
                     letter, t, p = "N", float("nan"), float("nan")
                 else:
-                    letter, t, p = learning_letter(m, e)
+                    letter, t, p = learning_letter(m, e, higher_is_better=higher)
                 cells.append(_cell(test, model, "learning speed", letter, paper_l,
-                                   f"Welch t (second task, first {window} trials vs EXP)", t, p,
+                                   f"Welch t ({measure}, second task, first {window} trials vs "
+                                   f"EXP)", t, p,
                                    {"model_mean": float(m.mean()), "exp_mean": float(e.mean())}))
             first_task = _task(learn, 0)
             b, a = before.get((model, 0, first_task)), after.get((model, 1, first_task))

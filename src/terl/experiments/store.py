@@ -3,7 +3,7 @@
 Layout of a run directory::
 
     config.toml            the full config; `terl run --config config.toml` reruns it
-    run.json               config, seeds, package version, git revision, times, lanes done
+    run.json               config, seeds, package version, git revision(s), times, lanes done
                            (with the wall seconds of each lane run in this session)
     lanes/MODEL__seedN.parquet   per-trial records of one lane (schema below)
     lanes/MODEL__seedN.agent.npz the lane's final agent parameters (AgentState fields)
@@ -128,7 +128,7 @@ def prepare_run_dir(run_dir: Path, config: Config) -> None:
         if previous.to_dict() != config.to_dict():
             raise ConfigError(f"{str(run_dir)!r} holds a run with a different config; resume it "
                               f"with `--config {saved}` or choose another --out")
-        started_at = _recorded_revision(run_dir)
+        started_at = _recorded(run_dir, "git_revision")
         if started_at not in (None, git_revision()):
             warnings.warn(f"resuming {str(run_dir)!r}, started at git revision {started_at}, "
                           f"with revision {git_revision()}: lanes finished before keep the "
@@ -146,10 +146,14 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
     import numpy
 
     from .. import __version__
+    revision = git_revision()
+    revisions = _recorded(run_dir, "git_revisions") or []
+    revisions = revisions if revision in revisions else [*revisions, revision]
     meta = {
         "config": config.to_dict(), "seeds": list(config.experiment.seeds),
         "models": list(config.experiment.models), "terl_version": __version__,
-        "git_revision": git_revision(), "python": platform.python_version(),
+        "git_revision": revisions[0], "git_revisions": revisions,
+        "python": platform.python_version(),
         "numpy": numpy.__version__, "numba": numba.__version__,
         "pyarrow": pa.__version__, "machine": platform.machine(),
         "workers": workers, "started": started, "finished": finished,
@@ -161,19 +165,17 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
     os.replace(tmp, run_dir / "run.json")
 
 
-def _recorded_revision(run_dir: Path) -> str | None:
+def _recorded(run_dir: Path, key: str):
+    """``key`` of an existing ``run.json``, or None."""
     try:
-        return json.loads((Path(run_dir) / "run.json").read_text()).get("git_revision")
+        return json.loads((Path(run_dir) / "run.json").read_text()).get(key)
     except (OSError, ValueError):
         return None
 
 
 def previous_lane_seconds(run_dir: Path) -> dict:
     """Lane wall times recorded in an existing ``run.json`` (empty if none)."""
-    try:
-        return json.loads((Path(run_dir) / "run.json").read_text()).get("lane_seconds", {})
-    except (OSError, ValueError):
-        return {}
+    return _recorded(run_dir, "lane_seconds") or {}
 
 
 def now() -> str:
