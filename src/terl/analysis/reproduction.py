@@ -139,7 +139,8 @@ def build_markdown(tables, configs, cells, paths, command, title_note="") -> str
              f"{', '.join(sorted({c.preset for c in configs.values()}))}",
              f"- experiments: {', '.join(tables)}", "",
              "## Table 1 — verdicts", "",
-             "Learning speed: second task, first 50 trials, Welch t-test against EXP (α = 0.05): "
+             "Learning speed: second task, first 50 trials' reaching time (icub: first 500 "
+             "trials' reward), Welch t-test against EXP (α = 0.05): "
              "G faster, N not different, B slower (EXP: N by definition). Forgetting: first "
              "task's frozen trials after vs before the second task, paired t-test: B if "
              "significantly worse, else G.", "", verdicts_markdown(cells) if cells else "(no "
