@@ -1,11 +1,12 @@
-"""Wall time of `terl reproduce` (all 2D experiments, 10 seeds) and where it goes.
+"""Wall time of `terl reproduce` (10 seeds) and where it goes.
 
-    python benchmarks/reproduce.py            # a table
+    python benchmarks/reproduce.py            # every experiment, a table
+    python benchmarks/reproduce.py --only same,similar,different,six-tasks,interleaved
     python benchmarks/reproduce.py --json     # one JSON object
 
 Runs the full reproduction into a temporary directory (nothing is reused) and
 prints the total wall time, the report's share, and per experiment the lane
-seconds (summed over its 40 lanes; all lanes share one pool, so the
+seconds (summed over its lanes; all lanes share one pool, so the
 per-experiment wall share is lane seconds / workers).
 """
 
@@ -24,11 +25,13 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--seeds", default="10")
+    parser.add_argument("--only", help="comma-separated experiments [default: all]")
     args = parser.parse_args()
+    only = ["--only", args.only] if args.only else []
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         subprocess.run([sys.executable, "-m", "terl.cli", "reproduce", "--no-progress",
-                        "--seeds", args.seeds, "--out", out, "--results-md",
+                        "--seeds", args.seeds, *only, "--out", out, "--results-md",
                         str(Path(out) / "results.md")], check=True, capture_output=True)
         total = time.perf_counter() - start
         experiments, workers, last_lane_end = {}, 1, None
