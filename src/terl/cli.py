@@ -37,6 +37,15 @@ def default_out(config: Config) -> Path:
     return Path("runs") / f"{config.experiment.name}-{config.preset}-{digest}"
 
 
+workers_option = click.option("--workers", type=click.IntRange(min=1),
+                              help="parallel lanes [default: cores]")
+no_progress_option = click.option("--no-progress", is_flag=True, help="no progress bar")
+
+
+def trials_option(help_text: str):
+    return click.option("--trials-per-task", type=int, help=help_text)
+
+
 @click.group()
 @click.version_option(package_name="terl")
 def main():
@@ -56,10 +65,9 @@ def main():
 @click.option("--out", type=click.Path(file_okay=False),
               help="run directory [default: runs/EXPERIMENT-PRESET-CONFIGHASH]; rerunning "
                    "into it resumes")
-@click.option("--trials-per-task", type=int, help="N learning trials per task instead of the "
-              "protocol's (interleaved: N x tasks)")
-@click.option("--workers", type=click.IntRange(min=1), help="parallel lanes [default: cores]")
-@click.option("--no-progress", is_flag=True, help="no progress bar")
+@trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
+@workers_option
+@no_progress_option
 def run(experiment, seeds, models, preset, overrides, config_file, out, trials_per_task, workers,
         no_progress):
     """Run one experiment of the paper (SPEC §5) and report it.
@@ -126,13 +134,13 @@ def _seeds_or_default(seeds):
 @click.option("--results-md", type=click.Path(dir_okay=False),
               help="also write the report as Markdown here [default: docs/results.md when "
                    "./docs exists and every experiment runs with the committed seeds]")
-@click.option("--trials-per-task", type=int, help="for a quick look: N trials per task "
-              "(interleaved: N x 6) instead of the paper's counts")
-@click.option("--workers", type=click.IntRange(min=1), help="parallel lanes [default: cores]")
-@click.option("--no-progress", is_flag=True)
+@trials_option("for a quick look: N trials per task (interleaved: N x 6) instead of the "
+               "paper's counts")
+@workers_option
+@no_progress_option
 def reproduce(only, seeds, preset, overrides, out, results_md, trials_per_task, workers,
               no_progress):
-    """Run every 2D experiment of the paper and write a self-contained report.
+    """Run every experiment of the paper (2D and iCub) and write a self-contained report.
 
     OUT/report/ receives report.md, report.html (figures inline), verdicts.json
     (one entry per Table 1 cell), fig3-fig10 and reaching.gif.
@@ -169,14 +177,14 @@ def reproduce(only, seeds, preset, overrides, out, results_md, trials_per_task, 
 @click.option("--seeds", help="N, A-B or A,B,... [default: the committed seeds 0-9]")
 @click.option("--only", help="comma-separated subset of same,similar,different [default: all]")
 @click.option("--out", type=click.Path(file_okay=False), default="runs/ablate", show_default=True)
-@click.option("--trials-per-task", type=int, help="for a quick look: N trials per task")
+@trials_option("for a quick look: N trials per task")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="override a config field in every variant")
 @click.option("--results-md", type=click.Path(dir_okay=False),
               help="also write the table here [default: docs/ablation.md when ./docs exists "
                    "and the defaults are used]")
-@click.option("--workers", type=click.IntRange(min=1))
-@click.option("--no-progress", is_flag=True)
+@workers_option
+@no_progress_option
 def ablate(seeds, only, out, trials_per_task, overrides, results_md, workers, no_progress):
     """Each SPEC §3 switch (and the paper preset) against `reproduce`, same seeds.
 
