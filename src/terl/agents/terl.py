@@ -13,7 +13,8 @@ computes delta_t (eqs. 12-13) and applies the step-``t`` updates
 (:func:`learn`), which use the quantities stored at ``t - 1`` (features
 f_{t-1}, priors g_{t-1}, expert actions a^A_{e,t-1}, executed action a_{t-1}).
 Quantities of steps ``t - 1`` and ``t`` live in two rows of each buffer of
-:class:`Scratch`; ``prev`` and ``cur`` index them.
+:class:`Scratch`; ``prev`` and ``cur`` index them.  :func:`agent_start` and
+:func:`agent_step` are the whole per-step interface a plant's trial loop uses.
 """
 
 from __future__ import annotations

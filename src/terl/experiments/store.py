@@ -42,8 +42,10 @@ SCHEMA = pa.schema([
     pa.field("task", pa.string(), metadata={"doc": "task (target) name"}),
     pa.field("trial", pa.int64(), metadata={"doc": "trial index within its block and phase"}),
     pa.field("steps", pa.int64(), metadata={"doc": "reaching time in steps (timeout on failure)"}),
-    pa.field("reward", pa.float64(), metadata={"doc": "sum of rewards in the trial"}),
-    pa.field("outcome", pa.string(), metadata={"doc": "target or timeout"}),
+    pa.field("reward", pa.float64(), metadata={"doc": "sum of rewards in the trial (planar: 1 "
+                                               "or 0; iCub: 1, -0.5 or 0)"}),
+    pa.field("outcome", pa.string(), metadata={"doc": "target or timeout (iCub also: obstacle, "
+                                               "other = the other target)"}),
     pa.field("actor_prior", pa.list_(pa.float64()),
              metadata={"doc": "actor priors g^AG of the trial's task at trial end (eq. 3)"}),
     pa.field("critic_prior", pa.list_(pa.float64()),
