@@ -26,28 +26,29 @@ def smooth(curve: np.ndarray, window: int) -> np.ndarray:
     return out / counts
 
 
-def _band(ax, x, per_seed, colour, label):
+def band(ax, x, per_seed, colour, label, alpha=1.0):
+    """Mean over seeds (rows) and its 95% t confidence band."""
     mean = per_seed.mean(axis=0)
-    ax.plot(x, mean, color=colour, label=label, lw=1.5)
+    ax.plot(x, mean, color=colour, label=label, lw=1.5, alpha=alpha)
     n = per_seed.shape[0]
     if n > 1:
         half = stats.t.ppf(0.975, n - 1) * per_seed.std(axis=0, ddof=1) / np.sqrt(n)
         ax.fill_between(x, mean - half, mean + half, color=colour, alpha=0.2, lw=0)
 
 
-def learning_panels(table: pa.Table) -> list[tuple[int, str]]:
-    """The (block, task) panels of a run's learning curves, in order."""
-    return sorted({(block, task) for _, block, task in curves(table)})
+def learning_panels(data: dict) -> list[tuple[int, str]]:
+    """The (block, task) panels of learning curves (:func:`curves`), in order."""
+    return sorted({(block, task) for _, block, task in data})
 
 
 def draw_learning_curves(axes, table: pa.Table, window: int = 10, models=None) -> None:
     """Reaching time per trial of each learning (block, task), one panel each, on ``axes``."""
     data = curves(table)
     experiment = str(table.column("experiment")[0])
-    for ax, (block, task) in zip(axes, learning_panels(table)):
+    for ax, (block, task) in zip(axes, learning_panels(data)):
         for (model, b, t), steps in data.items():
             if (b, t) == (block, task) and (models is None or model in models):
-                _band(ax, np.arange(1, steps.shape[1] + 1), smooth(steps, window),
+                band(ax, np.arange(1, steps.shape[1] + 1), smooth(steps, window),
                       COLOURS.get(model, "k"), f"{model} (n={steps.shape[0]})")
         ax.set_title(f"{experiment}: task {task}" + (f" (block {block + 1})" if block else "")
                      if experiment != "interleaved" else f"interleaved: task {task}")
@@ -83,7 +84,7 @@ def save(fig, path: str | Path) -> Path:
 
 def plot_learning_curves(table: pa.Table, path: str | Path, window: int = 10) -> Path:
     """Reaching time per trial of each learning block, mean +/- 95% CI over seeds (Fig. 3)."""
-    panels = learning_panels(table)
+    panels = learning_panels(curves(table))
     fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False,
                              sharey=True)
     draw_learning_curves(axes[0], table, window)

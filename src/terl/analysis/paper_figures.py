@@ -12,11 +12,11 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.patches import Circle
 
 from ..config import Config
-from ..engine.planar import OUTCOMES
+from ..engine.planar import OUTCOMES, trace_width
 from ..envs.planar_arm import desired_posture, hand_position
 from ..experiments.lane import Lane
-from .figures import COLOURS, draw_forgetting, draw_learning_curves, learning_panels, save, \
-    smooth
+from .figures import COLOURS, band, draw_forgetting, draw_learning_curves, learning_panels, \
+    save, smooth
 from .metrics import bootstrap_ci
 from .summary import curves, model_order
 
@@ -58,7 +58,8 @@ def fig5(tables: dict[str, pa.Table], path, seed: int = 0, model: str = "TERL") 
         c = {k: np.asarray(table.column(k).to_pylist(), dtype=object) for k in
              ("model", "seed", "phase", "block", "task")}
         priors = table.column("actor_prior").to_pylist()
-        for x, (block, task) in enumerate(learning_panels(table)):
+        panels = learning_panels(curves(table))
+        for x, (block, task) in enumerate(panels):
             rows = np.flatnonzero((c["model"] == model) & (c["seed"] == seed)
                                   & (c["phase"] == "learn") & (c["block"] == block))
             if not len(rows):
@@ -68,8 +69,7 @@ def fig5(tables: dict[str, pa.Table], path, seed: int = 0, model: str = "TERL") 
                 ax.scatter(x, g[e], s=60 - 15 * rank, color=plt.cm.tab10(e % 10), zorder=3)
                 ax.annotate(f"e{e}", (x, g[e]), xytext=(6, -3 + 8 * rank),
                             textcoords="offset points", fontsize=8)
-            ax.set_xticks(range(len(learning_panels(table))),
-                          [f"task {t}" for _, t in learning_panels(table)])
+            ax.set_xticks(range(len(panels)), [f"task {t}" for _, t in panels])
         ax.set_title(f"{test}: {model} seed {seed}")
         ax.set_xlim(-0.5, 1.5)
         ax.set_ylim(-0.05, 1.05)
@@ -89,7 +89,7 @@ def fig10(table: pa.Table, path, window: int = 10) -> Path:
 
 
 def _panel_grid(table, path, window):
-    panels = learning_panels(table)
+    panels = learning_panels(curves(table))
     cols = 3
     rows = math.ceil(len(panels) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.1 * rows), squeeze=False,
@@ -174,7 +174,7 @@ def _trace_lane(config: Config, model: str, seed: int, task: int, trained_trials
     lane = Lane(config, model, seed)
     if trained_trials:
         lane.trials(np.full(trained_trials, task), learning=True)
-    trace = np.zeros((config.arm.timeout + 1, 6 + 2 * lane.n_experts))
+    trace = np.zeros((config.arm.timeout + 1, trace_width(2, lane.n_experts)))
     out = lane.trials(np.full(1, task), learning=learning_trace, trace=trace)
     return lane, trace[: out["steps"][0] + 1]
 
@@ -221,8 +221,8 @@ def _icub_panels(table, value: str, label: str, path, window: int) -> Path:
         if model != "TERL":
             continue
         x = offset + np.arange(1, values.shape[1] + 1)
-        _band_mean(left, x, smooth(values, window), COLOURS["TERL"], f"TERL, task {task}",
-                   alpha=1.0 if block else 0.6)
+        band(left, x, smooth(values, window), COLOURS["TERL"], f"TERL, task {task}",
+             alpha=1.0 if block else 0.6)
         offset += values.shape[1]
     left.set_title("TERL: task B, then task C")
     second = sorted({(b, t) for _, b, t in data if b > 0})
@@ -230,8 +230,8 @@ def _icub_panels(table, value: str, label: str, path, window: int) -> Path:
         for (block, task) in second[:1]:
             if (model, block, task) in data:
                 values = data[(model, block, task)]
-                _band_mean(right, np.arange(1, values.shape[1] + 1), smooth(values, window),
-                           COLOURS[model], f"{model} (n={values.shape[0]})")
+                band(right, np.arange(1, values.shape[1] + 1), smooth(values, window),
+                     COLOURS[model], f"{model} (n={values.shape[0]})")
                 right.set_title(f"task {task}: TERL vs EXP")
     for ax in (left, right):
         ax.set_xlabel("trial")
@@ -239,12 +239,6 @@ def _icub_panels(table, value: str, label: str, path, window: int) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     return save(fig, path)
-
-
-def _band_mean(ax, x, per_seed, colour, label, alpha=1.0):
-    from .figures import _band
-    _band(ax, x, per_seed, colour, label)
-    ax.lines[-1].set_alpha(alpha)
 
 
 def fig12(table: pa.Table, path, window: int = 100) -> Path:

@@ -81,7 +81,7 @@ def table1(tables: dict[str, pa.Table]) -> list[dict]:
         measure, window, higher = LEARNING_MEASURES.get(test, ("steps", WINDOW, False))
         learn, before, after = curves(tables[test]), curves(tables[test], "before"), \
             curves(tables[test], "after")
-        speed = curves(tables[test], value=measure)
+        speed = learn if measure == "steps" else curves(tables[test], value=measure)
         for model in VERDICT_MODELS:
             if (test, model) not in PAPER_TABLE1:
                 continue

@@ -12,9 +12,9 @@ import numpy as np
 
 from .._jit import jit
 from ..agents.terl import STATUS_OK, agent_start, agent_step, current_priors
-from .planar import OUTCOME_OBSTACLE, OUTCOME_OTHER, OUTCOME_TARGET, OUTCOME_TIMEOUT, record_step
-
-TASK_SPHERES = ("B", "C")
+from ..envs.icub import touch_outcome, touch_reward
+from ..envs.icub_env import TASKS
+from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step
 
 
 @jit
@@ -38,21 +38,12 @@ def priors(agent, hp, task, g_A, g_C):
     current_priors(agent, hp, task, g_A, g_C)
 
 
-def outcome_of(touched: str | None, task: int) -> int:
-    if touched is None:
-        return OUTCOME_TIMEOUT
-    if touched == "A":
-        return OUTCOME_OBSTACLE
-    return OUTCOME_TARGET if touched == TASK_SPHERES[task] else OUTCOME_OTHER
-
-
 def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):
     """One trial from the start posture; returns (steps, reward, outcome, status).
 
     ``hand`` (rows, 3), if given, receives the hand position [m] per step.
     """
     scene, buf, icub = lane.plant.scene, lane.buf, lane.config.icub
-    rewards = {OUTCOME_TARGET: 1.0, OUTCOME_OBSTACLE: icub.obstacle_reward}
     args = (lane.agent, lane.hp, lane.grid, task, learning, buf, rng_agent)
     buf.theta[:] = scene.reset()
     if hand is not None:
@@ -64,8 +55,8 @@ def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):
     for t in range(1, icub.timeout + 1):
         prev, cur = cur, 1 - cur
         angles, _, touched = scene.step(buf.a[prev])
-        outcome = outcome_of(touched, task)
-        r = rewards.get(outcome, 0.0)
+        outcome = touch_outcome(touched, TASKS[task])
+        r = touch_reward(outcome, icub)
         reward += r
         buf.theta[:] = angles
         if hand is not None and t < len(hand):
@@ -74,7 +65,7 @@ def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):
         if status != STATUS_OK:
             return t, reward, OUTCOME_TIMEOUT, status
         if touched is not None:
-            return t, reward, outcome, STATUS_OK
+            return t, reward, OUTCOMES.index(outcome), STATUS_OK
     return icub.timeout, reward, OUTCOME_TIMEOUT, STATUS_OK
 
 

@@ -15,9 +15,12 @@ from ..envs.planar_arm import arm_step, sample_start_posture, target_reached
 
 OUTCOME_TARGET = 0
 OUTCOME_TIMEOUT = 1
-OUTCOME_OBSTACLE = 2
-OUTCOME_OTHER = 3
-OUTCOMES = ("target", "timeout", "obstacle", "other")
+OUTCOMES = ("target", "timeout", "obstacle", "other")  #: outcome codes 0-3 (iCub: 2, 3)
+
+
+def trace_width(n_joints: int, n_experts: int) -> int:
+    """Columns of a trial trace (:func:`record_step`)."""
+    return 3 * n_joints + n_experts * n_joints
 
 
 @jit

@@ -242,6 +242,18 @@ def check_spheres_reachable(scene) -> None:
                 f"{reach * 100:.2f} cm)")
 
 
+def touch_outcome(touched: str | None, target: str) -> str | None:
+    """'target', 'obstacle' (A), 'other' (the other target) or None (no touch)."""
+    if touched is None:
+        return None
+    return "obstacle" if touched == "A" else "target" if touched == target else "other"
+
+
+def touch_reward(outcome: str | None, icub) -> float:
+    """Sec. 3.5: +1 for the target, ``icub.obstacle_reward`` for A, 0 otherwise."""
+    return {"target": 1.0, "obstacle": icub.obstacle_reward}.get(outcome, 0.0)
+
+
 class ICubScene:
     """The arm plant: reset to a posture, one 10 ms control step, touch outcome."""
 

@@ -7,9 +7,9 @@ import numpy as np
 from gymnasium import spaces
 
 from ..config import Config
-from .icub import ICubScene
+from .icub import ICubScene, touch_outcome, touch_reward
 
-TASKS = ("B", "C")
+TASKS = ("B", "C")  #: task k reaches sphere TASKS[k]
 
 
 class ICubReachEnv(gym.Env):
@@ -97,8 +97,7 @@ class ICubReachEnv(gym.Env):
                 "velocities": self._velocities.copy(), "task": self.task}
 
     def _info(self, touched):
-        outcome = None if touched is None else ("obstacle" if touched == "A" else
-                                                "target" if touched == TASKS[self.task] else "other")
+        outcome = touch_outcome(touched, TASKS[self.task])
         return {"hand": tuple(map(float, self.scene.hand())), "touched": touched, "outcome": outcome}
 
     def reset(self, *, seed=None, options=None):
@@ -119,8 +118,7 @@ class ICubReachEnv(gym.Env):
     def step(self, action):
         self._angles, self._velocities, touched = self.scene.step(np.asarray(action, np.float64))
         info = self._info(touched)
-        reward = {"target": 1.0, "obstacle": self.config.icub.obstacle_reward}.get(info["outcome"],
-                                                                                  0.0)
+        reward = touch_reward(info["outcome"], self.config.icub)
         return self._observation(), reward, touched is not None, False, info
 
     def render(self):
