@@ -59,12 +59,30 @@ def test_frozen_trials_change_nothing():  # forgetting test: all learning rates 
         np.testing.assert_array_equal(old, new)
 
 
-def test_priors_sum_to_one_and_concentrate_while_learning():
-    lane = Lane(make_config("similar", seeds=[0], models=["TERL"]), "TERL", 0)
-    out = lane.trials(np.full(60, 0), learning=True)
-    np.testing.assert_allclose(out["actor_prior"].sum(axis=1), 1.0, atol=1e-12)
-    np.testing.assert_allclose(out["critic_prior"].sum(axis=1), 1.0, atol=1e-12)
-    assert out["actor_prior"][-1].max() > 0.9  # a main expert has emerged
+def forced_expert_reaching_time(lane, task, expert):
+    """Mean reaching time of 20 frozen trials with the gating forced onto one expert."""
+    saved = lane.agent.W_AG[task].copy(), lane.agent.W_CG[task].copy()
+    for W in (lane.agent.W_AG, lane.agent.W_CG):
+        W[task] = -1.0  # with kappa = 0.01: prior 1 - 1e-42 for `expert`
+        W[task, expert] = 0.0
+    generators = (np.random.default_rng(5), np.random.default_rng(6))
+    steps = lane.trials(np.full(20, task), learning=False, generators=generators)["steps"]
+    lane.agent.W_AG[task], lane.agent.W_CG[task] = saved
+    return steps.mean()
+
+
+def test_the_gating_concentrates_on_an_expert_that_learned_the_task():
+    picked, unpicked = [], []
+    for seed in (0, 1, 2):
+        lane = Lane(make_config("similar", seeds=[seed], models=["TERL"]), "TERL", seed)
+        out = lane.trials(np.full(60, 0), learning=True)
+        np.testing.assert_allclose(out["actor_prior"].sum(axis=1), 1.0, atol=1e-12)
+        np.testing.assert_allclose(out["critic_prior"].sum(axis=1), 1.0, atol=1e-12)
+        g = out["actor_prior"][-1]
+        picked.append(forced_expert_reaching_time(lane, 0, int(np.argmax(g))))
+        unpicked.append(forced_expert_reaching_time(lane, 0, int(np.argmin(g))))
+    # the expert the gating selects acts far better than one it passed over (~230 vs ~525)
+    assert np.mean(picked) < 0.6 * np.mean(unpicked), (picked, unpicked)
 
 
 @pytest.mark.parametrize("model", ["SIM", "TERL"])

@@ -72,3 +72,26 @@ def test_config_command_prints_a_loadable_toml(tmp_path):
     from terl import Config
     cfg = Config.from_toml(path)
     assert cfg.preset == "paper" and cfg.experiment.tasks == ("A", "D")
+
+
+def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
+    my = tmp_path / "my.toml"
+    my.write_text(terl("config", "similar", "--set", "agent.eta_actor=0.7",
+                       "--set", "agent.epsilon=15.0").stdout)
+    out = tmp_path / "run"
+    result = terl("run", "--config", str(my), "--preset", "paper", *SMALL, "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "--preset paper sets agent.epsilon = 20.0, replacing the config's 15.0" in \
+        " ".join(result.stdout.split())
+    from terl import Config
+    saved = Config.from_toml(out / "config.toml")
+    assert saved.agent.eta_actor == 0.7 and saved.agent.epsilon == 20.0
+    assert saved.preset == "paper" and saved.agent.noise == "eq7"
+
+
+def test_a_set_that_changes_a_preset_field_is_saved_as_custom(tmp_path):
+    result = terl("run", "same", *SMALL, "--set", "agent.eq16_posterior='h_t-1'",
+                  "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    text = (tmp_path / "config.toml").read_text()
+    assert 'preset = "custom"' in text and 'eq16_posterior = "h_t-1"' in text

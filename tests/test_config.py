@@ -3,7 +3,7 @@
 import pytest
 
 from terl import Config, ConfigError, make_config
-from terl.config import PRESETS, apply_overrides
+from terl.config import PRESETS, apply_overrides, preset_conflicts
 from terl.experiments.protocols import parse_seeds
 
 
@@ -38,6 +38,7 @@ def test_seed_syntax(text, expected):
 @pytest.mark.parametrize("kwargs,message", [
     ({"experiment": "bogus"}, "experiment 'bogus' is not allowed: choose one of same, similar, different, six-tasks"),
     ({"preset": "literal"}, "preset = 'literal' is not allowed: choose one of 'reproduce', 'paper'"),
+    ({"preset": "custom"}, "preset = 'custom' is not allowed: choose one of 'reproduce', 'paper'"),
     ({"models": ["SIM", "DQN"]}, "experiment.models = ('SIM', 'DQN') is not allowed: must be "
                                  "distinct names among SIM, EXP, TERL, TERLs"),
     ({"overrides": ["agent.foo=1"]}, "unknown config key 'agent.foo'; allowed keys of [agent]:"),
@@ -81,5 +82,38 @@ def test_unknown_keys_in_a_toml_file(tmp_path):
 
 
 def test_override_keeps_other_fields():
+    cfg = apply_overrides(make_config("same"), ["agent.eta_actor=0.7"])
+    assert cfg.agent.eta_actor == 0.7 and cfg.agent.kappa == 0.01 and cfg.preset == "reproduce"
+
+
+def test_overriding_a_preset_defining_field_makes_the_config_custom():
     cfg = apply_overrides(make_config("same"), ["agent.epsilon=20"])
-    assert cfg.agent.epsilon == 20.0 and cfg.agent.kappa == 0.01 and cfg.preset == "reproduce"
+    assert cfg.agent.epsilon == 20.0 and cfg.preset == "custom"
+    # setting every defining field of a preset by hand is that preset
+    paper = apply_overrides(make_config("same"), [f"agent.{k}={v!r}".replace("'", '"')
+                                                  .replace("False", "false")
+                                                  for k, v in PRESETS["paper"].items()])
+    assert paper.preset == "paper" and paper == make_config("same", preset="paper")
+
+
+def test_a_preset_keeps_every_other_field_of_a_loaded_config(tmp_path):
+    path = tmp_path / "my.toml"
+    path.write_text(apply_overrides(make_config("different"),
+                                    ["agent.eta_actor=0.7", "agent.n_experts=7",
+                                     "arm.timeout=300", "features.grid_size=11"]).to_toml())
+    base = Config.from_toml(path)
+    cfg = make_config("different", preset="paper", base=base)
+    assert (cfg.agent.eta_actor, cfg.agent.n_experts, cfg.arm.timeout,
+            cfg.features.grid_size) == (0.7, 7, 300, 11)
+    assert {k: getattr(cfg.agent, k) for k in PRESETS["paper"]} == PRESETS["paper"]
+    assert cfg.preset == "paper"
+    assert preset_conflicts(base, "paper") == []  # base had reproduce's values: nothing lost
+    custom = apply_overrides(base, ["agent.epsilon=15.0"])
+    assert preset_conflicts(custom, "paper") == [
+        "--preset paper sets agent.epsilon = 20.0, replacing the config's 15.0"]
+
+
+def test_the_icub_protocol_values_survive_a_preset_change():
+    icub = make_config("icub")
+    paper = make_config("icub", preset="paper", base=apply_overrides(icub, ["agent.eta_actor=3.0"]))
+    assert paper.agent.eta_actor == 3.0 and paper.agent.eta_critic == icub.agent.eta_critic == 0.2

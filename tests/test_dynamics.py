@@ -68,3 +68,22 @@ def test_joint_limits_hold_and_stop_outward_motion():
             hit = True
             assert state[3] <= 0.0
     assert hit
+
+
+def test_eq24_residual_against_the_printed_equation():
+    """The solved dynamics satisfy eq. 24 as printed (viscosity included) on random states,
+    evaluated independently by the oracle's transcription of its forward form."""
+    from oracle import eq24_torques
+    from terl.envs.planar_arm import joint_accelerations
+    from test_oracle import oracle_inputs
+
+    config = Config()
+    arm, oracle_arm = arm_params(config), oracle_inputs(config)[0]
+    rng = np.random.default_rng(24)
+    for _ in range(200):
+        theta = rng.uniform([-1.8, 0.0], [0.6, 2.8])
+        dtheta = rng.normal(0.0, 4.0, 2)
+        q = rng.normal(0.0, 10.0, 2)
+        dd = joint_accelerations(arm, theta[1], dtheta[0], dtheta[1], q[0], q[1])
+        np.testing.assert_allclose(eq24_torques(oracle_arm, theta, dtheta, dd), q, rtol=0,
+                                   atol=1e-9)

@@ -25,7 +25,7 @@ def test_prior_survives_large_weights():
     assert np.isfinite(g).all() and g[0] == pytest.approx(1.0)
 
 
-def test_posterior_sums_to_one_and_moves_toward_the_closer_expert(rng):  # eqs. 14-15
+def test_posterior_sums_to_one_and_moves_toward_the_closer_expert():  # eqs. 14-15
     a_E = np.array([[0.2, 0.3], [0.8, 0.9], [0.5, 0.5]])
     a = np.array([0.25, 0.3])  # executed action: closest to expert 0
     g = np.array([0.2, 0.5, 0.3])
@@ -86,7 +86,7 @@ def test_td_error_at_start_middle_and_end():  # eqs. 12-13
     assert T.td_error(9, True, 1.0, 0.7, 0.3, 0.99) == pytest.approx(1.0 - 0.3)
 
 
-def test_noise_filter_and_schedule(rng):  # eq. 23 and u_t
+def test_noise_filter_and_schedule():  # eq. 23 and u_t
     a_N = np.zeros(2)
     draws = np.random.default_rng(5).random(2)
     T.noise_step(a_N, 0.01, 10.0, np.random.default_rng(5))
@@ -124,7 +124,7 @@ def test_expert_forward_and_mixture(rng):  # eqs. 4-6, 10-11
     assert T.mix_values(g, v_E) == pytest.approx(g @ v_E)
 
 
-def test_expert_updates(rng):  # eqs. 18 and 22
+def test_expert_updates():  # eqs. 18 and 22
     W, b = np.zeros((2, 2, 4)), np.zeros((2, 2))
     a_E = np.array([[0.5, 0.5], [0.3, 0.7]])
     a = np.array([0.6, 0.4])
@@ -139,3 +139,9 @@ def test_expert_updates(rng):  # eqs. 18 and 22
     T.critic_expert_update(Wc, bc, 0.012, np.array([0.5, 2.0]), g_L, index, value, 2, False)
     np.testing.assert_allclose(Wc[0, [1, 3]], 0.012 * 0.5 * 0.8 * value)
     assert not bc.any() and not Wc[1].any()
+
+
+def test_logistic_is_stable_for_any_potential():  # eq. 5, against scipy's expit
+    from scipy.special import expit
+    for p in (-1e4, -745.5, -710.0, -30.0, -1e-3, 0.0, 2.0, 30.0, 710.0, 1e4):
+        assert T.logistic(p) == pytest.approx(expit(p), rel=1e-14, abs=1e-300)

@@ -96,12 +96,30 @@ def test_default_spheres_are_reachable(scene):
     check_spheres_reachable(scene)
 
 
-def test_rendering_gives_a_frame_or_names_the_fix():
-    code = ("from terl import Config; from terl.envs.icub import ICubScene; s = ICubScene(Config().icub); "
-            "s.reset(); f = s.render(160, 120); print(f.shape, f.std() > 0)")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            env={k: v for k, v in os.environ.items() if k != "MUJOCO_GL"})
-    assert "(120, 160, 3) True" in result.stdout or "MUJOCO_GL=egl" in result.stderr, result.stderr
+RENDER = ("from terl import Config; from terl.envs.icub import ICubScene; "
+          "s = ICubScene(Config().icub); s.reset(); f = s.render(160, 120); "
+          "print(f.shape, f.std() > 0)")
+
+
+def render_in_subprocess(gl=None):
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    if gl is not None:
+        env["MUJOCO_GL"] = gl
+    return subprocess.run([sys.executable, "-c", RENDER], capture_output=True, text=True, env=env)
+
+
+def test_rendering_gives_a_frame_headless():  # MUJOCO_GL unset: terl picks EGL
+    result = render_in_subprocess()
+    assert result.returncode == 0 and "(120, 160, 3) True" in result.stdout, result.stderr
+
+
+@pytest.mark.parametrize("gl", ["osmesa", "no-such-backend"])
+def test_a_broken_gl_backend_names_the_fix(gl):
+    import ctypes.util
+    if gl == "osmesa" and ctypes.util.find_library("OSMesa"):
+        pytest.skip("libOSMesa is installed here: osmesa is not a broken backend")
+    result = render_in_subprocess(gl=gl)
+    assert result.returncode != 0 and "set MUJOCO_GL=egl" in result.stderr, result.stderr
 
 
 def test_a_short_icub_run_executes_end_to_end(tmp_path):
@@ -116,8 +134,9 @@ def test_a_short_icub_run_executes_end_to_end(tmp_path):
     table = run_experiment(config, tmp_path, workers=1, progress=False)
     assert set(table.column("outcome").to_pylist()) <= {"target", "obstacle", "other", "timeout"}
     assert set(table.column("task").to_pylist()) == {"B", "C"}
-    rewards = dict(zip(table.column("outcome").to_pylist(), table.column("reward").to_pylist()))
-    assert rewards.get("obstacle", -0.5) == -0.5 and rewards.get("target", 1.0) == 1.0
+    reward_of = {"target": 1.0, "obstacle": -0.5, "other": 0.0, "timeout": 0.0}  # Sec. 3.5
+    outcomes, rewards = table.column("outcome").to_pylist(), table.column("reward").to_pylist()
+    assert all(reward == reward_of[o] for o, reward in zip(outcomes, rewards))
     paths = report(tmp_path)
     for name in ("fig12", "fig13", "fig14"):
         assert paths[name].stat().st_size > 10_000

@@ -90,7 +90,8 @@ def test_table1_from_synthetic_similar_test():
     assert len(cells) == 6
     assert cells[("SIM", "learning speed")]["ours"] == "G"
     assert cells[("TERL", "learning speed")]["ours"] == "G"
-    assert cells[("EXP", "learning speed")]["ours"] == "N"
+    exp = cells[("EXP", "learning speed")]  # the yardstick: reported, never tested
+    assert exp["match"] is None and exp["p_value"] is None and "by definition" in exp["statistic"]
     assert cells[("SIM", "forgetting")]["ours"] == "B"
     assert cells[("TERL", "forgetting")]["ours"] == "G" and cells[("TERL", "forgetting")]["match"]
-    assert all(cells[k]["match"] for k in cells)
+    assert all(cells[k]["match"] for k in cells if k != ("EXP", "learning speed"))

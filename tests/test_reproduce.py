@@ -56,8 +56,10 @@ def test_verdicts_json_has_one_entry_per_table1_cell(tiny_reproduction):
     keys = {"test", "model", "criterion", "ours", "paper", "statistic", "p_value", "match"}
     assert all(keys <= set(c) for c in cells)
     assert {c["ours"] for c in cells} <= {"G", "N", "B"}
-    assert all(c["ours"] == "N" for c in cells if c["model"] == "EXP"
-               and c["criterion"] == "learning speed")
+    reference = [c for c in cells if c["model"] == "EXP" and c["criterion"] == "learning speed"]
+    assert len(reference) == 4 and all(c["match"] is None and c["p_value"] is None
+                                       for c in reference)
+    assert all(isinstance(c["match"], bool) for c in cells if c not in reference)
 
 
 def test_reproduce_resumes_without_rerunning(tiny_reproduction):
@@ -68,15 +70,19 @@ def test_reproduce_resumes_without_rerunning(tiny_reproduction):
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
 
 
-def terl(*args):
-    return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True)
+def terl(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True,
+                          cwd=cwd)
 
 
 def test_ablate_smoke(tmp_path):
+    elsewhere = tmp_path / "cwd"
+    (elsewhere / "docs").mkdir(parents=True)  # a docs/ folder where the command runs
     result = terl("ablate", "--seeds", "2", "--only", "similar", "--trials-per-task", "5",
                   "--set", "arm.timeout=120", "--set", "experiment.forgetting_trials=2",
-                  "--out", str(tmp_path), "--no-progress")
+                  "--out", str(tmp_path), "--no-progress", cwd=elsewhere)
     assert result.returncode == 0, result.stderr
+    assert list(elsewhere.rglob("*")) == [elsewhere / "docs"]  # nothing written outside --out
     text = (tmp_path / "ablation.md").read_text()
     for variant in ("reproduce", "paper (all switches)", "noise: eq. 7 mixture", "epsilon = 20",
                     "no actor-bias learning", "eq. 16 with h_{t-1}", "freezing on current task"):
@@ -90,7 +96,15 @@ def test_ablate_smoke(tmp_path):
     (["reproduce", "--trials-per-task", "0"], "--trials-per-task 0 is not allowed"),
     (["reproduce", "--set", "agent.kappa=0"], "agent.kappa = 0.0 is not allowed"),
     (["ablate", "--only", "interleaved"], "--only contains 'interleaved'"),
+    (["reproduce", "--write-docs", "--results-md", "x.md"], "either --write-docs or --results-md"),
 ])
 def test_bad_input(args, message):
     result = terl(*args)
     assert result.returncode == 2 and message in result.stderr, result.stderr
+
+
+def test_write_docs_targets_the_source_checkouts_docs():
+    from pathlib import Path
+
+    from terl._source import project_docs_dir
+    assert project_docs_dir() == Path(__file__).resolve().parents[1] / "docs"

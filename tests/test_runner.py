@@ -12,7 +12,8 @@ import pytest
 import numpy as np
 
 from terl import Config, ConfigError, load_results, make_config, run_experiment
-from terl.experiments.lane import NumericalError, run_lane, run_lane_with_agent
+from terl.config import apply_overrides
+from terl.experiments.lane import Lane, NumericalError, run_lane, run_lane_with_agent
 from terl.experiments.runner import LaneErrors
 from terl.experiments.store import lane_path, load_agent
 
@@ -71,12 +72,24 @@ def test_finished_lanes_are_skipped(tiny_config, tmp_path):
     assert os.stat(path).st_mtime_ns == stamp and tables_equal(first, again)
 
 
-def test_non_finite_values_stop_the_lane_with_a_clear_error(tmp_path):
+def test_non_finite_values_name_the_lane_block_trial_step_and_quantity():
     cfg = make_config("similar", seeds=[0], models=["SIM"],
                       overrides=["experiment.trials_per_task=[5, 5]", "agent.eta_critic=1e308"])
-    with pytest.raises(NumericalError, match=r"lane SIM seed 0: a non-finite value .* trial \d+ "
-                                             r"of this block \(task C, learning\)"):
+    with pytest.raises(NumericalError, match=r"lane SIM seed 0: the TD error delta_t \(eq. 12\) "
+                                             r"became NaN or inf at step [1-9]\d* of trial \d+ of "
+                                             r"block 0 \(learning C\) \(task C, learning\)"):
         run_lane(cfg, "SIM", 0)
+    lane = Lane(cfg, "SIM", 0)
+    lane.agent.W_A[0, 1, :] = np.nan  # a broken weight: a_0 is NaN, so is the posture at t = 1
+    with pytest.raises(NumericalError, match=r"the posture s_t \(after the executed action "
+                                             r"a_\{t-1\}\) became NaN or inf at step 1 of trial 7 "
+                                             r"of my block \(task D, frozen\)"):
+        lane.trials(np.array([1]), False, block="my block", first_trial=7)
+
+
+def test_a_non_finite_lane_is_reported_and_recorded(tmp_path):
+    cfg = make_config("similar", seeds=[0], models=["SIM"],
+                      overrides=["experiment.trials_per_task=[5, 5]", "agent.eta_critic=1e308"])
     with pytest.raises(LaneErrors, match="lane SIM seed 0"):
         run_experiment(cfg, tmp_path, workers=2, progress=False)
     assert json.loads((tmp_path / "run.json").read_text())["errors"]
@@ -98,3 +111,23 @@ def test_a_failing_lane_keeps_the_finished_ones(tiny_config, tmp_path, monkeypat
     assert not lane_path(tmp_path, "TERL", 0).exists()
     meta = json.loads((tmp_path / "run.json").read_text())
     assert len(meta["errors"]) == 2 and len(meta["lanes_done"]) == 2
+
+
+def test_resuming_a_run_started_by_other_code_is_refused(tiny_config, tmp_path):
+    from terl._source import source_hash
+    from terl.experiments.store import CodeChangedError
+
+    small = apply_overrides(tiny_config, ["experiment.seeds=[0]", "experiment.models=['SIM']"])
+    run_experiment(small, tmp_path, workers=1, progress=False)
+    meta_path = tmp_path / "run.json"
+    meta = json.loads(meta_path.read_text())
+    assert meta["source_hash"] == source_hash() and meta["source_hashes"] == [source_hash()]
+    meta["source_hash"], meta["source_hashes"] = "0123456789abcdef", ["0123456789abcdef"]
+    meta_path.write_text(json.dumps(meta))  # as if an edited package had started the run
+    with pytest.raises(CodeChangedError, match=rf"started by terl source 0123456789abcdef, this is "
+                                               rf"{source_hash()}.*--allow-code-change"):
+        run_experiment(small, tmp_path, workers=1, progress=False)
+    with pytest.warns(UserWarning, match="--allow-code-change"):
+        run_experiment(small, tmp_path, workers=1, progress=False, allow_code_change=True)
+    assert json.loads(meta_path.read_text())["source_hashes"] == ["0123456789abcdef",
+                                                                 source_hash()]

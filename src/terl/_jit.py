@@ -3,7 +3,10 @@
 Every numerical function of the package is written once, as plain Python over
 NumPy arrays, and decorated with :func:`jit`.  By default the decorator compiles
 it with Numba (``cache=True``, so the CLI and the tests pay for compilation
-once per machine).  With the environment variable ``TERL_REFERENCE=1`` set
+once per machine and source version).  The cache directory is named by a hash
+of the whole package's source (:func:`terl._source.numba_cache_dir`): Numba
+alone keys a cached function on its own file, so a loop that inlines the agent
+would otherwise keep the old agent after ``agents/terl.py`` changed.  With the environment variable ``TERL_REFERENCE=1`` set
 before :mod:`terl` is imported, the decorator returns the function untouched:
 the very same code then runs as an (about 1000x slower) NumPy reference, which
 the tests compare against the compiled path.
@@ -13,10 +16,16 @@ from __future__ import annotations
 
 import os
 
+from ._source import numba_cache_dir
+
 REFERENCE = os.environ.get("TERL_REFERENCE", "0") not in ("", "0", "false", "False")
 
 if not REFERENCE:
     import numba
+
+    #: the Numba cache of this exact source (set again before each decoration: Numba
+    #: re-reads its config from the environment when NUMBA_* variables change)
+    CACHE_DIR = str(numba_cache_dir())
 
 
 def jit(function=None, *, inline=False):
@@ -31,6 +40,7 @@ def jit(function=None, *, inline=False):
         return lambda f: jit(f, inline=inline)
     if REFERENCE:
         return function
+    numba.config.CACHE_DIR = CACHE_DIR  # read when the dispatcher picks its cache locator
     # fastmath stays off: IEEE semantics keep compiled and reference within 1e-10.
     return numba.njit(cache=True, fastmath=False, nogil=True,
                       inline="always" if inline else "never")(function)

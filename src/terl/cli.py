@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from .config import MODELS, PRESETS, Config, ConfigError, field_docs
+from .config import MODELS, PRESETS, Config, ConfigError, field_docs, preset_conflicts
 from .envs.icub import ICubModelError
 from .experiments.protocols import PROTOCOLS, make_config, parse_choices, parse_seeds, \
     trial_overrides
@@ -40,6 +40,23 @@ def default_out(config: Config) -> Path:
 workers_option = click.option("--workers", type=click.IntRange(min=1),
                               help="parallel lanes [default: cores]")
 no_progress_option = click.option("--no-progress", is_flag=True, help="no progress bar")
+allow_code_change_option = click.option(
+    "--allow-code-change", is_flag=True,
+    help="resume a run directory even though it was started by a different terl source "
+         "(run.json's source_hash); its finished lanes keep the older code's results")
+
+
+def write_docs_option(what: str):
+    return click.option("--write-docs", is_flag=True,
+                        help=f"also write {what} of the terl source checkout this runs from")
+
+
+def _docs_file(name: str) -> Path:
+    from ._source import project_docs_dir
+    try:
+        return project_docs_dir() / name
+    except FileNotFoundError as err:
+        raise click.UsageError(str(err)) from None
 
 
 def trials_option(help_text: str):
@@ -68,8 +85,9 @@ def main():
 @trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
 @workers_option
 @no_progress_option
+@allow_code_change_option
 def run(experiment, seeds, models, preset, overrides, config_file, out, trials_per_task, workers,
-        no_progress):
+        no_progress, allow_code_change):
     """Run one experiment of the paper (SPEC §5) and report it.
 
     Each model x seed is one lane; lanes run in parallel and are saved as
@@ -88,6 +106,7 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
             raise ConfigError(f"EXPERIMENT {experiment!r} disagrees with the --config file's "
                               f"experiment.name = {base.experiment.name!r}")
         name = experiment or base.experiment.name
+        conflicts = preset_conflicts(base, preset) if base is not None and preset else []
         config = make_config(name, preset=preset if (preset or base is not None) else "reproduce",
                              seeds=parse_seeds(seeds) if seeds else None,
                              models=parse_choices(models, "--models", MODELS),
@@ -100,11 +119,14 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise click.UsageError(f"cannot write the run directory '{out}': {err.strerror}") from None
+    for line in conflicts:
+        console.print(f"[yellow]note:[/] {line}")
     console.print(f"[bold]{config.experiment.name}[/] preset={config.preset} "
                   f"models={','.join(config.experiment.models)} "
                   f"seeds={len(config.experiment.seeds)} -> {out}")
     try:
-        run_experiment(config, out, workers=workers, progress=not no_progress)
+        run_experiment(config, out, workers=workers, progress=not no_progress,
+                       allow_code_change=allow_code_change)
     except (ConfigError, ICubModelError) as err:
         raise click.UsageError(str(err)) from None
     except LaneErrors as err:
@@ -132,14 +154,16 @@ def _seeds_or_default(seeds):
 @click.option("--out", type=click.Path(file_okay=False), default="runs/reproduce",
               show_default=True, help="one run directory per experiment + report/; resumable")
 @click.option("--results-md", type=click.Path(dir_okay=False),
-              help="also write the report as Markdown here [default: docs/results.md when "
-                   "./docs exists and every experiment runs with the committed seeds]")
+              help="also write the report as Markdown here (its figures beside it, in "
+                   "figures/reproduce/)")
+@write_docs_option("docs/results.md (and docs/figures/reproduce/)")
 @trials_option("for a quick look: N trials per task (interleaved: N x 6) instead of the "
                "paper's counts")
 @workers_option
 @no_progress_option
-def reproduce(only, seeds, preset, overrides, out, results_md, trials_per_task, workers,
-              no_progress):
+@allow_code_change_option
+def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trials_per_task,
+              workers, no_progress, allow_code_change):
     """Run every experiment of the paper (2D and iCub) and write a self-contained report.
 
     OUT/report/ receives report.md, report.html (figures inline), verdicts.json
@@ -155,18 +179,19 @@ def reproduce(only, seeds, preset, overrides, out, results_md, trials_per_task, 
                                trials_per_task)  # validate before any work
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
-    if results_md is None and Path("docs").is_dir() and experiments == R.EXPERIMENTS \
-            and seed_list == R.PAPER_SEEDS and not overrides and preset == "reproduce" \
-            and trials_per_task is None:
-        results_md = "docs/results.md"
+    if write_docs:
+        if results_md is not None:
+            raise click.UsageError("give either --write-docs or --results-md, not both")
+        results_md = _docs_file("results.md")
     command = "terl reproduce " + " ".join(sys.argv[2:])
     try:
         result = R.reproduce(out, experiments, seed_list, preset, overrides, workers,
-                             not no_progress, command.strip(), results_md, trials_per_task)
+                             not no_progress, command.strip(), results_md, trials_per_task,
+                             allow_code_change)
     except (ConfigError, ICubModelError) as err:
         raise click.UsageError(str(err)) from None
     for cell in result["cells"]:
-        mark = "[green]✓[/]" if cell["match"] else "[red]✗[/]"
+        mark = {True: "[green]✓[/]", False: "[red]✗[/]", None: "—"}[cell["match"]]
         console.print(f"{cell['test']:>9} {cell['model']:>5} {cell['criterion']:<15} "
                       f"ours {cell['ours']}  paper {cell['paper']}  {mark}  p={cell['p_value']}")
     console.print(f"report: {result['report']}, {result['html']}, {result['verdicts']}"
@@ -181,11 +206,13 @@ def reproduce(only, seeds, preset, overrides, out, results_md, trials_per_task, 
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="override a config field in every variant")
 @click.option("--results-md", type=click.Path(dir_okay=False),
-              help="also write the table here [default: docs/ablation.md when ./docs exists "
-                   "and the defaults are used]")
+              help="also write the table here")
+@write_docs_option("docs/ablation.md")
 @workers_option
 @no_progress_option
-def ablate(seeds, only, out, trials_per_task, overrides, results_md, workers, no_progress):
+@allow_code_change_option
+def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs, workers,
+           no_progress, allow_code_change):
     """Each SPEC §3 switch (and the paper preset) against `reproduce`, same seeds.
 
     Writes OUT/ablation.md, .csv and .json: per switch and test, TERL's and
@@ -200,12 +227,15 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, workers, no
         ablation_configs(seed_list, tests, trials_per_task, overrides)  # validate before any work
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
-    from .experiments.reproduce import PAPER_SEEDS
-    if results_md is None and Path("docs").is_dir() and seed_list == PAPER_SEEDS \
-            and tests == TESTS and trials_per_task is None and not overrides:
-        results_md = "docs/ablation.md"
-    result = run_ablation(out, seed_list, tests, workers, not no_progress, trials_per_task,
-                          overrides)
+    if write_docs:
+        if results_md is not None:
+            raise click.UsageError("give either --write-docs or --results-md, not both")
+        results_md = _docs_file("ablation.md")
+    try:
+        result = run_ablation(out, seed_list, tests, workers, not no_progress, trials_per_task,
+                              overrides, allow_code_change)
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
     if results_md is not None:
         Path(results_md).write_text("> This file is generated by `terl ablate`; do not edit it "
                                     "by hand.\n\n" + result["markdown"])

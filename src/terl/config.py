@@ -7,8 +7,9 @@ default and what values are allowed; bad values raise :class:`ConfigError`
 naming the field, the value and what is allowed, before any work starts.
 
 Presets (SPEC §0): ``reproduce`` (the default; the four changes of SPEC §3)
-and ``paper`` (every equation as printed).  The differences are the fields
-listed in :data:`PRESETS`.
+and ``paper`` (every equation as printed).  A preset sets only the fields that
+define it (:data:`PRESETS`); every other field keeps its value.  A config whose
+defining fields match no preset is labelled ``custom``.
 """
 
 from __future__ import annotations
@@ -246,12 +247,26 @@ class ICubConfig(_Section):
     timeout: int = param(800, "trial timeout T' [steps] (Table 2, 3D)", ">= 1", lambda x: x >= 1)
 
 
-#: Preset name -> agent fields that differ from the defaults (= ``reproduce``).
+#: Preset name -> the agent fields that define it (SPEC §0, §3): a preset sets these and
+#: nothing else.  ``reproduce`` is also the agent defaults.
+_PAPER = {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
+          "eq16_posterior": "h_t-1", "freeze_scope": "current_task"}
 PRESETS: dict[str, dict[str, Any]] = {
-    "reproduce": {},
-    "paper": {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
-              "eq16_posterior": "h_t-1", "freeze_scope": "current_task"},
+    "reproduce": {key: AgentConfig.__dataclass_fields__[key].default for key in _PAPER},
+    "paper": _PAPER,
 }
+#: The label of a config whose preset-defining fields match no preset.
+CUSTOM = "custom"
+
+
+def preset_label(agent: AgentConfig, declared: str) -> str:
+    """``declared`` if ``agent`` has its defining values, else the preset it matches, else
+    ``custom``."""
+    def matches(name):
+        return all(getattr(agent, k) == v for k, v in PRESETS[name].items())
+    if declared in PRESETS and matches(declared):
+        return declared
+    return next((name for name in PRESETS if matches(name)), CUSTOM)
 
 MODELS = ("SIM", "EXP", "TERL", "TERLs")
 
@@ -313,9 +328,11 @@ class Config:
     preset: str = "reproduce"
 
     def __post_init__(self):
-        if self.preset not in PRESETS:
+        if self.preset not in (*PRESETS, CUSTOM):
             raise ConfigError(f"preset = {self.preset!r} is not allowed: choose one of "
-                              f"{', '.join(map(repr, PRESETS))}")
+                              f"{', '.join(map(repr, PRESETS))} (or {CUSTOM!r})")
+        # the label always tells the truth about the defining fields (e.g. after a --set)
+        object.__setattr__(self, "preset", preset_label(self.agent, self.preset))
         targets = {}
         for name, xy in self.targets.items():
             if isinstance(xy, (str, bytes)) or len(xy) != 2 or not all(map(_is_number, xy)):
@@ -435,18 +452,34 @@ def apply_overrides(config: Config, assignments) -> Config:
     return Config.from_dict(data)
 
 
-def with_preset(config: Config, preset: str) -> Config:
-    """``config`` with the agent fields of ``preset`` (others at their defaults)."""
+def _check_preset(preset: str) -> None:
     if preset not in PRESETS:
         raise ConfigError(f"preset = {preset!r} is not allowed: choose one of "
                           f"{', '.join(map(repr, PRESETS))}")
+
+
+def with_preset(config: Config, preset: str) -> Config:
+    """``config`` with the defining fields of ``preset`` set; every other field is kept."""
+    _check_preset(preset)
     data = config.to_dict()
-    agent = {f.name: _plain(f.default) for f in dataclasses.fields(AgentConfig)}
-    agent["n_experts"] = data["agent"]["n_experts"]
-    agent.update(PRESETS[preset])
-    data["agent"] = agent
+    data["agent"].update(PRESETS[preset])
     data["preset"] = preset
     return Config.from_dict(data)
+
+
+def preset_conflicts(config: Config, preset: str) -> list[str]:
+    """One line per field of ``config`` that was set by hand (it differs from the value of
+    ``config``'s own preset; of ``reproduce``, the defaults, for a custom config) and that
+    ``preset`` overrides with another value."""
+    _check_preset(preset)
+    own = PRESETS.get(config.preset, PRESETS["reproduce"])
+    lines = []
+    for key, value in PRESETS[preset].items():
+        current = getattr(config.agent, key)
+        if current != value and current != own[key]:
+            lines.append(f"--preset {preset} sets agent.{key} = {value!r}, replacing the "
+                         f"config's {current!r}")
+    return lines
 
 
 def field_docs() -> list[tuple[str, str, str]]:
@@ -461,4 +494,7 @@ def field_docs() -> list[tuple[str, str, str]]:
                 doc += f"; one of {', '.join(f.metadata['choices'])}"
             rows.append((f"{name}.{f.name}", repr(_plain(f.default)), doc))
     rows.append(("targets.NAME", "A..D of SPEC §1", "target centre [x, y] in metres (shoulder frame)"))
+    rows.append(("preset", "'reproduce'", f"label of the preset-defining agent fields: one of "
+                 f"{', '.join(PRESETS)}, or {CUSTOM} when they match no preset (set "
+                 f"automatically)"))
     return rows

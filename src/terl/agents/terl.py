@@ -91,6 +91,7 @@ class Scratch(NamedTuple):
     v: np.ndarray  #: (2,) global values
     a_A: np.ndarray  #: (J,) global actor action
     a_N: np.ndarray  #: (J,) noise generator state
+    delta: np.ndarray  #: (1,) global TD error delta_t of the last step
     td_E: np.ndarray  #: (E,) critic expert TD errors
     likelihood: np.ndarray  #: (E,)
     h_C: np.ndarray  #: (E,) critic posteriors
@@ -107,7 +108,7 @@ def make_scratch(n_experts: int, grid) -> Scratch:
     return Scratch(z(J), z(J), z((3, J), np.int64), z((J, grid.n_per_dim)), z((2, D), np.int64),
                    z((2, D)),
                    z(2, np.int64), z((2, E)), z((2, E)), z((2, E)), z((2, E, J)), z((2, J)),
-                   z((2, E)), z(2), z(J), z(J), z(E), z(E), z(E), z(E), z(E),
+                   z((2, E)), z(2), z(J), z(J), z(1), z(E), z(E), z(E), z(E), z(E),
                    z(E, np.bool_), z(E, np.bool_), z(E))
 
 
@@ -140,6 +141,16 @@ def fixed_prior(expert, out):
 # --- experts: functioning ---------------------------------------------------
 
 @jit
+def logistic(p):
+    """Eq. 5's 1 / (1 + e^-p), without overflow for any p (exp of a non-positive number only),
+    so that compiled and reference mode agree even for p < -709."""
+    if p >= 0.0:
+        return 1.0 / (1.0 + math.exp(-p))
+    z = math.exp(p)
+    return z / (1.0 + z)
+
+
+@jit
 def expert_actions(W_A, b_A, index, value, nnz, out):
     """Eqs. 4-5: a^A_e = logistic(W^A_e f + b^A_e) for every expert e."""
     n_experts, n_joints, _ = W_A.shape
@@ -148,7 +159,7 @@ def expert_actions(W_A, b_A, index, value, nnz, out):
             p = b_A[e, j]
             for k in range(nnz):
                 p += W_A[e, j, index[k]] * value[k]
-            out[e, j] = 1.0 / (1.0 + math.exp(-p))
+            out[e, j] = logistic(p)
 
 
 @jit
@@ -425,7 +436,13 @@ def begin_trial(agent, hp, task, learning, buf):
 
 
 STATUS_OK = 0
-STATUS_NONFINITE = 1
+STATUS_NONFINITE_DELTA = 1
+STATUS_NONFINITE_ACTION = 2
+STATUS_NONFINITE_POSTURE = 3
+#: status code -> the quantity that became NaN or inf (for error messages)
+NONFINITE_QUANTITY = {STATUS_NONFINITE_DELTA: "TD error delta_t (eq. 12)",
+                      STATUS_NONFINITE_ACTION: "actor action a^A_t (eq. 6)",
+                      STATUS_NONFINITE_POSTURE: "posture s_t (after the executed action a_{t-1})"}
 
 
 @jit(inline=True)
@@ -437,6 +454,8 @@ def agent_start(agent, hp, grid, task, learning, buf, rng_agent):
     begin_trial(agent, hp, task, learning, buf)
     forward(agent, hp, grid, task, buf, 0)
     buf.h_A[0, :] = buf.g_A[0]  # h_0 = g_0: no evidence yet
+    buf.delta[0] = 0.0  # eqs. 12-13: delta_0 = 0
+    buf.td_E[:] = 0.0
     noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)
     executed_action(buf.a_A, buf.a_N, hp.v, hp.centred_noise, buf.a[0])
     return hp.v
@@ -452,17 +471,21 @@ def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended
     the next action into ``buf.a[cur]``.  Returns (status, u_t).
     """
     prev = 1 - cur
+    for j in range(buf.theta.shape[0]):  # a non-finite a_{t-1} (or plant) would empty eq. 1
+        if not math.isfinite(buf.theta[j]):
+            return STATUS_NONFINITE_POSTURE, u
     terminal = ended or (timed_out and not hp.bootstrap_timeout)  # eqs. 12-13: v_T = 0
     if not ended:
         forward(agent, hp, grid, task, buf, cur)
     delta = td_error(t, terminal, r, buf.v[cur], buf.v[prev], hp.gamma)  # eq. 12
+    buf.delta[0] = delta
     for e in range(buf.td_E.shape[0]):  # eq. 13
         buf.td_E[e] = td_error(t, terminal, r, buf.v_E[cur, e], buf.v_E[prev, e], hp.gamma)
     if not math.isfinite(delta):
-        return STATUS_NONFINITE, u
+        return STATUS_NONFINITE_DELTA, u
     for j in range(buf.a_A.shape[0]):
         if not math.isfinite(buf.a_A[j]):
-            return STATUS_NONFINITE, u
+            return STATUS_NONFINITE_ACTION, u
     if learning:
         learn(agent, hp, task, buf, prev, cur, delta)
     if not (ended or timed_out):

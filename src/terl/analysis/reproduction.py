@@ -55,6 +55,11 @@ def metrics_markdown(name: str, table: pa.Table, timeout: int) -> str:
     return "\n".join(lines) + "\n"
 
 
+def match_mark(cell: dict) -> str:
+    """✓ / ✗, or — for a cell that holds by definition (EXP's learning speed)."""
+    return "—" if cell["match"] is None else "✓" if cell["match"] else "✗"
+
+
 def verdicts_markdown(cells: list[dict]) -> str:
     lines = ["| test | model | criterion | ours | paper | | statistic | p |",
              "|---|---|---|---|---|---|---|---|"]
@@ -64,10 +69,12 @@ def verdicts_markdown(cells: list[dict]) -> str:
         values = ", ".join(f"{k.replace('_mean', '')} {v:.3g}" for k, v in c.items()
                            if k.endswith("_mean"))
         lines.append(f"| {c['test']} | {c['model']} | {c['criterion']} | **{c['ours']}** | "
-                     f"{c['paper']} | {'✓' if c['match'] else '✗'} | {stat} ({values}) | {p} |")
-    n_match = sum(c["match"] for c in cells)
+                     f"{c['paper']} | {match_mark(c)} | {stat} ({values}) | {p} |")
+    tested = [c for c in cells if c["match"] is not None]
     lines.append("")
-    lines.append(f"{n_match} of {len(cells)} cells match the paper's Table 1.")
+    lines.append(f"{sum(c['match'] for c in tested)} of {len(tested)} tested cells match the "
+                 f"paper's Table 1 (— : EXP's learning speed is the from-scratch reference, N by "
+                 f"definition, not a test).")
     return "\n".join(lines) + "\n"
 
 

@@ -90,14 +90,16 @@ def table1(tables: dict[str, pa.Table]) -> list[dict]:
             exp_second = speed.get(("EXP", 1, _task(learn, 1)))
             if second is not None and exp_second is not None:
                 m, e = second[:, :window].mean(axis=1), exp_second[:, :window].mean(axis=1)
-                if model == "EXP":
+                if model == "EXP":  # the yardstick itself: no test, and not counted as a match
                     letter, t, p = "N", float("nan"), float("nan")
+                    statistic = "none: EXP is the learning-from-scratch reference (N by definition)"
                 else:
                     letter, t, p = learning_letter(m, e, higher_is_better=higher)
-                cells.append(_cell(test, model, "learning speed", letter, paper_l,
-                                   f"Welch t ({measure}, second task, first {window} trials vs "
-                                   f"EXP)", t, p,
-                                   {"model_mean": float(m.mean()), "exp_mean": float(e.mean())}))
+                    statistic = (f"Welch t ({measure}, second task, first {window} trials vs "
+                                 f"EXP)")
+                cells.append(_cell(test, model, "learning speed", letter, paper_l, statistic, t,
+                                   p, {"model_mean": float(m.mean()), "exp_mean": float(e.mean())},
+                                   by_definition=model == "EXP"))
             first_task = _task(learn, 0)
             b, a = before.get((model, 0, first_task)), after.get((model, 1, first_task))
             if b is not None and a is not None:
@@ -113,7 +115,10 @@ def _task(learn: dict, block: int) -> str | None:
     return next((task for (_, b, task) in learn if b == block), None)
 
 
-def _cell(test, model, criterion, ours, paper, statistic, t, p, values) -> dict:
+def _cell(test, model, criterion, ours, paper, statistic, t, p, values,
+          by_definition: bool = False) -> dict:
+    """A Table 1 cell; a ``by_definition`` cell (EXP's learning speed) is not a finding, so its
+    ``match`` is None."""
     return {"test": test, "model": model, "criterion": criterion, "ours": ours, "paper": paper,
-            "match": ours == paper, "statistic": statistic, "t": _finite(t), "p_value": _finite(p),
-            **values}
+            "match": None if by_definition else ours == paper, "statistic": statistic,
+            "t": _finite(t), "p_value": _finite(p), **values}

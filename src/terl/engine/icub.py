@@ -74,7 +74,7 @@ def run_trials(lane, tasks, learning, rng_agent, out, trace, hand=None):
     for i, k in enumerate(tasks):
         n, r, outcome, status = run_trial(lane, int(k), learning, rng_agent, trace, hand)
         if status != STATUS_OK:
-            return i, status
+            return i, status, n
         out["steps"][i], out["reward"][i], out["outcome"][i] = n, r, outcome
         priors(lane.agent, lane.hp, int(k), out["actor_prior"][i], out["critic_prior"][i])
-    return len(tasks), STATUS_OK
+    return len(tasks), STATUS_OK, 0

@@ -79,8 +79,8 @@ def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
     """Run one trial per entry of ``tasks``; write per-trial records in place.
 
     ``trace`` records the last trial (see :func:`run_trial`).
-    Returns ``(n_done, status)``: on a non-finite value the block stops at
-    trial ``n_done`` with ``status = STATUS_NONFINITE``.
+    Returns ``(n_done, status, step)``: on a non-finite value the block stops at
+    step ``step`` of trial ``n_done`` with a ``STATUS_NONFINITE_*`` status.
     """
     for i in range(tasks.shape[0]):
         k = tasks[i]
@@ -88,9 +88,9 @@ def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
                                           radius, timeout, k, learning, rng_env, rng_agent, buf,
                                           trace)
         if status != STATUS_OK:
-            return i, status
+            return i, status, n
         steps[i] = n
         rewards[i] = r
         outcomes[i] = outcome
         current_priors(agent, hp, k, prior_A[i], prior_C[i])
-    return tasks.shape[0], STATUS_OK
+    return tasks.shape[0], STATUS_OK, 0

@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._source import cache_root
+
 ARM_JOINTS = ("r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
 #: Sec. 3.5: fixed joints [deg]; every other non-arm joint is fixed at 0.
 FIXED_JOINTS_DEG = {"torso_yaw": -30.0, "r_wrist_prosup": -10.0, "r_wrist_pitch": -30.0}
@@ -55,7 +57,12 @@ class ICubModelError(ValueError):
 def _mujoco():
     if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
         os.environ["MUJOCO_GL"] = "egl"  # headless: GLFW cannot open a window
-    import mujoco
+    try:
+        import mujoco
+    except (ImportError, AttributeError, OSError, RuntimeError) as err:  # it loads GL on import
+        raise RuntimeError(f"importing mujoco failed with MUJOCO_GL="
+                           f"{os.environ['MUJOCO_GL']!r} ({type(err).__name__}: {err}): "
+                           f"{GL_HELP}") from None
     return mujoco
 
 
@@ -168,8 +175,7 @@ def _cache_path(icub) -> Path:
     from ..config import _plain
     key = repr((BUILDER_VERSION, mujoco.__version__, getattr(icub_models, "__version__", ""),
                 sorted((k, _plain(v)) for k, v in vars(icub).items())))
-    root = Path(os.environ.get("TERL_CACHE", Path.home() / ".cache" / "terl"))
-    return root / f"icub-{hashlib.sha256(key.encode()).hexdigest()[:16]}.mjb"
+    return cache_root() / f"icub-{hashlib.sha256(key.encode()).hexdigest()[:16]}.mjb"
 
 
 def build_model(icub, cache: bool = True):

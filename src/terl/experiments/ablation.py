@@ -80,12 +80,13 @@ def ablation_configs(seeds=PAPER_SEEDS, tests=TESTS, trials_per_task=None, overr
 
 
 def ablate(out_dir="runs/ablate", seeds=PAPER_SEEDS, tests=TESTS, workers=None,
-           progress=True, trials_per_task: int | None = None, overrides=()) -> dict:
+           progress=True, trials_per_task: int | None = None, overrides=(),
+           allow_code_change: bool = False) -> dict:
     """Run every variant x test (resumable) and write ablation.md/.csv/.json into ``out_dir``."""
     out = Path(out_dir)
     configs = ablation_configs(seeds, tests, trials_per_task, overrides)
     results = run_many([(c, out / VARIANTS[v][0] / t) for (v, t), c in configs.items()], workers,
-                       progress, label="ablate")
+                       progress, label="ablate", allow_code_change=allow_code_change)
     rows = ablation_rows(dict(zip(configs, results)))
     (out / "ablation.json").write_text(json.dumps(rows, indent=2))
     with open(out / "ablation.csv", "w", newline="") as handle:

@@ -17,7 +17,7 @@ from ..agents.features import make_grid
 from ..agents.models import agent_params, initial_state
 from ..agents.terl import make_scratch
 from ..config import MODELS, Config
-from ..agents.terl import STATUS_OK
+from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK
 from ..engine.planar import OUTCOMES, run_trials
 from ..envs.planar_arm import ArmParams
 from .store import lane_table
@@ -27,7 +27,8 @@ CHUNK = 50
 
 
 class NumericalError(RuntimeError):
-    """A lane produced NaN or inf; the message names the lane, task, trial and step."""
+    """A lane produced NaN or inf; the message names the lane, block, task, trial, step and
+    the quantity."""
 
 
 def arm_params(config: Config, enforce_limits: bool = True) -> ArmParams:
@@ -139,27 +140,30 @@ class Lane:
         self.buf = make_scratch(self.n_experts, self.grid)
 
     def trials(self, tasks: np.ndarray, learning: bool, trace: np.ndarray | None = None,
-               generators=None, hand: np.ndarray | None = None) -> dict:
+               generators=None, hand: np.ndarray | None = None, block: str = "",
+               first_trial: int = 0) -> dict:
         """Run one trial per task index in ``tasks``; return their records as arrays.
 
         ``trace``, an array of shape (rows, 3J + EJ), receives the last trial step
         by step (posture, executed action, a^A, each expert's a^A_e; see
         :func:`terl.engine.planar.record_step`).  ``generators`` (env, agent)
         replace the lane's own streams (forgetting tests); ``hand`` (rows, 3)
-        receives the iCub hand position per step of the last trial.
+        receives the iCub hand position per step of the last trial.  ``block`` and
+        ``first_trial`` (the index of ``tasks[0]`` in its block) only serve error messages.
         """
         rng_env, rng_agent = generators or (self.rng_env, self.rng_agent)
         n = len(tasks)
         out = {"steps": np.zeros(n, np.int64), "reward": np.zeros(n),
                "outcome": np.zeros(n, np.int64), "actor_prior": np.zeros((n, self.n_experts)),
                "critic_prior": np.zeros((n, self.n_experts))}
-        done, status = self.plant.run(self, tasks.astype(np.int64), learning, rng_env,
-                                      rng_agent, out, np.zeros((0, 0)) if trace is None else trace,
-                                      hand)
+        done, status, step = self.plant.run(self, tasks.astype(np.int64), learning, rng_env,
+                                            rng_agent, out,
+                                            np.zeros((0, 0)) if trace is None else trace, hand)
         if status != STATUS_OK:
             raise NumericalError(
-                f"lane {self.model} seed {self.seed}: a non-finite value (NaN or inf) appeared "
-                f"in trial {done} of this block (task {self.task_names[tasks[done]]}, "
+                f"lane {self.model} seed {self.seed}: the {NONFINITE_QUANTITY[status]} became "
+                f"NaN or inf at step {step} of trial {first_trial + done} of "
+                f"{block or 'this block'} (task {self.task_names[tasks[done]]}, "
                 f"{'learning' if learning else 'frozen'}); check the learning rates and "
                 f"initial weights in the config")
         return out
@@ -190,36 +194,40 @@ def run_lane_with_agent(config: Config, model: str, seed: int, progress=None):
             columns[key] += list(out[key])
         columns["outcome"] += [OUTCOMES[o] for o in out["outcome"]]
 
-    def block_of_trials(tasks, learning):
+    def block_of_trials(tasks, learning, block):
         # a forgetting test (one task, learning off) replays that task's own test streams
         generators = None if learning else forgetting_test_generators(seed, int(tasks[0]))
         parts = []
         for start in range(0, len(tasks), CHUNK):
             chunk = tasks[start:start + CHUNK]
-            parts.append(lane.trials(chunk, learning, generators=generators))
+            parts.append(lane.trials(chunk, learning, generators=generators, block=block,
+                                     first_trial=start))
             if progress is not None:
                 progress(len(chunk))
         return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
     if exp.schedule == "interleaved":
         tasks = lane.rng_schedule.integers(len(lane.task_names), size=exp.trials_per_task[0])
-        out = block_of_trials(tasks, learning=True)
+        out = block_of_trials(tasks, True, "block 0 (interleaved learning)")
         record("learn", 0, [lane.task_names[k] for k in tasks], out)
         if exp.forgetting_trials:
             for task in lane.task_names:
                 record("before", 0, task, block_of_trials(
-                    np.full(exp.forgetting_trials, index[task]), learning=False))
+                    np.full(exp.forgetting_trials, index[task]), False,
+                    f"block 0's forgetting test of {task}"))
         return lane_table(config, model, seed, columns), lane.agent
     learned: list[str] = []
     for block, (task, n) in enumerate(zip(exp.tasks, exp.trials_per_task)):
-        record("learn", block, task, block_of_trials(np.full(n, index[task]), learning=True))
+        record("learn", block, task, block_of_trials(np.full(n, index[task]), True,
+                                                     f"block {block} (learning {task})"))
         if task not in learned:
             learned.append(task)
         if exp.forgetting_trials:
             for earlier in learned:
                 phase = "before" if earlier == task else "after"
                 record(phase, block, earlier, block_of_trials(
-                    np.full(exp.forgetting_trials, index[earlier]), learning=False))
+                    np.full(exp.forgetting_trials, index[earlier]), False,
+                    f"block {block}'s forgetting test of {earlier}"))
     return lane_table(config, model, seed, columns), lane.agent
 
 

@@ -54,7 +54,8 @@ def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=No
                 overrides=(), base: Config | None = None) -> Config:
     """The validated config of ``experiment`` with the given preset, seeds, models and
     ``section.key=value`` overrides (applied last).  ``base`` (e.g. a loaded TOML)
-    replaces the protocol defaults."""
+    replaces the protocol defaults; ``preset`` then sets only its defining fields
+    (:func:`terl.config.with_preset`), so every other field of ``base`` is kept."""
     protocol_overrides: tuple[str, ...] = ()
     if base is None:
         if experiment not in PROTOCOLS:
@@ -67,8 +68,6 @@ def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=No
             forgetting_trials=protocol.forgetting_trials, models=protocol.models),
             targets=protocol.targets, agent=AgentConfig(n_experts=protocol.n_experts))
         protocol_overrides = protocol.overrides
-    elif preset is not None and base.experiment.name in PROTOCOLS:
-        protocol_overrides = PROTOCOLS[base.experiment.name].overrides
     config = with_preset(base, preset) if preset is not None else base
     config = apply_overrides(config, protocol_overrides)
     extra = []

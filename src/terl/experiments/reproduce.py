@@ -24,7 +24,7 @@ def reproduction_configs(experiments=EXPERIMENTS, seeds=PAPER_SEEDS, preset="rep
 def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEEDS,
               preset="reproduce", overrides=(), workers=None, progress=True,
               command="terl reproduce", results_md: str | Path | None = None,
-              trials_per_task: int | None = None) -> dict:
+              trials_per_task: int | None = None, allow_code_change: bool = False) -> dict:
     """Run (or resume) the experiments into ``out_dir/NAME`` and write ``out_dir/report``.
 
     With ``results_md`` the report is also written there as Markdown, its
@@ -36,7 +36,8 @@ def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEE
     configs = reproduction_configs(experiments, seeds, preset, overrides, trials_per_task)
     run_dirs = {name: out / name for name in configs}
     tables = dict(zip(configs, run_many([(c, run_dirs[name]) for name, c in configs.items()],
-                                        workers, progress, label="reproduce")))
+                                        workers, progress, label="reproduce",
+                                        allow_code_change=allow_code_change)))
     result = write_reproduction_report(out / "report", tables, configs, command, run_dirs)
     if results_md is not None:
         write_results_md(Path(results_md), result)

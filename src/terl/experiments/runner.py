@@ -85,18 +85,20 @@ class _Job:
 
 
 def run_experiment(config: Config, out_dir: str | Path | None = None, workers: int | None = None,
-                   progress: bool = True) -> pa.Table:
+                   progress: bool = True, allow_code_change: bool = False) -> pa.Table:
     """Run all lanes of ``config``; return the per-trial table of every lane.
 
     With ``out_dir`` the run is stored there (and resumed if it already holds
     finished lanes of the same config); without, nothing is written.
-    ``workers`` defaults to the number of cores.
+    ``workers`` defaults to the number of cores.  Resuming a run started by a
+    different package source is refused unless ``allow_code_change``.
     """
-    return run_many([(config, out_dir)], workers, progress)[0]
+    return run_many([(config, out_dir)], workers, progress,
+                    allow_code_change=allow_code_change)[0]
 
 
 def run_many(runs, workers: int | None = None, progress: bool = True,
-             label: str | None = None) -> list[pa.Table]:
+             label: str | None = None, allow_code_change: bool = False) -> list[pa.Table]:
     """Run several ``(config, out_dir)`` pairs through one pool and one progress bar."""
     for config, _ in runs:  # before any work: what the config alone cannot check
         PLANTS[config.experiment.plant].validate(config)
@@ -105,7 +107,7 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
         job = _Job(config, Path(out_dir) if out_dir is not None else None, started=now())
         lanes = [(m, s) for m in config.experiment.models for s in config.experiment.seeds]
         if job.run_dir is not None:
-            prepare_run_dir(job.run_dir, config)
+            prepare_run_dir(job.run_dir, config, allow_code_change)
             job.done = [f"{m}__seed{s}" for m, s in lanes if lane_path(job.run_dir, m, s).exists()]
             job.seconds = {k: v for k, v in previous_lane_seconds(job.run_dir).items()
                            if k in job.done}

@@ -3,7 +3,8 @@
 Layout of a run directory::
 
     config.toml            the full config; `terl run --config config.toml` reruns it
-    run.json               config, seeds, package version, git revision(s), times, lanes done
+    run.json               config, seeds, package version, git revision(s), source hash(es)
+                           (terl._source.source_hash), times, lanes done
                            (with the wall seconds of each lane run in this session)
     lanes/MODEL__seedN.parquet   per-trial records of one lane (schema below)
     lanes/MODEL__seedN.agent.npz the lane's final agent parameters (AgentState fields)
@@ -27,6 +28,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from .._source import source_hash
 from ..config import Config, ConfigError
 
 #: Per-trial columns of every lane file.
@@ -121,8 +123,17 @@ def git_revision() -> str:
         return "unknown"
 
 
-def prepare_run_dir(run_dir: Path, config: Config) -> None:
-    """Create ``run_dir`` for ``config``, or check it holds the same config (resume)."""
+class CodeChangedError(ConfigError):
+    """A run directory was started by other code (a different source hash)."""
+
+
+def prepare_run_dir(run_dir: Path, config: Config, allow_code_change: bool = False) -> None:
+    """Create ``run_dir`` for ``config``, or check it holds the same config and code (resume).
+
+    Resuming a run started with a different package source (``source_hash`` in
+    ``run.json``; it sees uncommitted edits, which git revisions do not) is refused
+    unless ``allow_code_change``: its finished lanes would mix two versions of the code.
+    """
     run_dir.mkdir(parents=True, exist_ok=True)
     saved = run_dir / "config.toml"
     if saved.exists():
@@ -130,11 +141,16 @@ def prepare_run_dir(run_dir: Path, config: Config) -> None:
         if previous.to_dict() != config.to_dict():
             raise ConfigError(f"{str(run_dir)!r} holds a run with a different config; resume it "
                               f"with `--config {saved}` or choose another --out")
-        started_at = _recorded(run_dir, "git_revision")
-        if started_at not in (None, git_revision()):
-            warnings.warn(f"resuming {str(run_dir)!r}, started at git revision {started_at}, "
-                          f"with revision {git_revision()}: lanes finished before keep the "
-                          f"results of the older code", stacklevel=2)
+        started_with = _recorded(run_dir, "source_hash")
+        if started_with not in (None, source_hash()):
+            if not allow_code_change:
+                raise CodeChangedError(
+                    f"{str(run_dir)!r} was started by terl source {started_with}, this is "
+                    f"{source_hash()}: its finished lanes hold the older code's results. Choose "
+                    f"another --out, or pass --allow-code-change to resume anyway")
+            warnings.warn(f"resuming {str(run_dir)!r}, started by terl source {started_with}, "
+                          f"with source {source_hash()} (--allow-code-change): lanes finished "
+                          f"before keep the results of the older code", stacklevel=2)
     else:
         tmp = saved.with_name(".config.toml.tmp")
         tmp.write_text(config.to_toml())
@@ -151,10 +167,13 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
     revision = git_revision()
     revisions = _recorded(run_dir, "git_revisions") or []
     revisions = revisions if revision in revisions else [*revisions, revision]
+    hashes = _recorded(run_dir, "source_hashes") or []
+    hashes = hashes if source_hash() in hashes else [*hashes, source_hash()]
     meta = {
         "config": config.to_dict(), "seeds": list(config.experiment.seeds),
         "models": list(config.experiment.models), "terl_version": __version__,
         "git_revision": revisions[0], "git_revisions": revisions,
+        "source_hash": hashes[0], "source_hashes": hashes,
         "python": platform.python_version(),
         "numpy": numpy.__version__, "numba": numba.__version__,
         "pyarrow": pa.__version__, "machine": platform.machine(),

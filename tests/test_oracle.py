@@ -1,0 +1,205 @@
+"""The compiled agent and trial loop against an independent oracle (tests/oracle.py).
+
+``oracle.py`` is a plain, dense NumPy transcription of eqs. 1-25, Sec. 2.3.7-2.3.8,
+SPEC §1-§4 and docs/decisions.md, written from those texts without reading the
+package's code; it imports nothing from ``terl``.  Its parameters come straight
+from the config fields (not from the package's kernel parameters), so a switch
+that the package maps wrongly (e.g. ``reproduce`` running eq. 16 with h_{t-1})
+shows up as a disagreement.
+
+Two comparisons, for every model, both presets and every documented switch (and
+non-default values where a default of 1 or 0 would hide a misplaced parameter):
+
+* step by step: the compiled ``agent_start``/``agent_step`` and the oracle agent
+  receive the same postures (the compiled arm drives both) and must agree to
+  1e-10 on features, priors, expert and executed actions, values, TD errors,
+  posteriors, learning responsibilities, freezing masks and every weight, over
+  trials that end on the target and by timeout, learning and frozen;
+* whole trials: the compiled planar loop (``Lane.trials``) against the oracle's own
+  trial loop and its own eq. 24 arm, on the same generator streams: the same
+  reaching times and outcomes, priors and final weights.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+import oracle as O
+from terl import make_config
+from terl.engine.icub import start as compiled_start, step as compiled_step
+from terl.envs.planar_arm import arm_step, sample_start_posture, target_reached
+from terl.experiments.lane import Lane
+
+MODELS = ("SIM", "EXP", "TERL", "TERLs")
+#: (preset, overrides): both presets, then each documented switch flipped from `reproduce`
+VARIANTS = [
+    ("reproduce", ()), ("paper", ()),
+    ("reproduce", ("agent.noise='eq7'",)), ("reproduce", ("agent.epsilon=20.0",)),
+    ("reproduce", ("agent.learn_actor_bias=false",)),
+    ("reproduce", ("agent.learn_critic_bias=true",)),
+    ("reproduce", ("agent.eq16_posterior='h_t-1'",)),
+    ("reproduce", ("agent.freeze_scope='current_task'",)),
+    ("reproduce", ("agent.bootstrap_timeout=true",)), ("reproduce", ("agent.noise_reset=false",)),
+    # non-default values of fields whose default (1.0, 0.0) would hide a misplaced one
+    ("reproduce", ("features.sigma2=2.0", "arm.B_s=0.3")),
+]
+#: short trials with a large target so that learning trials end both ways; u decays early
+HARNESS = ("arm.timeout=60", "arm.reach_radius=0.06", "agent.exploitation_steps=20")
+#: (task, learning) per trial: a second task (freezing by the first), a frozen trial
+SCHEDULE = [(0, True)] * 3 + [(1, True)] * 3 + [(0, False), (1, True)]
+WEIGHTS = ("W_A", "b_A", "W_C", "b_C", "W_AG", "W_CG")
+TOL = 1e-10
+
+
+def variant_id(variant):
+    preset, overrides = variant
+    return ",".join(o.removeprefix("agent.") for o in overrides) if overrides else preset
+
+
+def oracle_inputs(config):
+    """The oracle's arm, grid and agent dicts, read from the config fields."""
+    a = config.arm
+    arm = {k: getattr(a, k) for k in ("L_s", "L_e", "S_e", "M_e", "I_s", "I_e", "B_s", "B_e",
+                                      "K_p", "K_d", "dt")}
+    arm.update(shoulder_min=math.radians(a.shoulder_range_deg[0]),
+               shoulder_max=math.radians(a.shoulder_range_deg[1]),
+               elbow_min=math.radians(a.elbow_range_deg[0]),
+               elbow_max=math.radians(a.elbow_range_deg[1]))
+    f = config.features
+    grid = dict(low=np.array([arm["shoulder_min"], arm["elbow_min"]]),
+                high=np.array([arm["shoulder_max"], arm["elbow_max"]]),
+                n_per_dim=f.grid_size, sigma2=f.sigma2, tolerance=f.tolerance)
+    return arm, grid, dict(vars(config.agent))
+
+
+def setup(model, variant, seed=0):
+    """A compiled lane and an oracle agent with identical parameters and noise streams.
+
+    The gating weights start away from 0 (expert 2 dominant for task 0 and ahead for
+    task 1) so that freezing, which needs a prior above 0.9, acts within a few trials
+    and changes which experts learn task 1.
+    """
+    preset, overrides = variant
+    config = make_config("similar", preset=preset, seeds=[seed], models=[model],
+                         overrides=[*HARNESS, *overrides])
+    lane = Lane(config, model, seed)
+    rng = np.random.default_rng(100 + seed)
+    for W in (lane.agent.W_AG, lane.agent.W_CG):
+        W[:] = rng.normal(0.0, 0.01, W.shape)
+        W[:, min(2, W.shape[1] - 1)] += (0.05, 0.03)
+    arm, grid, agent = oracle_inputs(config)
+    params = {k: getattr(lane.agent, k).copy() for k in (*WEIGHTS, "tie_rank")}
+    oracle = O.OracleAgent(model, agent, len(config.tasks), grid, params,
+                           np.random.default_rng(seed))
+    return config, lane, oracle, arm
+
+
+def dense_features(buf, row, n_features):
+    f = np.zeros(n_features)
+    nnz = buf.nnz[row]
+    f[buf.index[row, :nnz]] = buf.value[row, :nnz]
+    return f
+
+
+def close(ours, theirs, what, t):
+    np.testing.assert_allclose(ours, theirs, rtol=0, atol=TOL, err_msg=f"{what} at step {t}")
+
+
+def compare_step(lane, oracle, t, row, ended, learning, gated):
+    """Every quantity of step t: compiled (row ``row`` of the buffers) vs the oracle's record."""
+    buf, rec = lane.buf, oracle.record
+    if not ended:  # on a target step neither side runs a forward pass
+        close(dense_features(buf, row, lane.grid.n_features), rec["f"], "features (eq. 1)", t)
+        close(buf.g_A[row], rec["g_A"], "actor priors (eq. 3)", t)
+        close(buf.g_C[row], rec["g_C"], "critic priors (eq. 9)", t)
+        close(buf.a_E[row], rec["a_E"], "expert actions (eq. 5)", t)
+        close(buf.a_A, rec["a_A"], "actor action (eq. 6)", t)
+        close(buf.v_E[row], rec["v_E"], "expert values (eq. 10)", t)
+        close(buf.v[row], rec["v"], "value (eq. 11)", t)
+    close(buf.delta[0], rec["delta"], "TD error (eq. 12)", t)
+    close(buf.td_E, rec["td_E"], "expert TD errors (eq. 13)", t)
+    if rec["a"] is not None:
+        close(buf.a[row], rec["a"], "executed action (eqs. 7, 23)", t)
+    if t > 0 and learning:
+        if gated:
+            close(buf.h_A[row], rec["h_A"], "actor posterior (eq. 15)", t)
+            close(buf.h_C, rec["h_C"], "critic posterior (eq. 20)", t)
+            np.testing.assert_array_equal(buf.frozen_A, oracle.frozen_A, err_msg=f"frozen, {t}")
+            np.testing.assert_array_equal(buf.frozen_C, oracle.frozen_C, err_msg=f"frozen, {t}")
+        close(buf.g_LA, rec["g_LA"], "actor learning responsibility (eq. 17)", t)
+        close(buf.g_LC, rec["g_LC"], "critic learning responsibility (eq. 17)", t)
+    for name in WEIGHTS:
+        close(getattr(lane.agent, name), getattr(oracle, name), name, t)
+
+
+def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent):
+    """One trial of the compiled agent and the oracle on the same (compiled) arm.
+
+    Returns the outcome and whether any expert was frozen (Sec. 2.3.7) in the trial.
+    """
+    arm, buf = lane.plant.arm, lane.buf
+    tx, ty = config.targets[config.tasks[task]]
+    radius, timeout = config.arm.reach_radius, config.arm.timeout
+    gated = lane.model in ("TERL", "TERLs")
+    theta = sample_start_posture(arm, rng_env, tx, ty, radius)
+    state = (*theta, 0.0, 0.0)
+    buf.theta[:] = theta
+    args = (lane.agent, lane.hp, lane.grid, task, learning, buf, rng_agent)
+    u = compiled_start(*args)
+    oracle.start(np.array(theta), task, learning)
+    compare_step(lane, oracle, 0, 0, False, learning, gated)
+    np.testing.assert_array_equal(lane.agent.trained, oracle.trained)
+    froze = buf.frozen_A.any()
+    cur = 0
+    for t in range(1, timeout + 1):
+        prev, cur = cur, 1 - cur
+        state = arm_step(arm, *state, buf.a[prev, 0], buf.a[prev, 1])
+        reached = target_reached(arm, state[0], state[1], tx, ty, radius)
+        r = 1.0 if reached else 0.0
+        buf.theta[:] = state[:2]
+        _, u = compiled_step(*args, t, cur, r, reached, t == timeout, u, np.zeros((0, 0)))
+        oracle.step(np.array(state[:2]), r, reached, t == timeout)
+        compare_step(lane, oracle, t, cur, reached, learning, gated)
+        froze = froze or buf.frozen_A.any()
+        if reached:
+            return "target", froze
+    return "timeout", froze
+
+
+@pytest.mark.parametrize("variant", VARIANTS, ids=variant_id)
+@pytest.mark.parametrize("model", MODELS)
+def test_agent_step_matches_the_oracle(model, variant):
+    config, lane, oracle, _ = setup(model, variant)
+    rng_env, rng_agent = np.random.default_rng(1), np.random.default_rng(0)
+    outcomes, froze = zip(*[lockstep_trial(config, lane, oracle, task, learning, rng_env,
+                                           rng_agent) for task, learning in SCHEDULE])
+    learned = [o for o, (_, learning) in zip(outcomes, SCHEDULE) if learning]
+    # the comparison covered both ends of a learning trial (eq. 12's t = T and the timeout)
+    assert "target" in learned and "timeout" in learned, outcomes
+    assert any(froze) == (model in ("TERL", "TERLs"))  # and freezing, where it exists
+
+
+@pytest.mark.parametrize("variant", [VARIANTS[0], VARIANTS[1], VARIANTS[8], VARIANTS[-1]],
+                         ids=variant_id)
+@pytest.mark.parametrize("model", MODELS)
+def test_trial_loop_matches_the_oracle_with_its_own_arm(model, variant):
+    config, lane, oracle, arm = setup(model, variant)
+    targets = [config.targets[name] for name in config.tasks]
+    ours_env, theirs_env = np.random.default_rng(1), np.random.default_rng(1)
+    ours_agent = np.random.default_rng(0)
+    outcomes = []
+    for task, learning in SCHEDULE:
+        out = lane.trials(np.array([task]), learning, generators=(ours_env, ours_agent))
+        steps, reward, outcome = O.run_trial(oracle, arm, targets[task], config.arm.reach_radius,
+                                             config.arm.timeout, task, learning, theirs_env)
+        assert (out["steps"][0], out["reward"][0]) == (steps, reward), (task, learning)
+        assert ("target", "timeout")[out["outcome"][0]] == outcome
+        g_A, g_C = oracle.priors(task)
+        np.testing.assert_allclose(out["actor_prior"][0], g_A, rtol=0, atol=TOL)
+        np.testing.assert_allclose(out["critic_prior"][0], g_C, rtol=0, atol=TOL)
+        outcomes.append(outcome)
+    for name in WEIGHTS:
+        np.testing.assert_allclose(getattr(lane.agent, name), getattr(oracle, name), rtol=0,
+                                   atol=TOL, err_msg=name)
+    assert {"target", "timeout"} <= set(outcomes), outcomes

@@ -1,0 +1,49 @@
+"""Every agent.* field is used: changing it changes a short run's results."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from terl.config import AgentConfig
+
+from test_oracle import SCHEDULE, WEIGHTS, setup
+
+#: field -> (changed value, model that uses it); the base is `reproduce` + test_oracle.HARNESS
+CHANGES = {
+    "n_experts": (6, "TERL"), "kappa": (0.02, "TERL"), "sigma2_actor_gating": (0.2, "TERL"),
+    "sigma2_critic_gating": (0.2, "TERL"), "gamma": (0.9, "SIM"),
+    "eta_actor_gating": (1.0, "TERL"), "eta_critic_gating": (0.3, "TERL"),
+    "eta_actor": (0.6, "SIM"), "eta_critic": (0.05, "SIM"), "epsilon": (20.0, "SIM"),
+    "tau": (0.05, "SIM"), "exploitation_steps": (10, "SIM"), "v": (0.8, "SIM"),
+    "beta": (0.1, "SIM"), "zeta": (3.0, "TERL"), "learning_ranks": (2, "TERL"),
+    "freeze_threshold": (1.0, "TERL"), "noise": ("eq7", "SIM"),
+    "learn_actor_bias": (False, "SIM"), "learn_critic_bias": (True, "SIM"),
+    "eq16_posterior": ("h_t-1", "TERL"), "freeze_scope": ("current_task", "TERL"),
+    "bootstrap_timeout": (True, "SIM"), "noise_reset": (False, "SIM"),
+    "actor_weight_init": (0.1, "EXP"), "actor_bias_init": (0.3, "EXP"),
+    "scattered_bias_init": (0.5, "TERLs"),
+}
+
+
+def short_run(model, overrides=()):
+    """Per-trial reaching times and final weights of the SCHEDULE's trials."""
+    _, lane, _, _ = setup(model, ("reproduce", tuple(overrides)))
+    steps = [lane.trials(np.array([task]), learning)["steps"] for task, learning in SCHEDULE]
+    return np.concatenate(steps), [getattr(lane.agent, name) for name in WEIGHTS]
+
+
+def test_every_agent_field_is_listed():
+    assert set(CHANGES) == {f.name for f in dataclasses.fields(AgentConfig)}
+
+
+@pytest.mark.parametrize("field", sorted(CHANGES))
+def test_changing_an_agent_field_changes_the_results(field):
+    value, model = CHANGES[field]
+    assert value != getattr(AgentConfig(), field)
+    text = repr(value).replace("'", '"') if isinstance(value, str) else str(value).lower()
+    base_steps, base_weights = short_run(model)
+    steps, weights = short_run(model, [f"agent.{field}={text}"])
+    same_weights = all(a.shape == b.shape and np.array_equal(a, b)
+                       for a, b in zip(base_weights, weights))
+    assert not (np.array_equal(base_steps, steps) and same_weights), field
