@@ -51,7 +51,13 @@ def write_docs_option(what: str):
                         help=f"also write {what} of the terl source checkout this runs from")
 
 
-def _docs_file(name: str) -> Path:
+def _markdown_target(write_docs: bool, results_md: str | None, name: str):
+    """Where the Markdown report goes: ``--results-md``, the checkout's ``docs/NAME`` with
+    ``--write-docs``, or nowhere."""
+    if not write_docs:
+        return results_md
+    if results_md is not None:
+        raise click.UsageError("give either --write-docs or --results-md, not both")
     from ._source import project_docs_dir
     try:
         return project_docs_dir() / name
@@ -169,6 +175,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
     OUT/report/ receives report.md, report.html (figures inline), verdicts.json
     (one entry per Table 1 cell), fig3-fig10 and reaching.gif.
     """
+    from .analysis.reproduction import match_mark
     from .experiments import reproduce as R
 
     console = Console()
@@ -179,10 +186,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
                                trials_per_task)  # validate before any work
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
-    if write_docs:
-        if results_md is not None:
-            raise click.UsageError("give either --write-docs or --results-md, not both")
-        results_md = _docs_file("results.md")
+    results_md = _markdown_target(write_docs, results_md, "results.md")
     command = "terl reproduce " + " ".join(sys.argv[2:])
     try:
         result = R.reproduce(out, experiments, seed_list, preset, overrides, workers,
@@ -191,7 +195,8 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
     except (ConfigError, ICubModelError) as err:
         raise click.UsageError(str(err)) from None
     for cell in result["cells"]:
-        mark = {True: "[green]✓[/]", False: "[red]✗[/]", None: "—"}[cell["match"]]
+        colour = {True: "green", False: "red", None: "default"}[cell["match"]]
+        mark = f"[{colour}]{match_mark(cell)}[/]"
         console.print(f"{cell['test']:>9} {cell['model']:>5} {cell['criterion']:<15} "
                       f"ours {cell['ours']}  paper {cell['paper']}  {mark}  p={cell['p_value']}")
     console.print(f"report: {result['report']}, {result['html']}, {result['verdicts']}"
@@ -227,10 +232,7 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
         ablation_configs(seed_list, tests, trials_per_task, overrides)  # validate before any work
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
-    if write_docs:
-        if results_md is not None:
-            raise click.UsageError("give either --write-docs or --results-md, not both")
-        results_md = _docs_file("ablation.md")
+    results_md = _markdown_target(write_docs, results_md, "ablation.md")
     try:
         result = run_ablation(out, seed_list, tests, workers, not no_progress, trials_per_task,
                               overrides, allow_code_change)

@@ -142,12 +142,15 @@ def fixed_prior(expert, out):
 
 @jit
 def logistic(p):
-    """Eq. 5's 1 / (1 + e^-p), without overflow for any p (exp of a non-positive number only),
-    so that compiled and reference mode agree even for p < -709."""
-    if p >= 0.0:
-        return 1.0 / (1.0 + math.exp(-p))
-    z = math.exp(p)
-    return z / (1.0 + z)
+    """Eq. 5: 1 / (1 + e^-p), without overflow for any p.
+
+    Below p = -700, e^-p would overflow (an error in reference mode, inf in compiled
+    code); there 1 / (1 + e^-p) equals e^p to double precision.  Above, the printed
+    form is kept, so results are bit-identical to it wherever it is finite.
+    """
+    if p < -700.0:
+        return math.exp(p)
+    return 1.0 / (1.0 + math.exp(-p))
 
 
 @jit
