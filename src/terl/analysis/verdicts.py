@@ -90,7 +90,8 @@ def table1(tables: dict[str, pa.Table]) -> list[dict]:
             exp_second = speed.get(("EXP", 1, _task(learn, 1)))
             if second is not None and exp_second is not None:
                 m, e = second[:, :window].mean(axis=1), exp_second[:, :window].mean(axis=1)
-                if model == "EXP":  # the yardstick itself: no test, and not counted as a match
+                yardstick = model == "EXP"  # no test of EXP against itself, no match counted
+                if yardstick:
                     letter, t, p = "N", float("nan"), float("nan")
                     statistic = "none: EXP is the learning-from-scratch reference (N by definition)"
                 else:
@@ -99,7 +100,7 @@ def table1(tables: dict[str, pa.Table]) -> list[dict]:
                                  f"EXP)")
                 cells.append(_cell(test, model, "learning speed", letter, paper_l, statistic, t,
                                    p, {"model_mean": float(m.mean()), "exp_mean": float(e.mean())},
-                                   by_definition=model == "EXP"))
+                                   by_definition=yardstick))
             first_task = _task(learn, 0)
             b, a = before.get((model, 0, first_task)), after.get((model, 1, first_task))
             if b is not None and a is not None:
