@@ -35,5 +35,8 @@ def synthetic_table(experiment: str, blocks: dict):
                              "seed": seed, "phase": phase, "block": block, "task": task,
                              "trial": trial, "steps": int(n), "reward": float(n < 600),
                              "outcome": "target" if n < 600 else "timeout",
-                             "actor_prior": [1.0], "critic_prior": [1.0]})
+                             "actor_prior": [1.0], "critic_prior": [1.0],
+                             "actor_frozen": [False], "critic_frozen": [False],
+                             "actor_learning": [1.0], "critic_learning": [1.0],
+                             "copied": [-1, -1, -1, -1]})
     return pa.Table.from_pylist(rows, schema=SCHEMA)

@@ -198,6 +198,24 @@ class OracleAgent:
                            g_LA=None, g_LC=None, u=self.u)               # eqs. 12-13: delta_0 = 0
         return a.copy()
 
+    def _recruit(self, W, b, WG, frozen):
+        """Decision 37: a task settled (prior > threshold) on an expert frozen for another task
+        learns on a copy of it in the free expert least used by the other trained tasks."""
+        g = softmax_prior(WG[self.task], self.c["kappa"])
+        best = int(np.argmax(g))
+        if not (frozen[best] and g[best] > self.c["freeze_threshold"]):
+            return
+        others = [softmax_prior(WG[k], self.c["kappa"]) for k in range(self.K)
+                  if k != self.task and self.trained[k]]
+        usage = np.max(others, axis=0) if others else np.zeros(self.E)
+        free = [e for e in range(self.E) if not frozen[e]]
+        if not free:
+            return
+        dst = min(free, key=lambda e: (usage[e], e))
+        W[dst], b[dst] = W[best].copy(), b[best].copy()
+        WG[self.task, [best, dst]] = WG[self.task, [dst, best]]
+        self.copied.append((best, dst))
+
     def step(self, theta, r, ended, timed_out):
         c, prev = self.c, self.record
         self.t += 1
@@ -230,8 +248,10 @@ class OracleAgent:
                 tie = self.tie_rank[self.task]
                 gLA = learning_responsibility(gA1, self.frozen_A, tie, c["zeta"], c["learning_ranks"], excl)  # eq. 17
                 gLC = learning_responsibility(gC1, self.frozen_C, tie, c["zeta"], c["learning_ranks"], excl)  # eq. 17
-            else:
-                gLA, gLC = gA1.copy(), gC1.copy()                        # SIM / EXP: fixed prior
+            else:                                                        # SIM / EXP: fixed prior
+                share = 1.0 if c["baseline_rate"] == "one" else \
+                    1.0 / sum(c["zeta"] ** -r for r in range(c["learning_ranks"]))  # decision 38
+                gLA, gLC = share * gA1, share * gC1
             m = (a1[None, :] - aE1) * aE1 * (1 - aE1)                    # eq. 18, m_{ej}
             step_A = c["eta_actor"] * delta * gLA[:, None] * m           # (E, J)
             self.W_A += step_A[:, :, None] * f1[None, None, :]           # eq. 18
@@ -241,6 +261,11 @@ class OracleAgent:
             self.W_C += step_C[:, None] * f1[None, :]                    # eq. 22
             if c["learn_critic_bias"]:
                 self.b_C += step_C                                       # eq. 22, feature 1
+        failed = timed_out if not ended else r <= 0                      # decision 37: a failed trial
+        self.copied = []
+        if self.learning and self.gated and c["recruit_copy"] and (ended or timed_out) and failed:
+            self._recruit(self.W_A, self.b_A, self.W_AG, self.frozen_A)
+            self._recruit(self.W_C, self.b_C, self.W_CG, self.frozen_C)
         a = None
         if not (ended or timed_out):
             self.u = c["v"] if self.t <= c["exploitation_steps"] else self.u * (1 - c["beta"])  # Sec. 2.3.8

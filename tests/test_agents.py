@@ -108,3 +108,67 @@ def test_forgetting_test_replays_the_same_trials_so_exp_is_unchanged_exactly():
         steps = table.column("steps").to_numpy()
         before, after = steps[phase == "before"][:10], steps[phase == "after"]
         assert np.array_equal(before, after) == identical, (model, before, after)
+
+
+def _settled(gating_row_best, E=6):
+    """Gating weights (2 tasks, E experts): task 0 on expert 1; task 1 on ``gating_row_best``."""
+    gating = np.zeros((2, E))
+    gating[0, 1] = 0.1  # prior ~1 (kappa = 0.01)
+    gating[1, gating_row_best] = 0.1
+    gating[1, 4] = 0.02  # task 1's second choice
+    return gating
+
+
+@pytest.mark.parametrize("critic", [False, True])
+def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(critic):  # decision 37
+    from terl.agents.terl import frozen_by_other_tasks, recruit_copy
+
+    E, J, D = 6, 2, 5
+    rng = np.random.default_rng(0)
+    W = rng.normal(size=(E, D) if critic else (E, J, D))
+    b = rng.normal(size=E if critic else (E, J))
+    gating = _settled(1, E)
+    gating[0, 3] = 0.07  # task 0 also uses expert 3 a little (prior 0.05)
+    trained = np.array([True, True])
+    frozen, tmp, g, usage = np.zeros(E, bool), np.zeros(E), np.zeros(E), np.zeros(E)
+    frozen_by_other_tasks(gating, trained, 1, 0.01, 0.9, tmp, frozen)
+    assert list(np.flatnonzero(frozen)) == [1]
+    before_W, before_b, before_gating = W.copy(), b.copy(), gating.copy()
+    source, copy = recruit_copy(W, b, gating, trained, 1, 0.01, 0.9, frozen, g, usage, tmp)
+    # the free expert least used by task 0: not 1 (frozen), not 3 (used a little), lowest index
+    assert (source, copy) == (1, 0)
+    np.testing.assert_array_equal(W[0], before_W[1])
+    np.testing.assert_array_equal(b[0], before_b[1])
+    np.testing.assert_array_equal(W[1:], before_W[1:])  # the frozen expert is untouched
+    assert gating[1, 0] == before_gating[1, 1] and gating[1, 1] == before_gating[1, 0]
+    np.testing.assert_array_equal(gating[0], before_gating[0])  # other tasks' gating untouched
+
+
+def test_recruit_copy_needs_a_frozen_settled_expert():  # decision 37
+    from terl.agents.terl import recruit_copy
+
+    E = 6
+    W, b = np.ones((E, 3)), np.ones(E)
+    trained = np.array([True, True])
+    g, usage, tmp = np.zeros(E), np.zeros(E), np.zeros(E)
+    not_frozen = np.zeros(E, bool)
+    assert recruit_copy(W, b, _settled(1), trained, 1, 0.01, 0.9, not_frozen, g, usage,
+                        tmp) == (-1, -1)
+    frozen = np.zeros(E, bool)
+    frozen[1] = True
+    unsettled = _settled(1)
+    unsettled[1, 1] = 0.01  # task 1's prior on expert 1 below the threshold
+    assert recruit_copy(W, b, unsettled, trained, 1, 0.01, 0.9, frozen, g, usage, tmp) == (-1, -1)
+
+
+def test_recruit_copy_only_after_failed_trials():  # decision 37
+    """B (the same target as A) re-uses A's frozen expert: its timeouts copy it, its
+    successes never do."""
+    config = make_config("same", seeds=[1], models=["TERL"], overrides=["agent.recruit_copy=true"])
+    lane = Lane(config, "TERL", 1)
+    lane.trials(np.full(200, 0), learning=True)
+    out = lane.trials(np.full(60, 1), learning=True)
+    failed = out["steps"] == config.arm.timeout
+    copied = out["copied"][:, 0] >= 0
+    assert copied.any() and failed.any() and (~failed).any()
+    assert not (copied & ~failed).any()

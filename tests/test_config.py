@@ -11,8 +11,17 @@ def test_presets_differ_exactly_in_the_documented_switches():
     reproduce, paper = make_config("same"), make_config("same", preset="paper")
     diff = {k for k, v in reproduce.agent.__dict__.items() if getattr(paper.agent, k) != v}
     assert diff == set(PRESETS["paper"]) == {"noise", "epsilon", "learn_actor_bias",
-                                             "eq16_posterior", "freeze_scope"}
+                                             "eq16_posterior", "freeze_scope", "recruit_copy",
+                                             "baseline_rate"}
     assert reproduce.agent.learn_critic_bias is False and paper.agent.learn_critic_bias is False
+
+
+def test_recruit_copy_needs_other_task_freezing():  # decision 37
+    with pytest.raises(ConfigError, match="agent.recruit_copy = true is not allowed with "
+                                          "agent.freeze_scope = 'current_task'"):
+        make_config("same", overrides=["agent.freeze_scope='current_task'"])
+    assert make_config("same", overrides=["agent.freeze_scope='current_task'",
+                                          "agent.recruit_copy=false"]).preset == "custom"
 
 
 def test_toml_round_trip_is_exact(tmp_path):

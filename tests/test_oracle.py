@@ -39,8 +39,9 @@ VARIANTS = [
     ("reproduce", ("agent.learn_actor_bias=false",)),
     ("reproduce", ("agent.learn_critic_bias=true",)),
     ("reproduce", ("agent.eq16_posterior='h_t-1'",)),
-    ("reproduce", ("agent.freeze_scope='current_task'",)),
+    ("reproduce", ("agent.freeze_scope='current_task'", "agent.recruit_copy=false")),
     ("reproduce", ("agent.bootstrap_timeout=true",)), ("reproduce", ("agent.noise_reset=false",)),
+    ("reproduce", ("agent.recruit_copy=false",)), ("reproduce", ("agent.baseline_rate='one'",)),
     # non-default values of fields whose default (1.0, 0.0) would hide a misplaced one
     ("reproduce", ("features.sigma2=2.0", "arm.B_s=0.3")),
 ]
@@ -73,12 +74,17 @@ def oracle_inputs(config):
     return arm, grid, dict(vars(config.agent))
 
 
-def setup(model, variant, seed=0):
+#: decision 37's harness: task 1 starts settled (prior ~0.98) on expert 2, which task 0
+#: freezes, so that a failed trial of task 1 makes a copy (with recruit_copy on)
+SETTLED_VARIANTS = [("reproduce", ()), ("reproduce", ("agent.recruit_copy=false",))]
+
+
+def setup(model, variant, seed=0, settled=False):
     """A compiled lane and an oracle agent with identical parameters and noise streams.
 
     The gating weights start away from 0 (expert 2 dominant for task 0 and ahead for
     task 1) so that freezing, which needs a prior above 0.9, acts within a few trials
-    and changes which experts learn task 1.
+    and changes which experts learn task 1; ``settled``: see SETTLED_VARIANTS.
     """
     preset, overrides = variant
     config = make_config("similar", preset=preset, seeds=[seed], models=[model],
@@ -87,7 +93,7 @@ def setup(model, variant, seed=0):
     rng = np.random.default_rng(100 + seed)
     for W in (lane.agent.W_AG, lane.agent.W_CG):
         W[:] = rng.normal(0.0, 0.01, W.shape)
-        W[:, min(2, W.shape[1] - 1)] += (0.05, 0.03)
+        W[:, min(2, W.shape[1] - 1)] += (0.05, 0.06 if settled else 0.03)
     arm, grid, agent = oracle_inputs(config)
     params = {k: getattr(lane.agent, k).copy() for k in (*WEIGHTS, "tie_rank")}
     oracle = O.OracleAgent(model, agent, len(config.tasks), grid, params,
@@ -136,7 +142,8 @@ def compare_step(lane, oracle, t, row, ended, learning, gated):
 def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent):
     """One trial of the compiled agent and the oracle on the same (compiled) arm.
 
-    Returns the outcome and whether any expert was frozen (Sec. 2.3.7) in the trial.
+    Returns the outcome, whether any expert was frozen (Sec. 2.3.7) in the trial and
+    whether a copy was made at its end (decision 37).
     """
     arm, buf = lane.plant.arm, lane.buf
     tx, ty = config.targets[config.tasks[task]]
@@ -163,17 +170,36 @@ def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent):
         compare_step(lane, oracle, t, cur, reached, learning, gated)
         froze = froze or buf.frozen_A.any()
         if reached:
-            return "target", froze
-    return "timeout", froze
+            return "target", froze, same_copies(buf, oracle)
+    return "timeout", froze, same_copies(buf, oracle)
+
+
+def same_copies(buf, oracle) -> bool:
+    """The trial's copies (decision 37) agree; True if any was made."""
+    ours = [(int(buf.copied[i]), int(buf.copied[i + 1])) for i in (0, 2) if buf.copied[i] >= 0]
+    assert sorted(ours) == sorted(oracle.copied), (ours, oracle.copied)
+    return bool(ours)
+
+
+def lockstep_schedule(config, lane, oracle):
+    rng_env, rng_agent = np.random.default_rng(1), np.random.default_rng(0)
+    return zip(*[lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent)
+                 for task, learning in SCHEDULE])
+
+
+@pytest.mark.parametrize("variant", SETTLED_VARIANTS, ids=variant_id)
+@pytest.mark.parametrize("model", MODELS)
+def test_recruited_copies_match_the_oracle(model, variant):  # decision 37
+    config, lane, oracle, _ = setup(model, variant, settled=True)
+    outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
+    assert any(copied) == (config.agent.recruit_copy and model in ("TERL", "TERLs")), outcomes
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=variant_id)
 @pytest.mark.parametrize("model", MODELS)
 def test_agent_step_matches_the_oracle(model, variant):
     config, lane, oracle, _ = setup(model, variant)
-    rng_env, rng_agent = np.random.default_rng(1), np.random.default_rng(0)
-    outcomes, froze = zip(*[lockstep_trial(config, lane, oracle, task, learning, rng_env,
-                                           rng_agent) for task, learning in SCHEDULE])
+    outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
     learned = [o for o, (_, learning) in zip(outcomes, SCHEDULE) if learning]
     # the comparison covered both ends of a learning trial (eq. 12's t = T and the timeout)
     assert "target" in learned and "timeout" in learned, outcomes

@@ -6,6 +6,7 @@ import sys
 
 import pytest
 
+from terl import load_results
 from terl.experiments.reproduce import EXPERIMENTS, reproduce
 
 TINY = ["experiment.forgetting_trials=2", "arm.timeout=150", "icub.timeout=150"]
@@ -31,7 +32,8 @@ def test_every_figure_is_written(tiny_reproduction):
 def test_report_has_every_section_and_inline_figures(tiny_reproduction):
     out, result = tiny_reproduction
     text = (out / "report" / "report.md").read_text()
-    for section in ("command: `", "## Table 1 — verdicts", "## Six tasks — overall performance",
+    for section in ("command: `", "## Table 1 — verdicts", "## Claims of Secs. 3.2–3.4",
+                    "## Six tasks — overall performance",
                     "Fig. 3", "Fig. 4", "Fig. 5", "Fig. 7", "Fig. 8", "Fig. 9", "Fig. 10",
                     "Fig. 12", "Fig. 13", "Fig. 14", "## iCub — reward over the first 500",
                     "## Metrics per task", "forward transfer", "jumpstart", "## Configurations",
@@ -62,6 +64,35 @@ def test_verdicts_json_has_one_entry_per_table1_cell(tiny_reproduction):
     assert all(isinstance(c["match"], bool) for c in cells if c not in reference)
 
 
+def test_claims_json_and_report_section(tiny_reproduction):
+    out, result = tiny_reproduction
+    claims = json.loads((out / "report" / "claims.json").read_text())
+    names = {c["claim"] for c in claims}
+    for expected in ("fig5_same", "fig5_similar", "fig5_different", "first_task_same_TERL<EXP",
+                     "six_tasks_TERL<EXP", "six_tasks_TERL<SIM", "six_tasks_TERLs<TERL",
+                     "six_tasks_transfer_A->C", "six_tasks_transfer_B->F",
+                     "interleaved_TERL<EXP", "interleaved_TERLs<SIM",
+                     "interleaved_performance_vs_variance", "TERL_never_forgets"):
+        assert expected in names, expected
+    assert all({"claim", "section", "paper", "test", "holds"} <= set(c) for c in claims)
+    assert all(isinstance(c["holds"], bool) for c in claims)
+    text = (out / "report" / "report.md").read_text()
+    assert "## Claims of Secs. 3.2–3.4" in text
+    assert text.count("| fig5_") == 3 and f"of {len(claims)} claims hold" in text
+
+
+def test_holdout_seeds_get_their_own_table1_and_claims(tmp_path):
+    result = reproduce(tmp_path, experiments=("same",), seeds=(0, 1), overrides=TINY,
+                       trials_per_task=6, progress=False, holdout_seeds=(2, 3))
+    held = json.loads((tmp_path / "report" / "claims_holdout.json").read_text())
+    assert {c["claim"] for c in held} >= {"fig5_same", "first_task_same_TERL<EXP"}
+    cells = json.loads((tmp_path / "report" / "verdicts_holdout.json").read_text())
+    assert len(cells) == 6 and (tmp_path / "holdout" / "same" / "lanes").is_dir()
+    seeds = set(load_results(tmp_path / "holdout" / "same").column("seed").to_pylist())
+    assert seeds == {2, 3}
+    assert "## Held-out seeds 2–3" in result["markdown"]
+
+
 def test_reproduce_resumes_without_rerunning(tiny_reproduction):
     out, _ = tiny_reproduction
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/lanes/*.parquet")}
@@ -78,24 +109,30 @@ def terl(*args, cwd=None):
 def test_ablate_smoke(tmp_path):
     elsewhere = tmp_path / "cwd"
     (elsewhere / "docs").mkdir(parents=True)  # a docs/ folder where the command runs
-    result = terl("ablate", "--seeds", "2", "--only", "similar", "--trials-per-task", "5",
+    result = terl("ablate", "--seeds", "2", "--only", "similar,interleaved", "--trials-per-task", "5",
                   "--set", "arm.timeout=120", "--set", "experiment.forgetting_trials=2",
                   "--out", str(tmp_path), "--no-progress", cwd=elsewhere)
     assert result.returncode == 0, result.stderr
     assert list(elsewhere.rglob("*")) == [elsewhere / "docs"]  # nothing written outside --out
     text = (tmp_path / "ablation.md").read_text()
     for variant in ("reproduce", "paper (all switches)", "noise: eq. 7 mixture", "epsilon = 20",
-                    "no actor-bias learning", "eq. 16 with h_{t-1}", "freezing on current task"):
-        assert f"| {variant} | similar |" in text, variant
+                    "no actor-bias learning", "eq. 16 with h_{t-1}",
+                    "freezing on current task (no copies)", "no recruited copies (decision 37)",
+                    "baselines at g^L = 1 (decision 38)"):
+        assert f"| {variant} | similar |" in text and f"| {variant} | interleaved |" in text
     rows = json.loads((tmp_path / "ablation.json").read_text())
-    assert len(rows) == 7 and all("TERL_first50" in r and "SIM_forgetting" in r for r in rows)
+    assert len(rows) == 18
+    assert all("TERL_first50" in r and "SIM_forgetting" in r for r in rows if r["test"] == "similar")
+    assert all("TERL_overall" in r and r["TERL_lock_ins"] >= 0 for r in rows
+               if r["test"] == "interleaved")
 
 
 @pytest.mark.parametrize("args,message", [
     (["reproduce", "--only", "six-task"], "--only contains 'six-task'"),
     (["reproduce", "--trials-per-task", "0"], "--trials-per-task 0 is not allowed"),
     (["reproduce", "--set", "agent.kappa=0"], "agent.kappa = 0.0 is not allowed"),
-    (["ablate", "--only", "interleaved"], "--only contains 'interleaved'"),
+    (["ablate", "--only", "icub"], "--only contains 'icub'"),
+    (["reproduce", "--seeds", "0-3", "--holdout-seeds", "3-4"], "seed(s) 3 are also in --seeds"),
     (["reproduce", "--write-docs", "--results-md", "x.md"], "either --write-docs or --results-md"),
 ])
 def test_bad_input(args, message):
@@ -108,3 +145,4 @@ def test_write_docs_targets_the_source_checkouts_docs():
 
     from terl._source import project_docs_dir
     assert project_docs_dir() == Path(__file__).resolve().parents[1] / "docs"
+

@@ -22,13 +22,18 @@ CHANGES = {
     "eq16_posterior": ("h_t-1", "TERL"), "freeze_scope": ("current_task", "TERL"),
     "bootstrap_timeout": (True, "SIM"), "noise_reset": (False, "SIM"),
     "actor_weight_init": (0.1, "EXP"), "actor_bias_init": (0.3, "EXP"),
-    "scattered_bias_init": (0.5, "TERLs"),
+    "scattered_bias_init": (0.5, "TERLs"), "recruit_copy": (False, "TERL"),
+    "baseline_rate": ("one", "EXP"),
 }
+#: overrides that a change needs (a config that is refused otherwise)
+NEEDS = {"freeze_scope": ["agent.recruit_copy=false"]}
+#: changes tested on test_oracle's settled harness, where they act
+SETTLED = {"recruit_copy"}
 
 
-def short_run(model, overrides=()):
+def short_run(model, overrides=(), settled=False):
     """Per-trial reaching times and final weights of the SCHEDULE's trials."""
-    _, lane, _, _ = setup(model, ("reproduce", tuple(overrides)))
+    _, lane, _, _ = setup(model, ("reproduce", tuple(overrides)), settled=settled)
     steps = [lane.trials(np.array([task]), learning)["steps"] for task, learning in SCHEDULE]
     return np.concatenate(steps), [getattr(lane.agent, name) for name in WEIGHTS]
 
@@ -42,8 +47,9 @@ def test_changing_an_agent_field_changes_the_results(field):
     value, model = CHANGES[field]
     assert value != getattr(AgentConfig(), field)
     text = repr(value).replace("'", '"') if isinstance(value, str) else str(value).lower()
-    base_steps, base_weights = short_run(model)
-    steps, weights = short_run(model, [f"agent.{field}={text}"])
+    settled = field in SETTLED
+    base_steps, base_weights = short_run(model, settled=settled)
+    steps, weights = short_run(model, [f"agent.{field}={text}", *NEEDS.get(field, [])], settled)
     same_weights = all(a.shape == b.shape and np.array_equal(a, b)
                        for a, b in zip(base_weights, weights))
     assert not (np.array_equal(base_steps, steps) and same_weights), field

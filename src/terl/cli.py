@@ -1,4 +1,4 @@
-"""Command line: `terl run`, `terl report`, `terl config`."""
+"""Command line: `terl run`, `reproduce`, `ablate`, `report`, `inspect`, `config`."""
 
 from __future__ import annotations
 
@@ -144,6 +144,18 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
     console.print(f"figures: {paths['curves']}, {paths['forgetting_plot']}")
 
 
+def _holdout(text, seeds):
+    """--holdout-seeds: parsed, and disjoint from the seeds the defaults were chosen on."""
+    if not text:
+        return None
+    held = parse_seeds(text)
+    both = sorted(set(held) & set(seeds))
+    if both:
+        raise ConfigError(f"--holdout-seeds {text!r} is not allowed: seed(s) "
+                          f"{', '.join(map(str, both))} are also in --seeds")
+    return held
+
+
 def _seeds_or_default(seeds):
     from .experiments.reproduce import PAPER_SEEDS
     return parse_seeds(seeds) if seeds else PAPER_SEEDS
@@ -165,15 +177,20 @@ def _seeds_or_default(seeds):
 @write_docs_option("docs/results.md (and docs/figures/reproduce/)")
 @trials_option("for a quick look: N trials per task (interleaved: N x 6) instead of the "
                "paper's counts")
+@click.option("--holdout-seeds", help="also run the 2D experiments on these held-out seeds "
+              "(N, A-B or A,B,...; the committed set: 10-19) and report their Table 1 and "
+              "claims; they must not overlap --seeds")
 @workers_option
 @no_progress_option
 @allow_code_change_option
 def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trials_per_task,
-              workers, no_progress, allow_code_change):
+              holdout_seeds, workers, no_progress, allow_code_change):
     """Run every experiment of the paper (2D and iCub) and write a self-contained report.
 
     OUT/report/ receives report.md, report.html (figures inline), verdicts.json
-    (one entry per Table 1 cell), fig3-fig10 and reaching.gif.
+    (one entry per Table 1 cell), claims.json (each claim of Secs. 3.2-3.4 with its
+    statistic), fig3-fig14 and reaching.gif; with --holdout-seeds also
+    verdicts_holdout.json and claims_holdout.json.
     """
     from .analysis.reproduction import match_mark
     from .experiments import reproduce as R
@@ -182,6 +199,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
     try:
         experiments = parse_choices(only, "--only", R.EXPERIMENTS, R.EXPERIMENTS)
         seed_list = _seeds_or_default(seeds)
+        held = _holdout(holdout_seeds, seed_list)
         R.reproduction_configs(experiments, seed_list, preset, overrides,
                                trials_per_task)  # validate before any work
     except ConfigError as err:
@@ -191,7 +209,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
     try:
         result = R.reproduce(out, experiments, seed_list, preset, overrides, workers,
                              not no_progress, command.strip(), results_md, trials_per_task,
-                             allow_code_change)
+                             allow_code_change, held)
     except (ConfigError, ICubModelError) as err:
         raise click.UsageError(str(err)) from None
     for cell in result["cells"]:
@@ -199,13 +217,17 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
         mark = f"[{colour}]{match_mark(cell)}[/]"
         console.print(f"{cell['test']:>9} {cell['model']:>5} {cell['criterion']:<15} "
                       f"ours {cell['ours']}  paper {cell['paper']}  {mark}  p={cell['p_value']}")
-    console.print(f"report: {result['report']}, {result['html']}, {result['verdicts']}"
-                  + (f"; {results_md}" if results_md else ""))
+    claims = result["claim_list"]
+    console.print(f"claims of Secs. 3.2-3.4: {sum(c['holds'] for c in claims)} of {len(claims)} "
+                  f"hold; not holding: {', '.join(c['claim'] for c in claims if not c['holds']) or 'none'}")
+    console.print(f"report: {result['report']}, {result['html']}, {result['verdicts']}, "
+                  f"{result['claims']}" + (f"; {results_md}" if results_md else ""))
 
 
 @main.command()
 @click.option("--seeds", help="N, A-B or A,B,... [default: the committed seeds 0-9]")
-@click.option("--only", help="comma-separated subset of same,similar,different [default: all]")
+@click.option("--only", help="comma-separated subset of same,similar,different,six-tasks,"
+                             "interleaved [default: all]")
 @click.option("--out", type=click.Path(file_okay=False), default="runs/ablate", show_default=True)
 @trials_option("for a quick look: N trials per task")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
@@ -218,10 +240,13 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
 @allow_code_change_option
 def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs, workers,
            no_progress, allow_code_change):
-    """Each SPEC §3 switch (and the paper preset) against `reproduce`, same seeds.
+    """Each switch (SPEC §3, decisions 37-38) and the paper preset against `reproduce`,
+    same seeds.
 
-    Writes OUT/ablation.md, .csv and .json: per switch and test, TERL's and
-    EXP's second-task first-50 reaching time and SIM's and TERL's forgetting.
+    Writes OUT/ablation.md, .csv and .json: per switch and two-task test, TERL's
+    and EXP's second-task first-50 reaching time and SIM's and TERL's forgetting;
+    per switch and six-task test (sequential, interleaved), SIM's, EXP's and
+    TERL's mean reaching time and TERL's lock-ins.
     """
     from .experiments.ablation import TESTS, ablate as run_ablation
 
@@ -259,6 +284,34 @@ def report_command(run_dir, window):
     except FileNotFoundError as err:
         raise click.UsageError(str(err)) from None
     console.print(f"written: {', '.join(str(p) for p in paths.values())}")
+
+
+@main.command(name="inspect")
+@click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@click.option("--model", default="TERL", show_default=True, type=click.Choice(MODELS))
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option("--task", required=True, help="task name, e.g. E")
+@click.option("--every", default=25, show_default=True, type=click.IntRange(min=1),
+              help="trials per printed row")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
+              help="figure file [default: RUN_DIR/inspect/MODEL_seedN_TASK.png]")
+@click.option("--no-plot", is_flag=True, help="print only")
+def inspect_command(run_dir, model, seed, task, every, plot_path, no_plot):
+    """One lane's gating over one task: priors, frozen experts (and for which task),
+    learning experts, copies and reaching time, from the stored lane file."""
+    from .analysis.inspect import load_history, plot_history, print_history
+
+    console = Console()
+    try:
+        history = load_history(run_dir, model, seed, task)
+    except (FileNotFoundError, ValueError) as err:
+        raise click.UsageError(str(err)) from None
+    print_history(history, console, every)
+    if not no_plot:
+        path = Path(plot_path) if plot_path else \
+            Path(run_dir) / "inspect" / f"{model}_seed{seed}_{task}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        console.print(f"figure: {plot_history(history, path)}")
 
 
 @main.command(name="config")

@@ -200,12 +200,27 @@ class AgentConfig(_Section):
     bootstrap_timeout: bool = param(False, "v_T = v(s_T) at timeout instead of 0 (eqs. 12-13 "
                                     "set 0)")
     noise_reset: bool = param(True, "reset the noise generator a^N to 0 at each trial start")
+    recruit_copy: bool = param(True, "after a failed learning trial, a task whose prior "
+                               "concentrates (> freeze_threshold) on an expert frozen for another "
+                               "task copies it into the free expert least used by other tasks "
+                               "and learns on the copy (decision 37; needs freeze_scope "
+                               "'other_tasks')")
+    baseline_rate: str = param("main_expert", "g^L of SIM's and EXP's one expert per task: 'one' or "
+                               "'main_expert', eq. 17's rank-0 share as TERL's main expert "
+                               "(0.834; decision 38)", choices=("one", "main_expert"))
     actor_weight_init: float = param(0.2, "TERL/SIM/EXP actor weights ~ U[-x, x]", ">= 0",
                                      _non_negative)
     actor_bias_init: float = param(0.1, "TERL/SIM/EXP actor biases ~ U[-x, x]", ">= 0",
                                    _non_negative)
     scattered_bias_init: float = param(1.0, "TERLs actor biases ~ U[-x, x] (weights 0)", ">= 0",
                                        _non_negative)
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.recruit_copy and self.freeze_scope != "other_tasks":
+            raise ConfigError(f"agent.recruit_copy = true is not allowed with agent.freeze_scope "
+                              f"= {self.freeze_scope!r}: copies recruit experts frozen for other "
+                              f"tasks (freeze_scope 'other_tasks'); set agent.recruit_copy = false")
 
 
 def _four(x):
@@ -250,7 +265,8 @@ class ICubConfig(_Section):
 #: Preset name -> the agent fields that define it (SPEC §0, §3): a preset sets these and
 #: nothing else.  ``reproduce`` is also the agent defaults.
 _PAPER = {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
-          "eq16_posterior": "h_t-1", "freeze_scope": "current_task"}
+          "eq16_posterior": "h_t-1", "freeze_scope": "current_task", "recruit_copy": False,
+          "baseline_rate": "one"}
 PRESETS: dict[str, dict[str, Any]] = {
     "reproduce": {key: AgentConfig.__dataclass_fields__[key].default for key in _PAPER},
     "paper": _PAPER,

@@ -41,7 +41,13 @@ def agent_params(model: str, cfg: AgentConfig) -> AgentParams:
         eq16_current_posterior=cfg.eq16_posterior == "h_t",
         freezing=gated, freeze_other_tasks=cfg.freeze_scope == "other_tasks",
         gating_learned=gated, bootstrap_timeout=cfg.bootstrap_timeout,
-        noise_reset=cfg.noise_reset)
+        noise_reset=cfg.noise_reset, recruit_copy=cfg.recruit_copy,
+        baseline_share=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg))
+
+
+def main_expert_share(cfg: AgentConfig) -> float:
+    """Eq. 17's g^L of rank 0: zeta^0 / sum_{r < learning_ranks} zeta^-r (0.834 by default)."""
+    return 1.0 / sum(cfg.zeta ** -r for r in range(cfg.learning_ranks))
 
 
 def n_experts(model: str, cfg: AgentConfig, n_tasks: int) -> int:

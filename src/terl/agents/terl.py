@@ -56,6 +56,8 @@ class AgentParams(NamedTuple):
     gating_learned: bool  #: TERL gating (eqs. 2-3, 8-9, 14-17, 19-21); False: fixed per task
     bootstrap_timeout: bool  #: v_T = v(s_T) at timeout instead of 0
     noise_reset: bool  #: a^N = 0 at each trial start
+    recruit_copy: bool  #: a task settled on a frozen expert learns on a copy of it (decision 37)
+    baseline_share: float  #: SIM/EXP g^L of their one expert: 1, or eq. 17's rank-0 share
 
 
 class AgentState(NamedTuple):
@@ -100,6 +102,8 @@ class Scratch(NamedTuple):
     frozen_A: np.ndarray  #: (E,) bool
     frozen_C: np.ndarray  #: (E,) bool
     tmp: np.ndarray  #: (E,)
+    usage: np.ndarray  #: (E,) highest prior of each expert over the other trained tasks
+    copied: np.ndarray  #: (4,) int: actor (from, to), critic (from, to) of this trial's copy, or -1
 
 
 def make_scratch(n_experts: int, grid) -> Scratch:
@@ -109,7 +113,7 @@ def make_scratch(n_experts: int, grid) -> Scratch:
                    z((2, D)),
                    z(2, np.int64), z((2, E)), z((2, E)), z((2, E)), z((2, E, J)), z((2, J)),
                    z((2, E)), z(2), z(J), z(J), z(1), z(E), z(E), z(E), z(E), z(E),
-                   z(E, np.bool_), z(E, np.bool_), z(E))
+                   z(E, np.bool_), z(E, np.bool_), z(E), z(E), np.full(4, -1, np.int64))
 
 
 # --- gating networks: functioning -------------------------------------------
@@ -332,6 +336,45 @@ def frozen_by_current_task(g, threshold, out):
         out[e] = g[e] > threshold
 
 
+@jit
+def recruit_copy(W, b, gating, trained, task, kappa, threshold, frozen, g, usage, tmp):
+    """Decision 37: if ``task``'s prior concentrates (> threshold) on an expert frozen for
+    another task, copy that expert into the free expert least used by the other trained
+    tasks and give the task's gating weight to the copy, which then learns.
+
+    The frozen expert keeps serving its own task (no overwriting); the task keeps the
+    skill it selected (transfer) and refines it on the copy.  ``W``, ``b`` are an actor's
+    or critic's expert weights and biases, ``gating`` its gating weights (K, E), ``frozen``
+    the trial's mask (Sec. 2.3.7, SPEC §3.4).  Returns (source, copy), or (-1, -1).
+    """
+    prior(gating[task], kappa, g)
+    best = 0
+    for e in range(g.shape[0]):
+        if g[e] > g[best]:
+            best = e
+    if not (frozen[best] and g[best] > threshold):
+        return -1, -1
+    usage[:] = 0.0
+    for k in range(gating.shape[0]):
+        if k == task or not trained[k]:
+            continue
+        prior(gating[k], kappa, tmp)
+        for e in range(g.shape[0]):
+            usage[e] = max(usage[e], tmp[e])
+    free = -1
+    for e in range(g.shape[0]):
+        if not frozen[e] and (free < 0 or usage[e] < usage[free]):
+            free = e
+    if free < 0:  # every expert is frozen: nothing can learn a copy
+        return -1, -1
+    W[free] = W[best]
+    b[free] = b[best]
+    weight = gating[task, best]
+    gating[task, best] = gating[task, free]
+    gating[task, free] = weight
+    return best, free
+
+
 # --- experts: learning --------------------------------------------------------
 
 @jit
@@ -410,9 +453,10 @@ def learn(agent, hp, task, buf, prev, cur, delta):
                                 hp.learning_ranks, exclude, buf.g_LA)
         learning_responsibility(buf.g_C[prev], buf.frozen_C, agent.tie_rank[task], hp.zeta,
                                 hp.learning_ranks, exclude, buf.g_LC)
-    else:
-        buf.g_LA[:] = buf.g_A[prev]
-        buf.g_LC[:] = buf.g_C[prev]
+    else:  # SIM/EXP: their one expert per task, at g^L = hp.baseline_share (decision 38)
+        for e in range(buf.g_LA.shape[0]):
+            buf.g_LA[e] = hp.baseline_share * buf.g_A[prev, e]
+            buf.g_LC[e] = hp.baseline_share * buf.g_C[prev, e]
     nnz = buf.nnz[prev]
     actor_expert_update(agent.W_A, agent.b_A, hp.eta_actor * delta, buf.g_LA, buf.a[prev],
                         buf.a_E[prev], buf.index[prev], buf.value[prev], nnz, hp.learn_actor_bias)
@@ -425,6 +469,7 @@ def begin_trial(agent, hp, task, learning, buf):
     """Trial start: freezing masks for the trial, noise reset, task marked trained."""
     buf.frozen_A[:] = False
     buf.frozen_C[:] = False
+    buf.copied[:] = -1
     if hp.freezing and hp.freeze_other_tasks:
         # other tasks' gating rows do not change during this trial (eq. 16 and 21
         # touch only the current task's row), so the masks hold for the whole trial.
@@ -436,6 +481,18 @@ def begin_trial(agent, hp, task, learning, buf):
         agent.trained[task] = True
     if hp.noise_reset:
         buf.a_N[:] = 0.0
+
+
+@jit(inline=True)
+def recruit_after_failure(agent, hp, task, buf):
+    """Decision 37 at the end of a failed learning trial: a task whose prior concentrates on
+    an expert frozen for another task learns from then on on a copy of it."""
+    buf.copied[0], buf.copied[1] = recruit_copy(
+        agent.W_A, agent.b_A, agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold,
+        buf.frozen_A, buf.likelihood, buf.usage, buf.tmp)
+    buf.copied[2], buf.copied[3] = recruit_copy(
+        agent.W_C, agent.b_C, agent.W_CG, agent.trained, task, hp.kappa, hp.freeze_threshold,
+        buf.frozen_C, buf.likelihood, buf.usage, buf.tmp)
 
 
 STATUS_OK = 0
@@ -491,6 +548,10 @@ def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended
             return STATUS_NONFINITE_ACTION, u
     if learning:
         learn(agent, hp, task, buf, prev, cur, delta)
+        # a failed trial: a timeout, or an end without reward (the iCub's obstacle, other target)
+        failed = timed_out if not ended else r <= 0.0
+        if hp.recruit_copy and hp.freezing and (ended or timed_out) and failed:
+            recruit_after_failure(agent, hp, task, buf)
     if not (ended or timed_out):
         u = exploitation_level(t, u, hp.v, hp.beta, hp.exploitation_steps)
         noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)

@@ -1,4 +1,5 @@
-"""The self-contained report of `terl reproduce`: report.md, report.html, verdicts.json, figures."""
+"""The self-contained report of `terl reproduce`: report.md, report.html, verdicts.json,
+claims.json, figures."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from .. import __version__
 from ..config import Config
 from ..experiments.store import git_revision, now
 from . import paper_figures as P
+from .claims import all_claims, claims_markdown
 from .metrics import task_metrics
 from .summary import curves
 from .verdicts import table1
@@ -136,7 +138,21 @@ def icub_figures(out: Path, table: pa.Table, config: Config, run_dir: Path) -> d
     return paths
 
 
-def build_markdown(tables, configs, cells, paths, command, title_note="") -> str:
+def holdout_markdown(holdout: dict) -> str:
+    """The held-out seeds' Table 1 and claims (seeds never used to choose a default)."""
+    seeds = holdout["seeds"]
+    parts = [f"## Held-out seeds {seeds[0]}–{seeds[-1]}" if list(seeds) == list(
+        range(seeds[0], seeds[-1] + 1)) else f"## Held-out seeds {', '.join(map(str, seeds))}",
+        "", "The same 2D experiments and preset on seeds that were never used to choose a "
+        "default (docs/decisions.md, row 39): Table 1 and the claims, by the same rules.", ""]
+    if holdout["cells"]:
+        parts += ["### Table 1", "", verdicts_markdown(holdout["cells"]), ""]
+    parts += ["### Claims", "", claims_markdown(holdout["claims"]), ""]
+    return "\n".join(parts)
+
+
+def build_markdown(tables, configs, cells, paths, command, title_note="", claims=(),
+                   holdout=None) -> str:
     seeds = sorted({s for c in configs.values() for s in c.experiment.seeds})
     parts = [f"# TERL: reproduction of the paper's evaluation{title_note}", "",
              f"- command: `{command}`",
@@ -152,6 +168,13 @@ def build_markdown(tables, configs, cells, paths, command, title_note="") -> str
              "task's frozen trials after vs before the second task, paired t-test: B if "
              "significantly worse, else G.", "", verdicts_markdown(cells) if cells else "(no "
              "sequential test in this run)", ""]
+    if claims:
+        parts += ["## Claims of Secs. 3.2–3.4", "",
+                  "Each qualitative claim of the paper, its statistic over seeds and whether it "
+                  "holds (`claims.json` has every value per seed).", "", claims_markdown(claims),
+                  ""]
+    if holdout:
+        parts += [holdout_markdown(holdout)]
     if "six-tasks" in tables:
         parts += ["## Six tasks — overall performance (Fig. 9)", "",
                   overall_markdown(tables["six-tasks"]), ""]
@@ -199,14 +222,25 @@ def to_html(markdown: str, folder: Path) -> str:
 
 
 def write_reproduction_report(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
-                              command: str, run_dirs: dict[str, Path]) -> dict:
-    """Write report.md, report.html, verdicts.json and the figures into ``out``."""
+                              command: str, run_dirs: dict[str, Path],
+                              holdout: dict | None = None) -> dict:
+    """Write report.md, report.html, verdicts.json, claims.json and the figures into ``out``;
+    with ``holdout`` ({"seeds", "tables"}) also verdicts_holdout.json and claims_holdout.json."""
     out.mkdir(parents=True, exist_ok=True)
     cells = table1(tables)
+    claims = all_claims(tables)
     paths = draw_figures(out, tables, configs, run_dirs)
     (out / "verdicts.json").write_text(json.dumps(cells, indent=2))
-    markdown = build_markdown(tables, configs, cells, paths, command)
+    (out / "claims.json").write_text(json.dumps(claims, indent=2))
+    if holdout:
+        holdout = {**holdout, "cells": table1(holdout["tables"]),
+                   "claims": all_claims(holdout["tables"])}
+        (out / "verdicts_holdout.json").write_text(json.dumps(holdout["cells"], indent=2))
+        (out / "claims_holdout.json").write_text(json.dumps(holdout["claims"], indent=2))
+    markdown = build_markdown(tables, configs, cells, paths, command, claims=claims,
+                              holdout=holdout)
     (out / "report.md").write_text(markdown)
     (out / "report.html").write_text(to_html(markdown, out))
     return {"report": out / "report.md", "html": out / "report.html",
-            "verdicts": out / "verdicts.json", "cells": cells, "markdown": markdown, **paths}
+            "verdicts": out / "verdicts.json", "claims": out / "claims.json", "cells": cells,
+            "claim_list": claims, "markdown": markdown, **paths}

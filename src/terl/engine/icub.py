@@ -8,13 +8,11 @@ points below.
 
 from __future__ import annotations
 
-import numpy as np
-
 from .._jit import jit
-from ..agents.terl import STATUS_OK, agent_start, agent_step, current_priors
+from ..agents.terl import STATUS_OK, agent_start, agent_step
 from ..envs.icub import touch_outcome, touch_reward
 from ..envs.icub_env import TASKS
-from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step
+from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step, record_trial
 
 
 @jit
@@ -31,11 +29,6 @@ def step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, time
     if not (ended or timed_out):
         record_step(trace, t, buf, cur)
     return status, u
-
-
-@jit
-def priors(agent, hp, task, g_A, g_C):
-    current_priors(agent, hp, task, g_A, g_C)
 
 
 def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):
@@ -75,6 +68,5 @@ def run_trials(lane, tasks, learning, rng_agent, out, trace, hand=None):
         n, r, outcome, status = run_trial(lane, int(k), learning, rng_agent, trace, hand)
         if status != STATUS_OK:
             return i, status, n
-        out["steps"][i], out["reward"][i], out["outcome"][i] = n, r, outcome
-        priors(lane.agent, lane.hp, int(k), out["actor_prior"][i], out["critic_prior"][i])
+        record_trial(lane.agent, lane.hp, int(k), lane.buf, out, i, n, r, outcome)
     return len(tasks), STATUS_OK, 0

@@ -9,6 +9,10 @@ it holds no physics or learning rule of its own.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
+
 from .._jit import jit
 from ..agents.terl import STATUS_OK, agent_start, agent_step, current_priors
 from ..envs.planar_arm import arm_step, sample_start_posture, target_reached
@@ -16,6 +20,43 @@ from ..envs.planar_arm import arm_step, sample_start_posture, target_reached
 OUTCOME_TARGET = 0
 OUTCOME_TIMEOUT = 1
 OUTCOMES = ("target", "timeout", "obstacle", "other")  #: outcome codes 0-3 (iCub: 2, 3)
+
+
+class TrialRecords(NamedTuple):
+    """Per-trial outputs of a block (row i = trial i), written at each trial's end."""
+
+    steps: np.ndarray  #: (n,) int, reaching time
+    reward: np.ndarray  #: (n,) sum of rewards
+    outcome: np.ndarray  #: (n,) int, index into OUTCOMES
+    actor_prior: np.ndarray  #: (n, E) g^AG of the trial's task (eq. 3)
+    critic_prior: np.ndarray  #: (n, E) g^CG (eq. 9)
+    actor_frozen: np.ndarray  #: (n, E) bool, actor experts frozen in the trial (Sec. 2.3.7)
+    critic_frozen: np.ndarray  #: (n, E) bool
+    actor_learning: np.ndarray  #: (n, E) actor g^L of the trial's last learning step (eq. 17)
+    critic_learning: np.ndarray  #: (n, E) critic g^L
+    copied: np.ndarray  #: (n, 4) int, the trial's copies (decision 37): actor from, to, critic ...
+
+
+def trial_records(n: int, n_experts: int) -> TrialRecords:
+    E = n_experts
+    return TrialRecords(np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64),
+                        np.zeros((n, E)), np.zeros((n, E)), np.zeros((n, E), np.bool_),
+                        np.zeros((n, E), np.bool_), np.zeros((n, E)), np.zeros((n, E)),
+                        np.full((n, 4), -1, np.int64))
+
+
+@jit
+def record_trial(agent, hp, task, buf, out, i, steps, reward, outcome):
+    """Row i of ``out`` at the end of a trial of ``task``."""
+    out.steps[i] = steps
+    out.reward[i] = reward
+    out.outcome[i] = outcome
+    current_priors(agent, hp, task, out.actor_prior[i], out.critic_prior[i])
+    out.actor_frozen[i] = buf.frozen_A
+    out.critic_frozen[i] = buf.frozen_C
+    out.actor_learning[i] = buf.g_LA
+    out.critic_learning[i] = buf.g_LC
+    out.copied[i] = buf.copied
 
 
 def trace_width(n_joints: int, n_experts: int) -> int:
@@ -75,8 +116,9 @@ def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, l
 
 @jit
 def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
-               rng_env, rng_agent, buf, steps, rewards, outcomes, prior_A, prior_C, trace):
-    """Run one trial per entry of ``tasks``; write per-trial records in place.
+               rng_env, rng_agent, buf, out, trace):
+    """Run one trial per entry of ``tasks``; write per-trial records into ``out``
+    (:class:`TrialRecords`).
 
     ``trace`` records the last trial (see :func:`run_trial`).
     Returns ``(n_done, status, step)``: on a non-finite value the block stops at
@@ -89,8 +131,5 @@ def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
                                           trace)
         if status != STATUS_OK:
             return i, status, n
-        steps[i] = n
-        rewards[i] = r
-        outcomes[i] = outcome
-        current_priors(agent, hp, k, prior_A[i], prior_C[i])
+        record_trial(agent, hp, k, buf, out, i, n, r, outcome)
     return tasks.shape[0], STATUS_OK, 0

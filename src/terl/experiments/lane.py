@@ -18,9 +18,9 @@ from ..agents.models import agent_params, initial_state
 from ..agents.terl import make_scratch
 from ..config import MODELS, Config
 from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK
-from ..engine.planar import OUTCOMES, run_trials
+from ..engine.planar import OUTCOMES, run_trials, trial_records
 from ..envs.planar_arm import ArmParams
-from .store import lane_table
+from .store import PER_EXPERT, lane_table
 
 #: trials per compiled call: the granularity of progress reports
 CHUNK = 50
@@ -70,9 +70,8 @@ class PlanarPlant:
         if hand is not None:
             raise ValueError("hand trajectories are recorded for the iCub plant only")
         return run_trials(lane.agent, lane.hp, self.arm, lane.grid, self.targets, self.radius,
-                          self.timeout, tasks, learning, rng_env, rng_agent, lane.buf,
-                          out["steps"], out["reward"], out["outcome"], out["actor_prior"],
-                          out["critic_prior"], trace)
+                          self.timeout, tasks, learning, rng_env, rng_agent, lane.buf, out,
+                          trace)
 
 
 class ICubPlant:
@@ -142,7 +141,8 @@ class Lane:
     def trials(self, tasks: np.ndarray, learning: bool, trace: np.ndarray | None = None,
                generators=None, hand: np.ndarray | None = None, block: str = "",
                first_trial: int = 0) -> dict:
-        """Run one trial per task index in ``tasks``; return their records as arrays.
+        """Run one trial per task index in ``tasks``; return their records as arrays
+        ({field of :class:`terl.engine.planar.TrialRecords`: array}).
 
         ``trace``, an array of shape (rows, 3J + EJ), receives the last trial step
         by step (posture, executed action, a^A, each expert's a^A_e; see
@@ -152,10 +152,7 @@ class Lane:
         ``first_trial`` (the index of ``tasks[0]`` in its block) only serve error messages.
         """
         rng_env, rng_agent = generators or (self.rng_env, self.rng_agent)
-        n = len(tasks)
-        out = {"steps": np.zeros(n, np.int64), "reward": np.zeros(n),
-               "outcome": np.zeros(n, np.int64), "actor_prior": np.zeros((n, self.n_experts)),
-               "critic_prior": np.zeros((n, self.n_experts))}
+        out = trial_records(len(tasks), self.n_experts)
         done, status, step = self.plant.run(self, tasks.astype(np.int64), learning, rng_env,
                                             rng_agent, out,
                                             np.zeros((0, 0)) if trace is None else trace, hand)
@@ -166,7 +163,7 @@ class Lane:
                 f"{block or 'this block'} (task {self.task_names[tasks[done]]}, "
                 f"{'learning' if learning else 'frozen'}); check the learning rates and "
                 f"initial weights in the config")
-        return out
+        return out._asdict()
 
 
 def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
@@ -181,7 +178,7 @@ def run_lane_with_agent(config: Config, model: str, seed: int, progress=None):
     index = {name: k for k, name in enumerate(lane.task_names)}
     columns: dict[str, list] = {name: [] for name in
                                 ("phase", "block", "task", "trial", "steps", "reward", "outcome",
-                                 "actor_prior", "critic_prior")}
+                                 *PER_EXPERT, "copied")}
 
     def record(phase, block, task, out):
         """Append a block's records; ``task`` is a name or (interleaved) one name per trial."""
@@ -190,7 +187,7 @@ def run_lane_with_agent(config: Config, model: str, seed: int, progress=None):
         columns["block"] += [block] * n
         columns["task"] += [task] * n if isinstance(task, str) else list(task)
         columns["trial"] += list(range(n))
-        for key in ("steps", "reward", "actor_prior", "critic_prior"):
+        for key in ("steps", "reward", "copied", *PER_EXPERT):
             columns[key] += list(out[key])
         columns["outcome"] += [OUTCOMES[o] for o in out["outcome"]]
 

@@ -21,24 +21,41 @@ def reproduction_configs(experiments=EXPERIMENTS, seeds=PAPER_SEEDS, preset="rep
             for name in experiments}
 
 
+#: The held-out seeds of the committed reproduction: never used to choose a default
+#: (docs/decisions.md, row 39).
+HOLDOUT_SEEDS = tuple(range(10, 20))
+
+
 def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEEDS,
               preset="reproduce", overrides=(), workers=None, progress=True,
               command="terl reproduce", results_md: str | Path | None = None,
-              trials_per_task: int | None = None, allow_code_change: bool = False) -> dict:
+              trials_per_task: int | None = None, allow_code_change: bool = False,
+              holdout_seeds=None) -> dict:
     """Run (or resume) the experiments into ``out_dir/NAME`` and write ``out_dir/report``.
 
     With ``results_md`` the report is also written there as Markdown, its
-    figures copied beside it under ``figures/reproduce/``.
+    figures copied beside it under ``figures/reproduce/``.  With ``holdout_seeds``
+    the planar experiments also run on those seeds (into ``out_dir/holdout/NAME``) and
+    the report adds their Table 1 and claims.
     """
     from ..analysis.reproduction import write_reproduction_report
 
     out = Path(out_dir)
     configs = reproduction_configs(experiments, seeds, preset, overrides, trials_per_task)
     run_dirs = {name: out / name for name in configs}
-    tables = dict(zip(configs, run_many([(c, run_dirs[name]) for name, c in configs.items()],
-                                        workers, progress, label="reproduce",
-                                        allow_code_change=allow_code_change)))
-    result = write_reproduction_report(out / "report", tables, configs, command, run_dirs)
+    held = {} if not holdout_seeds else reproduction_configs(
+        [n for n in experiments if configs[n].experiment.plant == "planar"], holdout_seeds,
+        preset, overrides, trials_per_task)
+    held_dirs = {name: out / "holdout" / name for name in held}
+    runs = [(c, run_dirs[name]) for name, c in configs.items()] + \
+        [(c, held_dirs[name]) for name, c in held.items()]
+    results = run_many(runs, workers, progress, label="reproduce",
+                       allow_code_change=allow_code_change)
+    tables = dict(zip(configs, results[:len(configs)]))
+    holdout = {"seeds": tuple(holdout_seeds), "tables": dict(zip(held, results[len(configs):]))} \
+        if held else None
+    result = write_reproduction_report(out / "report", tables, configs, command, run_dirs,
+                                       holdout)
     if results_md is not None:
         write_results_md(Path(results_md), result)
     return result

@@ -52,15 +52,31 @@ SCHEMA = pa.schema([
              metadata={"doc": "actor priors g^AG of the trial's task at trial end (eq. 3)"}),
     pa.field("critic_prior", pa.list_(pa.float64()),
              metadata={"doc": "critic priors g^CG of the trial's task at trial end (eq. 9)"}),
+    pa.field("actor_frozen", pa.list_(pa.bool_()),
+             metadata={"doc": "actor experts frozen during the trial (Sec. 2.3.7; "
+                       "freeze_scope 'current_task': at its last step)"}),
+    pa.field("critic_frozen", pa.list_(pa.bool_()),
+             metadata={"doc": "critic experts frozen during the trial"}),
+    pa.field("actor_learning", pa.list_(pa.float64()),
+             metadata={"doc": "actor learning responsibilities g^L at the trial's last learning "
+                       "step (eq. 17; SIM/EXP: their expert's share); stale in frozen trials"}),
+    pa.field("critic_learning", pa.list_(pa.float64()),
+             metadata={"doc": "critic learning responsibilities g^LCG at the last learning step"}),
+    pa.field("copied", pa.list_(pa.int64()),
+             metadata={"doc": "copies made at the trial's start (agent.recruit_copy, decision "
+                       "37): [actor source, actor copy, critic source, critic copy], -1 = none"}),
 ])
+#: the per-expert list columns (one value per expert)
+PER_EXPERT = ("actor_prior", "critic_prior", "actor_frozen", "critic_frozen", "actor_learning",
+              "critic_learning")
 
 
 def lane_table(config: Config, model: str, seed: int, columns: dict) -> pa.Table:
     n = len(columns["steps"])
     data = {"experiment": [config.experiment.name] * n, "preset": [config.preset] * n,
             "model": [model] * n, "seed": [seed] * n, **columns}
-    data["actor_prior"] = [list(map(float, p)) for p in data["actor_prior"]]
-    data["critic_prior"] = [list(map(float, p)) for p in data["critic_prior"]]
+    for key in (*PER_EXPERT, "copied"):
+        data[key] = [row.tolist() for row in data[key]]
     return pa.Table.from_pydict(data, schema=SCHEMA)
 
 

@@ -1,0 +1,112 @@
+"""Choose the `reproduce` defaults of the issue-8 switches by the rule of decisions.md, row 39.
+
+Runs (or resumes) the five 2D experiments for every candidate on the selection seeds
+(0-9), scores each candidate on the seven targets, and prints the table and the winner;
+``OUT/selection.json`` keeps the scores.  The rule is fixed here and in decisions.md;
+this script only applies it.
+
+    python tools/select_defaults.py --out runs/select            # run + score
+    python tools/select_defaults.py --out runs/select --score-only
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+from terl.analysis.claims import overall_per_seed, first50
+from terl.analysis.summary import curves
+from terl.analysis.verdicts import table1
+from terl.experiments.reproduce import reproduce
+from terl.experiments.store import load_results
+from terl.experiments.protocols import parse_seeds
+
+EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved")
+#: candidate -> the --set overrides on top of `reproduce` with both switches off
+CANDIDATES = {
+    "R0": ("agent.recruit_copy=false", "agent.baseline_rate='one'"),
+    "R1": ("agent.recruit_copy=true", "agent.baseline_rate='one'"),
+    "R2": ("agent.recruit_copy=false", "agent.baseline_rate='main_expert'"),
+    "R3": ("agent.recruit_copy=true", "agent.baseline_rate='main_expert'"),
+}
+LOCK_IN_STEPS = 150  #: a (seed, task) whose TERL last-50 mean stays above this is locked in
+
+
+def lock_ins(table, model="TERL") -> list[tuple[int, str, float]]:
+    """(seed, task, last-50 mean) of every (seed, task) above LOCK_IN_STEPS."""
+    seeds = sorted(set(table.column("seed").to_pylist()))
+    out = []
+    for (m, _, task), steps in curves(table).items():
+        if m == model:
+            last = steps[:, -50:].mean(axis=1)
+            out += [(seeds[i], task, float(v)) for i, v in enumerate(last) if v > LOCK_IN_STEPS]
+    return out
+
+
+def score(tables) -> dict:
+    mean = {(test, m): float(overall_per_seed(tables[test], m).mean())
+            for test in ("six-tasks", "interleaved") for m in ("SIM", "EXP", "TERL", "TERLs")}
+    first = {}
+    for test in ("same", "similar"):
+        task = next(t for (_, b, t) in curves(tables[test]) if b == 0)
+        first[test] = {m: float(first50(tables[test], m, 0, task).mean())
+                       for m in ("SIM", "EXP", "TERL")}
+    locked = lock_ins(tables["six-tasks"]) + lock_ins(tables["interleaved"])
+    targets = {
+        "a six TERL<EXP": mean["six-tasks", "TERL"] < mean["six-tasks", "EXP"],
+        "b six EXP<SIM": mean["six-tasks", "EXP"] < mean["six-tasks", "SIM"],
+        "c six TERLs<TERL": mean["six-tasks", "TERLs"] < mean["six-tasks", "TERL"],
+        "d interleaved TERL<EXP": mean["interleaved", "TERL"] < mean["interleaved", "EXP"],
+        "e interleaved TERLs<TERL": mean["interleaved", "TERLs"] < mean["interleaved", "TERL"],
+        "f no lock-in": not locked,
+        "g first task TERL<=EXP,SIM": all(f["TERL"] <= min(f["EXP"], f["SIM"])
+                                          for f in first.values()),
+    }
+    cells = [c for c in table1(tables) if c["test"] in ("same", "similar", "different")]
+    return {"table1_mismatches": [f"{c['test']} {c['model']} {c['criterion']}" for c in cells
+                                  if c["match"] is False],
+            "targets": targets, "n_targets": sum(targets.values()),
+            "terl_mean": (mean["six-tasks", "TERL"] + mean["interleaved", "TERL"]) / 2,
+            "means": {f"{t} {m}": v for (t, m), v in mean.items()}, "first_task": first,
+            "lock_ins": locked}
+
+
+def choose(scores: dict) -> str | None:
+    """The rule of decisions.md row 39: admissible (Table 1 matches), most targets, then the
+    lower TERL mean, then fewer switches on (candidate order R0 < R1, R2 < R3)."""
+    admissible = [c for c in scores if not scores[c]["table1_mismatches"]]
+    switches = {c: sum(o.endswith(("true", "'main_expert'")) for o in CANDIDATES[c])
+                for c in CANDIDATES}
+    return min(admissible, key=lambda c: (-scores[c]["n_targets"], scores[c]["terl_mean"],
+                                          switches[c]), default=None)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--seeds", default="0-9")
+    parser.add_argument("--score-only", action="store_true")
+    args = parser.parse_args()
+    seeds = parse_seeds(args.seeds)
+    scores = {}
+    for name, overrides in CANDIDATES.items():
+        out = args.out / name
+        if not args.score_only:
+            reproduce(out, EXPERIMENTS, seeds, overrides=overrides,
+                      command=f"tools/select_defaults.py ({name})")
+        scores[name] = score({e: load_results(out / e) for e in EXPERIMENTS})
+    winner = choose(scores)
+    for name, s in scores.items():
+        print(f"{name} {' '.join(CANDIDATES[name])}: Table 1 mismatches "
+              f"{s['table1_mismatches'] or 'none'}; targets {s['n_targets']}/7 "
+              f"{[k for k, v in s['targets'].items() if not v]} missed; TERL mean "
+              f"{s['terl_mean']:.1f}; lock-ins {len(s['lock_ins'])}")
+    print(f"chosen: {winner}")
+    (args.out / "selection.json").write_text(json.dumps({"seeds": list(seeds), "scores": scores,
+                                                         "chosen": winner}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
