@@ -147,6 +147,7 @@ class OracleAgent:
             setattr(self, k, np.array(params[k], dtype=int if k == "tie_rank" else float))
         self.E, self.J = self.W_A.shape[0], self.W_A.shape[1]
         self.trained = np.zeros(n_tasks, bool)
+        self.failure_rate = np.zeros(n_tasks)                            # decision 39b: phi_k = 0
         self.aN = np.zeros(self.J)
         self.record = {}
 
@@ -263,9 +264,13 @@ class OracleAgent:
                 self.b_C += step_C                                       # eq. 22, feature 1
         failed = timed_out if not ended else r <= 0                      # decision 37: a failed trial
         self.copied = []
-        if self.learning and self.gated and c["recruit_copy"] and (ended or timed_out) and failed:
-            self._recruit(self.W_A, self.b_A, self.W_AG, self.frozen_A)
-            self._recruit(self.W_C, self.b_C, self.W_CG, self.frozen_C)
+        if self.learning and (ended or timed_out):
+            phi = self.failure_rate[self.task]
+            phi = phi + c["failure_memory"] * (float(failed) - phi)      # decision 39b
+            self.failure_rate[self.task] = phi
+            if self.gated and c["recruit_copy"] and failed and phi > c["recruit_failure_rate"]:
+                self._recruit(self.W_A, self.b_A, self.W_AG, self.frozen_A)
+                self._recruit(self.W_C, self.b_C, self.W_CG, self.frozen_C)
         a = None
         if not (ended or timed_out):
             self.u = c["v"] if self.t <= c["exploitation_steps"] else self.u * (1 - c["beta"])  # Sec. 2.3.8

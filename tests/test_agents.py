@@ -161,14 +161,20 @@ def test_recruit_copy_needs_a_frozen_settled_expert():  # decision 37
     assert recruit_copy(W, b, unsettled, trained, 1, 0.01, 0.9, frozen, g, usage, tmp) == (-1, -1)
 
 
-def test_recruit_copy_only_after_failed_trials():  # decision 37
-    """B (the same target as A) re-uses A's frozen expert: its timeouts copy it, its
-    successes never do."""
-    config = make_config("same", seeds=[1], models=["TERL"], overrides=["agent.recruit_copy=true"])
-    lane = Lane(config, "TERL", 1)
-    lane.trials(np.full(200, 0), learning=True)
-    out = lane.trials(np.full(60, 1), learning=True)
-    failed = out["steps"] == config.arm.timeout
-    copied = out["copied"][:, 0] >= 0
+def test_recruit_copy_only_after_failed_trials_of_a_failing_task():  # decisions 37, 39b
+    """B (the same target as A) re-uses A's frozen expert. With a memory of one trial its
+    timeouts copy that expert, its successes never do; with the default failure rate (B
+    succeeds in most trials) it keeps using A's expert itself (Fig. 5a)."""
+    def task_b(*overrides):
+        config = make_config("same", seeds=[1], models=["TERL"], overrides=list(overrides))
+        lane = Lane(config, "TERL", 1)
+        lane.trials(np.full(200, 0), learning=True)
+        out = lane.trials(np.full(60, 1), learning=True)
+        return out["steps"] == config.arm.timeout, out["copied"][:, 0] >= 0, lane
+
+    failed, copied, _ = task_b("agent.failure_memory=1.0")
     assert copied.any() and failed.any() and (~failed).any()
     assert not (copied & ~failed).any()
+    failed, copied, lane = task_b()
+    assert failed.any() and not copied.any()
+    assert 0 < lane.agent.failure_rate[1] < lane.config.agent.recruit_failure_rate

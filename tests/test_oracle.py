@@ -76,7 +76,12 @@ def oracle_inputs(config):
 
 #: decision 37's harness: task 1 starts settled (prior ~0.98) on expert 2, which task 0
 #: freezes, so that a failed trial of task 1 makes a copy (with recruit_copy on)
-SETTLED_VARIANTS = [("reproduce", ()), ("reproduce", ("agent.recruit_copy=false",))]
+#: (decision 39b: a failure rate with memory 0.4 passes 0.5 at the second failure, 0.7 at
+#: the third)
+SETTLED_VARIANTS = [("reproduce", ("agent.failure_memory=1.0",)),
+                    ("reproduce", ("agent.failure_memory=0.4",)),
+                    ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.7")),
+                    ("reproduce", ("agent.recruit_copy=false",))]
 
 
 def setup(model, variant, seed=0, settled=False):
@@ -170,12 +175,15 @@ def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent):
         compare_step(lane, oracle, t, cur, reached, learning, gated)
         froze = froze or buf.frozen_A.any()
         if reached:
-            return "target", froze, same_copies(buf, oracle)
-    return "timeout", froze, same_copies(buf, oracle)
+            return "target", froze, same_copies(lane, oracle)
+    return "timeout", froze, same_copies(lane, oracle)
 
 
-def same_copies(buf, oracle) -> bool:
-    """The trial's copies (decision 37) agree; True if any was made."""
+def same_copies(lane, oracle) -> bool:
+    """The trial's failure rates (decision 39b) and copies (decision 37) agree; True if a copy
+    was made."""
+    buf = lane.buf
+    close(lane.agent.failure_rate, oracle.failure_rate, "failure rates (decision 39b)", "end")
     ours = [(int(buf.copied[i]), int(buf.copied[i + 1])) for i in (0, 2) if buf.copied[i] >= 0]
     assert sorted(ours) == sorted(oracle.copied), (ours, oracle.copied)
     return bool(ours)
@@ -193,6 +201,15 @@ def test_recruited_copies_match_the_oracle(model, variant):  # decision 37
     config, lane, oracle, _ = setup(model, variant, settled=True)
     outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
     assert any(copied) == (config.agent.recruit_copy and model in ("TERL", "TERLs")), outcomes
+
+
+def test_the_failure_rate_delays_the_copy():  # decision 39b
+    first_copy = []
+    for variant in SETTLED_VARIANTS[:3]:
+        config, lane, oracle, _ = setup("TERL", variant, settled=True)
+        _, _, copied = lockstep_schedule(config, lane, oracle)
+        first_copy.append(copied.index(True))
+    assert first_copy[0] < first_copy[1] < first_copy[2], first_copy
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=variant_id)

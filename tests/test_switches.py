@@ -23,12 +23,15 @@ CHANGES = {
     "bootstrap_timeout": (True, "SIM"), "noise_reset": (False, "SIM"),
     "actor_weight_init": (0.1, "EXP"), "actor_bias_init": (0.3, "EXP"),
     "scattered_bias_init": (0.5, "TERLs"), "recruit_copy": (False, "TERL"),
-    "baseline_rate": ("one", "EXP"),
+    "baseline_rate": ("one", "EXP"), "failure_memory": (0.4, "TERL"),
+    "recruit_failure_rate": (0.0, "TERL"),
 }
 #: overrides that a change needs (a config that is refused otherwise)
 NEEDS = {"freeze_scope": ["agent.recruit_copy=false"]}
 #: changes tested on test_oracle's settled harness, where they act
-SETTLED = {"recruit_copy"}
+SETTLED = {"recruit_copy", "failure_memory", "recruit_failure_rate"}
+#: overrides of both runs (the base and the changed one) where the default would hide a change
+BOTH = {"recruit_copy": ["agent.failure_memory=1.0"]}  # a copy at the first failure
 
 
 def short_run(model, overrides=(), settled=False):
@@ -47,9 +50,10 @@ def test_changing_an_agent_field_changes_the_results(field):
     value, model = CHANGES[field]
     assert value != getattr(AgentConfig(), field)
     text = repr(value).replace("'", '"') if isinstance(value, str) else str(value).lower()
-    settled = field in SETTLED
-    base_steps, base_weights = short_run(model, settled=settled)
-    steps, weights = short_run(model, [f"agent.{field}={text}", *NEEDS.get(field, [])], settled)
+    settled, both = field in SETTLED, BOTH.get(field, [])
+    base_steps, base_weights = short_run(model, both, settled=settled)
+    steps, weights = short_run(model, [*both, f"agent.{field}={text}", *NEEDS.get(field, [])],
+                               settled)
     same_weights = all(a.shape == b.shape and np.array_equal(a, b)
                        for a, b in zip(base_weights, weights))
     assert not (np.array_equal(base_steps, steps) and same_weights), field

@@ -200,11 +200,19 @@ class AgentConfig(_Section):
     bootstrap_timeout: bool = param(False, "v_T = v(s_T) at timeout instead of 0 (eqs. 12-13 "
                                     "set 0)")
     noise_reset: bool = param(True, "reset the noise generator a^N to 0 at each trial start")
-    recruit_copy: bool = param(True, "after a failed learning trial, a task whose prior "
+    recruit_copy: bool = param(True, "after a failed learning trial of a task that fails most "
+                               "of its trials (recruit_failure_rate), a task whose prior "
                                "concentrates (> freeze_threshold) on an expert frozen for another "
                                "task copies it into the free expert least used by other tasks "
                                "and learns on the copy (decision 37; needs freeze_scope "
                                "'other_tasks')")
+    failure_memory: float = param(0.1, "lambda of each task's running failure rate phi over its "
+                                  "learning trials, phi <- phi + lambda (failed - phi) "
+                                  "(decision 39b; 1 = the last trial only)", "in (0, 1]",
+                                  lambda x: 0 < x <= 1)
+    recruit_failure_rate: float = param(0.5, "recruit_copy acts only while the task's failure "
+                                        "rate phi exceeds this (decision 39b)", "in [0, 1)",
+                                        lambda x: 0 <= x < 1)
     baseline_rate: str = param("main_expert", "g^L of SIM's and EXP's one expert per task: 'one' or "
                                "'main_expert', eq. 17's rank-0 share as TERL's main expert "
                                "(0.834; decision 38)", choices=("one", "main_expert"))

@@ -42,6 +42,7 @@ def agent_params(model: str, cfg: AgentConfig) -> AgentParams:
         freezing=gated, freeze_other_tasks=cfg.freeze_scope == "other_tasks",
         gating_learned=gated, bootstrap_timeout=cfg.bootstrap_timeout,
         noise_reset=cfg.noise_reset, recruit_copy=cfg.recruit_copy,
+        failure_memory=cfg.failure_memory, recruit_failure_rate=cfg.recruit_failure_rate,
         baseline_share=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg))
 
 
@@ -72,4 +73,4 @@ def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_f
     return AgentState(W_A=W_A, b_A=b_A, W_C=np.zeros((E, n_features)), b_C=np.zeros(E),
                       W_AG=np.zeros((n_tasks, E)), W_CG=np.zeros((n_tasks, E)),
                       tie_rank=tie_rank, expert_of_task=expert_of_task,
-                      trained=np.zeros(n_tasks, dtype=np.bool_))
+                      trained=np.zeros(n_tasks, dtype=np.bool_), failure_rate=np.zeros(n_tasks))

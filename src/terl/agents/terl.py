@@ -57,6 +57,8 @@ class AgentParams(NamedTuple):
     bootstrap_timeout: bool  #: v_T = v(s_T) at timeout instead of 0
     noise_reset: bool  #: a^N = 0 at each trial start
     recruit_copy: bool  #: a task settled on a frozen expert learns on a copy of it (decision 37)
+    failure_memory: float  #: lambda of each task's running failure rate (decision 39b)
+    recruit_failure_rate: float  #: a copy needs the task's failure rate above this
     baseline_share: float  #: SIM/EXP g^L of their one expert: 1, or eq. 17's rank-0 share
 
 
@@ -72,6 +74,7 @@ class AgentState(NamedTuple):
     tie_rank: np.ndarray  #: (K, E) int, fixed random order that breaks ties in eq. 17
     expert_of_task: np.ndarray  #: (K,) int, the fixed expert of each task (SIM/EXP)
     trained: np.ndarray  #: (K,) bool, tasks that have had learning trials
+    failure_rate: np.ndarray  #: (K,) running failure rate of each task's learning trials
 
 
 class Scratch(NamedTuple):
@@ -483,10 +486,17 @@ def begin_trial(agent, hp, task, learning, buf):
         buf.a_N[:] = 0.0
 
 
+@jit
+def update_failure_rate(rate, failed, memory):
+    """Decision 39b: phi_k <- phi_k + lambda (failed - phi_k) at the end of a learning trial."""
+    return rate + memory * ((1.0 if failed else 0.0) - rate)
+
+
 @jit(inline=True)
 def recruit_after_failure(agent, hp, task, buf):
-    """Decision 37 at the end of a failed learning trial: a task whose prior concentrates on
-    an expert frozen for another task learns from then on on a copy of it."""
+    """Decision 37 at the end of a failed learning trial of a task that fails most of its
+    trials (decision 39b): a task whose prior concentrates on an expert frozen for another
+    task learns from then on on a copy of it."""
     buf.copied[0], buf.copied[1] = recruit_copy(
         agent.W_A, agent.b_A, agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold,
         buf.frozen_A, buf.likelihood, buf.usage, buf.tmp)
@@ -548,10 +558,14 @@ def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended
             return STATUS_NONFINITE_ACTION, u
     if learning:
         learn(agent, hp, task, buf, prev, cur, delta)
-        # a failed trial: a timeout, or an end without reward (the iCub's obstacle, other target)
-        failed = timed_out if not ended else r <= 0.0
-        if hp.recruit_copy and hp.freezing and (ended or timed_out) and failed:
-            recruit_after_failure(agent, hp, task, buf)
+        if ended or timed_out:
+            # failed: a timeout, or an end without reward (the iCub's obstacle, other target)
+            failed = timed_out if not ended else r <= 0.0
+            agent.failure_rate[task] = update_failure_rate(agent.failure_rate[task], failed,
+                                                           hp.failure_memory)
+            if hp.recruit_copy and hp.freezing and failed and \
+                    agent.failure_rate[task] > hp.recruit_failure_rate:
+                recruit_after_failure(agent, hp, task, buf)
     if not (ended or timed_out):
         u = exploitation_level(t, u, hp.v, hp.beta, hp.exploitation_steps)
         noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)
