@@ -7,7 +7,7 @@ import pytest
 
 from terl import Config
 from terl.envs.planar_arm import arm_step, mechanical_energy, rk4_step
-from terl.experiments.lane import arm_params
+from terl.envs.planar_arm import arm_params
 from terl.config import apply_overrides
 
 

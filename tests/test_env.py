@@ -6,13 +6,22 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import terl  # noqa: F401  (registers the environment)
-from terl.envs.planar_arm import hand_position, inverse_kinematics
+from terl import make_config
+from terl.envs.planar_arm import inverse_kinematics
 
 
 def test_check_env_passes():
     env = gym.make("terl/PlanarArmReach-v0")
     check_env(env.unwrapped, skip_render_check=True)
-    assert env.spec.max_episode_steps == 600
+    assert env.spec.max_episode_steps is None  # the env truncates at its config's timeout
+
+
+def test_the_config_timeout_truncates():
+    config = make_config("similar", overrides=["arm.timeout=25"])
+    env = gym.make("terl/PlanarArmReach-v0", config=config)
+    env.reset(seed=0, options={"task": "C", "posture": (-100.0, 0.0)})
+    ends = [env.step(np.array([0.0, 0.0], np.float32))[2:4] for _ in range(25)]
+    assert ends[-1] == (False, True) and not any(any(e) for e in ends[:-1])
 
 
 def test_reset_with_task_and_posture():

@@ -73,7 +73,7 @@ def test_commanding_a_sphere_posture_touches_it(scene, sphere, reward, outcome):
 def test_check_env_and_reset_options():
     env = gym.make("terl/ICubReach-v0")
     check_env(env.unwrapped, skip_render_check=True)
-    assert env.spec.max_episode_steps == 800
+    assert env.spec.max_episode_steps is None  # the env truncates at icub.timeout itself
     obs, _ = env.reset(options={"task": "C", "posture": (-50.0, 60.0, 30.0, 50.0)})
     assert obs["task"] == 1
     np.testing.assert_allclose(np.degrees(obs["angles"]), [-50, 60, 30, 50])
@@ -154,3 +154,12 @@ def test_cli_rejects_bad_icub_settings_before_running(setting, message, tmp_path
                             capture_output=True, text=True)
     assert result.returncode == 2 and message in result.stderr, result.stderr
     assert not (tmp_path / "lanes").exists()
+
+
+def test_the_config_timeout_truncates_the_icub_env():
+    from terl import make_config
+
+    env = gym.make("terl/ICubReach-v0", config=make_config("icub", overrides=["icub.timeout=5"]))
+    env.reset()
+    ends = [env.step(np.full(4, 0.5, np.float32))[2:4] for _ in range(5)]
+    assert ends[-1] == (False, True) and not any(any(e) for e in ends[:-1])

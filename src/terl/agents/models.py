@@ -26,8 +26,9 @@ from ..config import AgentConfig, MODELS
 from .terl import AgentParams, AgentState
 
 
-def agent_params(model: str, cfg: AgentConfig) -> AgentParams:
-    """The kernel parameters of ``model`` under the agent config ``cfg``."""
+def agent_params(model: str, cfg: AgentConfig, external_features: bool = False) -> AgentParams:
+    """The kernel parameters of ``model`` under the agent config ``cfg``; with
+    ``external_features`` the caller supplies eq. 1's features (a user feature map)."""
     gated = model in ("TERL", "TERLs")
     return AgentParams(
         kappa=cfg.kappa, sigma2_actor_gating=cfg.sigma2_actor_gating,
@@ -43,7 +44,8 @@ def agent_params(model: str, cfg: AgentConfig) -> AgentParams:
         gating_learned=gated, bootstrap_timeout=cfg.bootstrap_timeout,
         noise_reset=cfg.noise_reset, recruit_copy=cfg.recruit_copy,
         failure_memory=cfg.failure_memory, recruit_failure_rate=cfg.recruit_failure_rate,
-        baseline_share=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg))
+        baseline_share=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
+        external_features=external_features)
 
 
 def main_expert_share(cfg: AgentConfig) -> float:

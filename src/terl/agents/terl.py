@@ -60,6 +60,7 @@ class AgentParams(NamedTuple):
     failure_memory: float  #: lambda of each task's running failure rate (decision 39b)
     recruit_failure_rate: float  #: a copy needs the task's failure rate above this
     baseline_share: float  #: SIM/EXP g^L of their one expert: 1, or eq. 17's rank-0 share
+    external_features: bool  #: the caller writes f_t into the buffers (a user feature map)
 
 
 class AgentState(NamedTuple):
@@ -80,10 +81,10 @@ class AgentState(NamedTuple):
 class Scratch(NamedTuple):
     """Per-step buffers; row ``prev``/``cur`` of each holds step t-1/t."""
 
-    theta: np.ndarray  #: (J,) joint angles [rad]
-    s: np.ndarray  #: (J,) state in feature units
-    window: np.ndarray  #: (3, J) int, feature window
-    offsets: np.ndarray  #: (J, n) squared per-dimension distances to the centres
+    theta: np.ndarray  #: (I,) the inputs of eq. 1 (the arms: joint angles [rad])
+    s: np.ndarray  #: (I,) state in feature units
+    window: np.ndarray  #: (3, I) int, feature window
+    offsets: np.ndarray  #: (I, n) squared per-dimension distances to the centres
     index: np.ndarray  #: (2, D) int, non-zero feature indices
     value: np.ndarray  #: (2, D) their values f_d
     nnz: np.ndarray  #: (2,) int, number of non-zero features
@@ -109,10 +110,13 @@ class Scratch(NamedTuple):
     copied: np.ndarray  #: (4,) int: actor (from, to), critic (from, to) of this trial's copy, or -1
 
 
-def make_scratch(n_experts: int, grid) -> Scratch:
-    E, J, D = n_experts, grid.start.shape[0], grid.n_features
+def make_scratch(n_experts: int, grid, n_actions: int | None = None) -> Scratch:
+    """Buffers for ``grid``'s inputs (I = its dimensions) and ``n_actions`` outputs (J;
+    default I, the arms' desired joint angles)."""
+    E, I, D = n_experts, grid.start.shape[0], grid.n_features
+    J = I if n_actions is None else n_actions
     z = np.zeros
-    return Scratch(z(J), z(J), z((3, J), np.int64), z((J, grid.n_per_dim)), z((2, D), np.int64),
+    return Scratch(z(I), z(I), z((3, I), np.int64), z((I, grid.n_per_dim)), z((2, D), np.int64),
                    z((2, D)),
                    z(2, np.int64), z((2, E)), z((2, E)), z((2, E)), z((2, E, J)), z((2, J)),
                    z((2, E)), z(2), z(J), z(J), z(1), z(E), z(E), z(E), z(E), z(E),
@@ -424,11 +428,19 @@ def current_priors(agent, hp, task, g_A, g_C):
         fixed_prior(agent.expert_of_task[task], g_C)
 
 
+@jit
+def task_priors(agent, hp, task, g_A, g_C):
+    """:func:`current_priors` as a compiled entry point (the public agent's ``priors``)."""
+    current_priors(agent, hp, task, g_A, g_C)
+
+
 @jit(inline=True)
 def forward(agent, hp, grid, task, buf, cur):
-    """Functioning at step t (row ``cur``): eq. 1, priors, eqs. 4-6 and 10-11."""
-    buf.nnz[cur] = features(grid, buf.theta, buf.s, buf.window, buf.offsets, buf.index[cur],
-                             buf.value[cur])
+    """Functioning at step t (row ``cur``): eq. 1 (unless the caller wrote f_t), priors,
+    eqs. 4-6 and 10-11."""
+    if not hp.external_features:
+        buf.nnz[cur] = features(grid, buf.theta, buf.s, buf.window, buf.offsets,
+                                buf.index[cur], buf.value[cur])
     nnz = buf.nnz[cur]
     current_priors(agent, hp, task, buf.g_A[cur], buf.g_C[cur])
     expert_actions(agent.W_A, agent.b_A, buf.index[cur], buf.value[cur], nnz, buf.a_E[cur])

@@ -251,19 +251,9 @@ def fig13(table: pa.Table, path, window: int = 100) -> Path:
     return _icub_panels(table, "steps", "reaching time [steps]", path, window)
 
 
-def trained_lane(config: Config, run_dir: Path, model: str = "TERL", seed: int = 0) -> Lane:
-    """A lane holding the saved final parameters of (model, seed) from ``run_dir``."""
-    from ..experiments.store import load_agent
-
-    lane = Lane(config, model, seed)
-    for name, value in load_agent(run_dir, model, seed).items():
-        getattr(lane.agent, name)[...] = value
-    return lane
-
-
 def fig14(config: Config, run_dir: Path, path, seed: int = 0) -> Path:
     """Fig. 14: hand trajectories of the trained TERL (frozen trials) for B and C around A."""
-    lane = trained_lane(config, run_dir, "TERL", seed)
+    lane = Lane.trained(config, run_dir, "TERL", seed)
     icub = config.icub
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._jit import jit
 from ..agents.terl import STATUS_OK, agent_start, agent_step, current_priors
-from ..envs.planar_arm import arm_step, sample_start_posture, target_reached
+from ..envs.planar_arm import arm_step, reach_reward, sample_start_posture, target_reached
 
 OUTCOME_TARGET = 0
 OUTCOME_TIMEOUT = 1
@@ -100,7 +100,7 @@ def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, l
         theta_s, theta_e, dtheta_s, dtheta_e = arm_step(
             arm, theta_s, theta_e, dtheta_s, dtheta_e, buf.a[prev, 0], buf.a[prev, 1])
         reached = target_reached(arm, theta_s, theta_e, target_x, target_y, radius)
-        r = 1.0 if reached else 0.0
+        r = reach_reward(reached)
         reward += r
         buf.theta[0] = theta_s
         buf.theta[1] = theta_e

@@ -44,8 +44,8 @@ class ICubReachEnv(gym.Env):
     in degrees; the task is ``options={"task": k}`` (0/1 or "B"/"C").
 
     ## Episode End
-    Terminated on touching any sphere; truncated after 800 steps (8 s, the
-    paper's 3D T') by the registered ``TimeLimit``.
+    Terminated on touching any sphere; truncated after ``config.icub.timeout``
+    steps (800 = 8 s, the paper's 3D T'), counted by the environment itself.
 
     ## Arguments
     ``config`` (a :class:`terl.config.Config`; its ``icub`` section),
@@ -81,6 +81,7 @@ class ICubReachEnv(gym.Env):
         self.task = self.default_task
         self._angles = self.scene.reset()
         self._velocities = np.zeros(4)
+        self._steps = 0
 
     def _task_index(self, task) -> int:
         if isinstance(task, str):
@@ -113,13 +114,16 @@ class ICubReachEnv(gym.Env):
                                  f"{np.round(self.limits_deg, 1).tolist()} deg")
         self._angles = self.scene.reset(posture)
         self._velocities = np.zeros(4)
+        self._steps = 0
         return self._observation(), self._info(None)
 
     def step(self, action):
         self._angles, self._velocities, touched = self.scene.step(np.asarray(action, np.float64))
         info = self._info(touched)
         reward = touch_reward(info["outcome"], self.config.icub)
-        return self._observation(), reward, touched is not None, False, info
+        self._steps += 1
+        truncated = touched is None and self._steps >= self.config.icub.timeout
+        return self._observation(), reward, touched is not None, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":

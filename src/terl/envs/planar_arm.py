@@ -39,6 +39,18 @@ class ArmParams(NamedTuple):
     enforce_limits: bool  #: clamp at the joint limits (off only for physics tests)
 
 
+def arm_params(config, enforce_limits: bool = True) -> ArmParams:
+    """The :class:`ArmParams` of a :class:`terl.config.Config`'s ``arm`` section."""
+    a = config.arm
+    return ArmParams(L_s=a.L_s, L_e=a.L_e, S_e=a.S_e, M_e=a.M_e, I_s=a.I_s, I_e=a.I_e,
+                     B_s=a.B_s, B_e=a.B_e, K_p=a.K_p, K_d=a.K_d, dt=a.dt,
+                     shoulder_min=math.radians(a.shoulder_range_deg[0]),
+                     shoulder_max=math.radians(a.shoulder_range_deg[1]),
+                     elbow_min=math.radians(a.elbow_range_deg[0]),
+                     elbow_max=math.radians(a.elbow_range_deg[1]),
+                     enforce_limits=enforce_limits)
+
+
 @jit
 def pd_torque(K_p, K_d, theta, dtheta, theta_des):
     """Eq. 25: q = K_p (theta_des - theta) - K_d dtheta, for one joint [N m]."""
@@ -146,6 +158,13 @@ def target_reached(arm, theta_s, theta_e, target_x, target_y, radius):
     """True when the hand is within ``radius`` of the target centre (SPEC §1)."""
     x, y = hand_position(arm, theta_s, theta_e)
     return (x - target_x) ** 2 + (y - target_y) ** 2 <= radius * radius
+
+
+@jit
+def reach_reward(reached):
+    """The planar task's reward (Sec. 3.2): 1 on the step the target is reached, else 0;
+    reaching ends the trial."""
+    return 1.0 if reached else 0.0
 
 
 @jit

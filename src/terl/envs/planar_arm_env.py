@@ -9,7 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from ..config import Config
-from .planar_arm import arm_step, hand_position, sample_start_posture, target_reached
+from .planar_arm import arm_params, arm_step, hand_position, reach_reward, \
+    sample_start_posture, target_reached
 
 
 class PlanarArmReachEnv(gym.Env):
@@ -48,8 +49,9 @@ class PlanarArmReachEnv(gym.Env):
     constructor's ``task``.
 
     ## Episode End
-    Terminated when the target is reached; truncated after 600 steps (6 s, the
-    paper's T') by the registered ``TimeLimit``.
+    Terminated when the target is reached; truncated after ``config.arm.timeout``
+    steps (600 = 6 s, the paper's T'), counted by the environment itself, so the
+    config's timeout is the one limit (no ``TimeLimit`` wrapper is registered).
 
     ## Arguments
     ``config``: a :class:`terl.config.Config` (arm constants, targets; default
@@ -67,8 +69,6 @@ class PlanarArmReachEnv(gym.Env):
 
     def __init__(self, config: Config | None = None, task: int | str = 0,
                  render_mode: str | None = None):
-        from ..experiments.lane import arm_params  # one conversion from config to ArmParams
-
         self.config = config if config is not None else Config()
         self.arm = arm_params(self.config)
         self.target_names = tuple(self.config.targets)
@@ -86,6 +86,7 @@ class PlanarArmReachEnv(gym.Env):
             "task": spaces.Discrete(len(self.target_names)),
         })
         self._state = (0.0, 0.0, 0.0, 0.0)
+        self._steps = 0
         self.task = self.default_task
 
     def _task_index(self, task) -> int:
@@ -126,6 +127,7 @@ class PlanarArmReachEnv(gym.Env):
             shoulder, elbow = sample_start_posture(self.arm, self.np_random, tx, ty,
                                                    self.config.arm.reach_radius)
         self._state = (shoulder, elbow, 0.0, 0.0)
+        self._steps = 0
         return self._observation(), self._info(False)
 
     def step(self, action):
@@ -134,7 +136,10 @@ class PlanarArmReachEnv(gym.Env):
         tx, ty = self.targets[self.task]
         reached = bool(target_reached(self.arm, self._state[0], self._state[1], tx, ty,
                                       self.config.arm.reach_radius))
-        return self._observation(), 1.0 if reached else 0.0, reached, False, self._info(reached)
+        self._steps += 1
+        truncated = not reached and self._steps >= self.config.arm.timeout
+        return self._observation(), reach_reward(reached), reached, truncated, \
+            self._info(reached)
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -8,18 +8,18 @@ learned so far with all learning rates 0 and the noise schedule unchanged
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pyarrow as pa
 
 from ..agents.features import make_grid
 from ..agents.models import agent_params, initial_state
 from ..agents.terl import make_scratch
-from ..config import MODELS, Config
+from ..config import Config
 from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK
-from ..engine.planar import OUTCOMES, run_trials, trial_records
-from ..envs.planar_arm import ArmParams
+from ..engine.planar import OUTCOMES, trial_records
+from ..engine.plants import PLANTS
+from ..seeding import agent_generator, env_generator, forgetting_test_generators, \
+    schedule_generator
 from .store import PER_EXPERT, lane_table
 
 #: trials per compiled call: the granularity of progress reports
@@ -31,17 +31,6 @@ class NumericalError(RuntimeError):
     the quantity."""
 
 
-def arm_params(config: Config, enforce_limits: bool = True) -> ArmParams:
-    a = config.arm
-    return ArmParams(L_s=a.L_s, L_e=a.L_e, S_e=a.S_e, M_e=a.M_e, I_s=a.I_s, I_e=a.I_e,
-                     B_s=a.B_s, B_e=a.B_e, K_p=a.K_p, K_d=a.K_d, dt=a.dt,
-                     shoulder_min=math.radians(a.shoulder_range_deg[0]),
-                     shoulder_max=math.radians(a.shoulder_range_deg[1]),
-                     elbow_min=math.radians(a.elbow_range_deg[0]),
-                     elbow_max=math.radians(a.elbow_range_deg[1]),
-                     enforce_limits=enforce_limits)
-
-
 def feature_grid(config: Config, low, high):
     """Eq. 1's grid over the joint box [low, high] (rad) of the plant."""
     f = config.features
@@ -49,78 +38,17 @@ def feature_grid(config: Config, low, high):
                      f.tolerance)
 
 
-class PlanarPlant:
-    """The planar arm behind the plant interface; its trials run in the compiled loop."""
-
-    n_joints = 2
-
-    def __init__(self, config: Config, task_names):
-        a = config.arm
-        self.arm = arm_params(config)
-        self.targets = np.array([config.targets[name] for name in task_names])
-        self.radius, self.timeout = a.reach_radius, a.timeout
-        self.low = np.radians([a.shoulder_range_deg[0], a.elbow_range_deg[0]])
-        self.high = np.radians([a.shoulder_range_deg[1], a.elbow_range_deg[1]])
-
-    @staticmethod
-    def validate(config: Config) -> None:
-        """Nothing beyond the config's own checks (targets within reach)."""
-
-    def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
-        if hand is not None:
-            raise ValueError("hand trajectories are recorded for the iCub plant only")
-        return run_trials(lane.agent, lane.hp, self.arm, lane.grid, self.targets, self.radius,
-                          self.timeout, tasks, learning, rng_env, rng_agent, lane.buf, out,
-                          trace)
-
-
-class ICubPlant:
-    """The iCub arm in MuJoCo behind the plant interface (Python loop, compiled agent)."""
-
-    n_joints = 4
-
-    def __init__(self, config: Config, task_names):
-        from ..envs.icub import ICubScene
-
-        self.scene = ICubScene(config.icub)
-        self.timeout = config.icub.timeout
-        self.low, self.high = self.scene.low, self.scene.high  # features span the action box
-
-    @staticmethod
-    def validate(config: Config) -> None:
-        """Build the model (variant, joint ranges) and check every sphere can be touched."""
-        from ..envs.icub import ICubScene, check_spheres_reachable
-        check_spheres_reachable(ICubScene(config.icub))
-
-    def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
-        from ..engine import icub
-        return icub.run_trials(lane, tasks, learning, rng_agent, out, trace, hand)
-
-
-PLANTS = {"planar": PlanarPlant, "icub": ICubPlant}
 
 
 def lane_generators(seed: int, model: str):
-    """(env, agent, schedule) generators of a lane, from the seed alone.
+    """(env, agent, schedule) generators of a lane, from the seed alone (:mod:`terl.seeding`).
 
     The environment stream (start postures) and the schedule stream (the task
     of each interleaved trial) depend only on the seed, so all models of a seed
     face the same sequence of start postures and tasks in their learning trials;
     the agent stream (initialisation, noise) also depends on the model.
     """
-    env = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(0,)))
-    agent = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, MODELS.index(model))))
-    schedule = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))
-    return env, agent, schedule
-
-
-def forgetting_test_generators(seed: int, task: int):
-    """(env, agent) generators of a forgetting test of ``task``: the same for every test of
-    that task in the lane (and for every model), so the before and after tests replay the
-    same start postures and noise draws and differ only by what the agent has learned."""
-    env = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3, task)))
-    agent = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(4, task)))
-    return env, agent
+    return env_generator(seed), agent_generator(seed, model), schedule_generator(seed)
 
 
 class Lane:
@@ -137,6 +65,17 @@ class Lane:
                                    self.plant.n_joints, self.grid.n_features, self.rng_agent)
         self.n_experts = self.agent.W_A.shape[0]
         self.buf = make_scratch(self.n_experts, self.grid)
+
+    @classmethod
+    def trained(cls, config: Config, run_dir, model: str = "TERL", seed: int = 0) -> "Lane":
+        """A lane holding the saved final parameters of (model, seed) from ``run_dir``
+        (``lanes/MODEL__seedN.agent.npz``); its generators start afresh."""
+        from .store import load_agent
+
+        lane = cls(config, model, seed)
+        for name, value in load_agent(run_dir, model, seed).items():
+            getattr(lane.agent, name)[...] = value
+        return lane
 
     def trials(self, tasks: np.ndarray, learning: bool, trace: np.ndarray | None = None,
                generators=None, hand: np.ndarray | None = None, block: str = "",

@@ -22,7 +22,8 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
     TimeElapsedColumn, TimeRemainingColumn
 
 from ..config import Config
-from .lane import PLANTS, NumericalError, lane_trial_count, run_lane_with_agent
+from ..engine.plants import PLANTS
+from .lane import NumericalError, lane_trial_count, run_lane_with_agent
 from .store import agent_path, lane_path, load_results, now, prepare_run_dir, \
     previous_lane_seconds, write_agent, write_lane, write_metadata
 
