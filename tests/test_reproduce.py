@@ -118,10 +118,11 @@ def test_ablate_smoke(tmp_path):
     for variant in ("reproduce", "paper (all switches)", "noise: eq. 7 mixture", "epsilon = 20",
                     "no actor-bias learning", "eq. 16 with h_{t-1}",
                     "freezing on current task (no copies)", "no recruited copies (decision 37)",
+                    "copies after any failed trial (decision 39b off)",
                     "baselines at g^L = 1 (decision 38)"):
         assert f"| {variant} | similar |" in text and f"| {variant} | interleaved |" in text
     rows = json.loads((tmp_path / "ablation.json").read_text())
-    assert len(rows) == 18
+    assert len(rows) == 20
     assert all("TERL_first50" in r and "SIM_forgetting" in r for r in rows if r["test"] == "similar")
     assert all("TERL_overall" in r and r["TERL_lock_ins"] >= 0 for r in rows
                if r["test"] == "interleaved")

@@ -240,7 +240,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
 @allow_code_change_option
 def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs, workers,
            no_progress, allow_code_change):
-    """Each switch (SPEC §3, decisions 37-38) and the paper preset against `reproduce`,
+    """Each switch (SPEC §3, decisions 37-39b) and the paper preset against `reproduce`,
     same seeds.
 
     Writes OUT/ablation.md, .csv and .json: per switch and two-task test, TERL's
