@@ -211,3 +211,12 @@ def test_from_run_loads_a_lanes_final_agent(tiny_config, tmp_path):
     agent.learning = False
     out = train(agent, env, tasks=["C", "D"], trials=1, progress=False)
     assert len(out) == 2 and set(out.column("phase").to_pylist()) == {"test"}
+
+
+def test_a_non_finite_value_stops_the_agent_with_its_name():
+    from terl.agents.terl import NumericalError
+
+    env = gym.make("terl/PlanarArmReach-v0")
+    agent = TERL(env.observation_space, env.action_space, n_tasks=4, seed=0, eta_critic=1e308)
+    with pytest.raises(NumericalError, match=r"became NaN or inf at step \d+ of a trial of task 2"):
+        train(agent, env, tasks=["C"], trials=5, progress=False, task_index={"C": 2})

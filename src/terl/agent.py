@@ -37,16 +37,13 @@ from gymnasium import spaces
 
 from .agents.features import FeatureGrid, make_grid
 from .agents.models import agent_params, initial_state
-from .agents.terl import NONFINITE_QUANTITY, STATUS_OK, AgentState, Scratch, make_scratch
+from .agents.terl import NONFINITE_QUANTITY, STATUS_OK, AgentState, NumericalError, Scratch, \
+    make_scratch
 from .config import MODELS, PRESETS, AgentConfig, Config, ConfigError, FeatureConfig
 from .seeding import agent_generator
 
 #: more features than this are refused (memory: E x J x D actor weights)
 MAX_FEATURES = 2_000_000
-
-
-class NumericalError(RuntimeError):
-    """The agent produced NaN or inf; the message names the step and the quantity."""
 
 
 def observation_inputs(space, feature_range=None):

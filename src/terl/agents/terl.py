@@ -521,6 +521,11 @@ STATUS_OK = 0
 STATUS_NONFINITE_DELTA = 1
 STATUS_NONFINITE_ACTION = 2
 STATUS_NONFINITE_POSTURE = 3
+class NumericalError(RuntimeError):
+    """The agent produced NaN or inf; the message names where (lane, block, task, trial,
+    step) and the quantity (:data:`NONFINITE_QUANTITY`)."""
+
+
 #: status code -> the quantity that became NaN or inf (for error messages)
 NONFINITE_QUANTITY = {STATUS_NONFINITE_DELTA: "TD error delta_t (eq. 12)",
                       STATUS_NONFINITE_ACTION: "actor action a^A_t (eq. 6)",

@@ -15,7 +15,7 @@ from ..agents.features import make_grid
 from ..agents.models import agent_params, initial_state
 from ..agents.terl import make_scratch
 from ..config import Config
-from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK
+from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK, NumericalError
 from ..engine.planar import OUTCOMES, trial_records
 from ..engine.plants import PLANTS
 from ..seeding import agent_generator, env_generator, forgetting_test_generators, \
@@ -24,11 +24,6 @@ from .store import PER_EXPERT, lane_table
 
 #: trials per compiled call: the granularity of progress reports
 CHUNK = 50
-
-
-class NumericalError(RuntimeError):
-    """A lane produced NaN or inf; the message names the lane, block, task, trial, step and
-    the quantity."""
 
 
 def feature_grid(config: Config, low, high):
