@@ -82,7 +82,7 @@ def test_save_and_load_continue_bit_identically(tmp_path):
         action = agent.step(obs, reward, terminated, truncated)
     path = agent.save(tmp_path / "terl-agent")
     assert path.name == "terl-agent.npz"
-    loaded = TERL.load(path)
+    loaded = TERL.load(TERL.load(path).save(tmp_path / "again"))  # a loaded agent saves whole
     env_b = copy.deepcopy(env_a)  # the same arm state and start-posture stream
     results = []
     for agent_x, env_x in ((agent, env_a), (loaded, env_b)):

@@ -28,6 +28,7 @@ is the timeout T' (v_T = 0 too, unless ``bootstrap_timeout``).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Callable
@@ -46,8 +47,15 @@ from .seeding import agent_generator
 MAX_FEATURES = 2_000_000
 
 
+def _finite_box_keys(space) -> list[str]:
+    """The entries of a ``Dict`` space that are ``Box`` es with finite bounds, in key order."""
+    return [k for k, s in space.spaces.items() if isinstance(s, spaces.Box)
+            and np.all(np.isfinite(s.low)) and np.all(np.isfinite(s.high))]
+
+
 def observation_inputs(space, feature_range=None):
-    """(select, low, high): a function obs -> the input vector of eq. 1 and its box.
+    """(spec, low, high): how observations become eq. 1's inputs (``"box"`` or the ``Dict``
+    keys, see :func:`_inputs_from_spec`) and the box of the grid.
 
     ``feature_range`` = (low, high) arrays over a flat ``Box`` observation (every
     entry) overrides the space's bounds.
@@ -56,15 +64,13 @@ def observation_inputs(space, feature_range=None):
         if feature_range is not None:
             raise ConfigError("feature_range is only for a Box observation space; for a Dict "
                               "space pass a feature_map")
-        keys = [k for k, s in space.spaces.items() if isinstance(s, spaces.Box)
-                and np.all(np.isfinite(s.low)) and np.all(np.isfinite(s.high))]
+        keys = _finite_box_keys(space)
         if not keys:
             raise ConfigError(f"the observation space {space} has no Box entry with finite "
                               f"bounds to build eq. 1's grid on: pass a feature_map")
         low = np.concatenate([np.asarray(space[k].low, float).ravel() for k in keys])
         high = np.concatenate([np.asarray(space[k].high, float).ravel() for k in keys])
-        return (lambda obs: np.concatenate([np.asarray(obs[k], float).ravel() for k in keys]),
-                low, high)
+        return keys, low, high
     if isinstance(space, spaces.Box):
         low, high = np.asarray(space.low, float).ravel(), np.asarray(space.high, float).ravel()
         if feature_range is not None:
@@ -76,7 +82,7 @@ def observation_inputs(space, feature_range=None):
         if np.any(high <= low):
             raise ConfigError(f"feature range low {low.tolist()} must lie below high "
                               f"{high.tolist()} in every entry")
-        return (lambda obs: np.asarray(obs, float).ravel()), low, high
+        return "box", low, high
     raise ConfigError(f"observation space {space} is not supported: use a Box or a Dict of Boxes "
                       f"(or pass a feature_map)")
 
@@ -161,17 +167,18 @@ class TERL:
         self.model, self.seed, self.n_tasks = model, int(seed), int(n_tasks)
         self.observation_space, self.action_space = observation_space, action_space
         self.action_low, self.action_high = action_bounds(action_space)
-        self.feature_map, self.user_inputs = feature_map, inputs
+        self.feature_map = feature_map
         if feature_map is None:
             if inputs is None:
-                self._inputs, low, high = observation_inputs(observation_space, feature_range)
+                self._input_spec, low, high = observation_inputs(observation_space, feature_range)
             else:
                 if feature_range is None:
                     raise ConfigError("inputs needs feature_range = (low, high), the box of "
                                       "eq. 1's grid over your inputs")
                 n = np.asarray(inputs(observation_space.sample()), float).size
-                self._inputs = lambda obs: np.asarray(inputs(obs), float).ravel()
+                self._input_spec = "inputs"
                 low, high = _range(feature_range, n, "input")
+            self._inputs = _inputs_from_spec(self._input_spec, inputs)
             f = self.feature_config
             self.grid = make_grid(low, high, f.grid_size, f.units, f.sigma2,
                                   f.distance == "squared", f.tolerance)
@@ -179,7 +186,7 @@ class TERL:
             if isinstance(n_features, bool) or not (isinstance(n_features, (int, np.integer))
                                                     and n_features >= 1):
                 raise ConfigError("a feature_map needs n_features = the length of its output")
-            self._inputs = None
+            self._input_spec, self._inputs = "feature_map", None
             self.grid = make_grid(np.zeros(1), np.ones(1), int(n_features), "unit", 1.0, False,
                                   0.0)
         D = self.grid.n_features
@@ -276,7 +283,7 @@ class TERL:
         ``terl reproduce``, ready for our environments' observations (``obs["angles"]``):
         the run's config, features over its plant's box, the lane's saved weights."""
         from .engine.plants import PLANTS
-        from .experiments.store import load_agent
+        from .experiments.store import load_agent_into
 
         config = Config.from_toml(Path(run_dir) / "config.toml")
         plant = PLANTS[config.experiment.plant](config, config.tasks)
@@ -287,12 +294,7 @@ class TERL:
                                                                 np.float32),
                     n_tasks=len(config.tasks), model=model, seed=seed, features=features,
                     **agent_fields)
-        for name, value in load_agent(run_dir, model, seed).items():
-            target = getattr(agent.state, name)
-            if target.shape != value.shape:
-                raise ValueError(f"{run_dir}: the saved {name} has shape {value.shape}, the "
-                                 f"run's config gives {target.shape}")
-            target[...] = value
+        load_agent_into(agent.state, run_dir, model, seed)
         return agent
 
     def save(self, path) -> Path:
@@ -305,12 +307,9 @@ class TERL:
         meta = {"format": 1, "model": self.model, "seed": self.seed, "n_tasks": self.n_tasks,
                 "preset": self.preset, "learning": self.learning, "task": self.task,
                 "t": self.t, "cur": self.cur, "u": self.u,
-                "agent": {k: _plain(getattr(self.agent_config, k))
-                          for k in AgentConfig.__dataclass_fields__},
-                "features": {k: _plain(getattr(self.feature_config, k))
-                             for k in FeatureConfig.__dataclass_fields__},
-                "inputs": _input_keys(self.observation_space, self.feature_map,
-                                      self.user_inputs),
+                "agent": dataclasses.asdict(self.agent_config),
+                "features": dataclasses.asdict(self.feature_config),
+                "inputs": self._input_spec,
                 "action_shape": list(self.action_space.shape),
                 "action_dtype": str(self.action_space.dtype),
                 "rng": self.rng.bit_generator.state}
@@ -348,14 +347,12 @@ class TERL:
         agent.action_space = spaces.Box(agent.action_low.reshape(meta["action_shape"]).astype(dtype),
                                         agent.action_high.reshape(meta["action_shape"]).astype(dtype),
                                         dtype=dtype)
-        agent.feature_map, agent.user_inputs = feature_map, inputs
-        agent._inputs = _inputs_from_keys(meta["inputs"], inputs)
-        agent.grid = FeatureGrid(**{k: arrays[f"grid.{k}"][()] if arrays[f"grid.{k}"].ndim == 0
-                                    else arrays[f"grid.{k}"] for k in FeatureGrid._fields})
-        agent.grid = agent.grid._replace(n_per_dim=int(agent.grid.n_per_dim),
-                                         sigma2=float(agent.grid.sigma2),
-                                         squared=bool(agent.grid.squared),
-                                         log_inv_tolerance=float(agent.grid.log_inv_tolerance))
+        agent.feature_map, agent._input_spec = feature_map, meta["inputs"]
+        agent._inputs = _inputs_from_spec(meta["inputs"], inputs)
+        g = {k: arrays[f"grid.{k}"] for k in FeatureGrid._fields}
+        agent.grid = FeatureGrid(g["start"], g["spacing"], int(g["n_per_dim"]), g["offset"],
+                                 g["scale"], float(g["sigma2"]), bool(g["squared"]),
+                                 float(g["log_inv_tolerance"]))
         agent.hp = agent_params(agent.model, agent.agent_config,
                                 external_features=meta["inputs"] == "feature_map")
         agent.state = AgentState(**{k: arrays[f"state.{k}"] for k in AgentState._fields})
@@ -368,34 +365,19 @@ class TERL:
         return agent
 
 
-def _input_keys(space, feature_map, inputs):
-    """How observations become eq. 1's inputs, as JSON: "feature_map", "inputs", "box" or
-    the Dict keys."""
-    if feature_map is not None:
-        return "feature_map"
-    if inputs is not None:
-        return "inputs"
-    if isinstance(space, spaces.Dict):
-        return [k for k, s in space.spaces.items() if isinstance(s, spaces.Box)
-                and np.all(np.isfinite(s.low)) and np.all(np.isfinite(s.high))]
-    return "box"
-
-
-def _inputs_from_keys(keys, inputs):
-    if keys == "feature_map":
+def _inputs_from_spec(spec, inputs):
+    """obs -> eq. 1's input vector for a spec of :func:`observation_inputs` (``"box"`` or the
+    ``Dict`` keys), ``"inputs"`` (the user's function) or ``"feature_map"`` (none)."""
+    if spec == "feature_map":
         return None
-    if keys == "inputs":
+    if spec == "inputs":
         return lambda obs: np.asarray(inputs(obs), float).ravel()
-    if keys == "box":
+    if spec == "box":
         return lambda obs: np.asarray(obs, float).ravel()
-    return lambda obs: np.concatenate([np.asarray(obs[k], float).ravel() for k in keys])
+    return lambda obs: np.concatenate([np.asarray(obs[k], float).ravel() for k in spec])
 
 
 def _angular(space) -> bool:
     """Our arms' observations (a Dict with joint ``angles``): eq. 1's grid as in the paper
     (degrees); any other input gets :func:`generic_feature_defaults`."""
     return isinstance(space, spaces.Dict) and "angles" in space.spaces
-
-
-def _plain(value):
-    return list(value) if isinstance(value, tuple) else value

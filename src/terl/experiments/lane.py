@@ -13,9 +13,8 @@ import pyarrow as pa
 
 from ..agents.features import make_grid
 from ..agents.models import agent_params, initial_state
-from ..agents.terl import make_scratch
+from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK, NumericalError, make_scratch
 from ..config import Config
-from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK, NumericalError
 from ..engine.planar import OUTCOMES, trial_records
 from ..engine.plants import PLANTS
 from ..seeding import agent_generator, env_generator, forgetting_test_generators, \
@@ -65,11 +64,10 @@ class Lane:
     def trained(cls, config: Config, run_dir, model: str = "TERL", seed: int = 0) -> "Lane":
         """A lane holding the saved final parameters of (model, seed) from ``run_dir``
         (``lanes/MODEL__seedN.agent.npz``); its generators start afresh."""
-        from .store import load_agent
+        from .store import load_agent_into
 
         lane = cls(config, model, seed)
-        for name, value in load_agent(run_dir, model, seed).items():
-            getattr(lane.agent, name)[...] = value
+        load_agent_into(lane.agent, run_dir, model, seed)
         return lane
 
     def trials(self, tasks: np.ndarray, learning: bool, trace: np.ndarray | None = None,

@@ -63,7 +63,7 @@ SCHEMA = pa.schema([
     pa.field("critic_learning", pa.list_(pa.float64()),
              metadata={"doc": "critic learning responsibilities g^LCG at the last learning step"}),
     pa.field("copied", pa.list_(pa.int64()),
-             metadata={"doc": "copies made at the trial's start (agent.recruit_copy, decision "
+             metadata={"doc": "copies made at the trial's end (agent.recruit_copy, decision "
                        "37): [actor source, actor copy, critic source, critic copy], -1 = none"}),
 ])
 #: the per-expert list columns (one value per expert)
@@ -104,6 +104,17 @@ def load_agent(run_dir: Path, model: str, seed: int) -> dict:
 
     with np.load(agent_path(run_dir, model, seed)) as data:
         return {key: data[key] for key in data.files}
+
+
+def load_agent_into(state, run_dir: Path, model: str, seed: int) -> None:
+    """Overwrite ``state`` (an :class:`terl.agents.terl.AgentState`) with a lane's saved final
+    parameters; a shape that the config does not give is refused."""
+    for name, value in load_agent(run_dir, model, seed).items():
+        target = getattr(state, name)
+        if target.shape != value.shape:
+            raise ValueError(f"{run_dir}: the saved {name} of {model} seed {seed} has shape "
+                             f"{value.shape}, the run's config gives {target.shape}")
+        target[...] = value
 
 
 def write_lane(table: pa.Table, path: Path) -> None:
