@@ -17,8 +17,8 @@ import argparse
 import json
 from pathlib import Path
 
-
 from terl.analysis.claims import fig5_claims, first50, overall_per_seed
+from terl.analysis.inspect import lock_ins
 from terl.analysis.summary import curves
 from terl.analysis.verdicts import table1
 from terl.experiments.reproduce import reproduce
@@ -38,18 +38,6 @@ CANDIDATES = {
     "R4": ("agent.recruit_copy=true", "agent.baseline_rate='main_expert'",
            "agent.failure_memory=0.1"),
 }
-LOCK_IN_STEPS = 150  #: a (seed, task) whose TERL last-50 mean stays above this is locked in
-
-
-def lock_ins(table, model="TERL") -> list[tuple[int, str, float]]:
-    """(seed, task, last-50 mean) of every (seed, task) above LOCK_IN_STEPS."""
-    seeds = sorted(set(table.column("seed").to_pylist()))
-    out = []
-    for (m, _, task), steps in curves(table).items():
-        if m == model:
-            last = steps[:, -50:].mean(axis=1)
-            out += [(seeds[i], task, float(v)) for i, v in enumerate(last) if v > LOCK_IN_STEPS]
-    return out
 
 
 def score(tables) -> dict:
@@ -57,8 +45,9 @@ def score(tables) -> dict:
             for test in ("six-tasks", "interleaved") for m in ("SIM", "EXP", "TERL", "TERLs")}
     first = {}
     for test in ("same", "similar"):
-        task = next(t for (_, b, t) in curves(tables[test]) if b == 0)
-        first[test] = {m: float(first50(tables[test], m, 0, task).mean())
+        learn = curves(tables[test])
+        task = next(t for (_, b, t) in learn if b == 0)
+        first[test] = {m: float(first50(learn, m, 0, task).mean())
                        for m in ("SIM", "EXP", "TERL")}
     locked = lock_ins(tables["six-tasks"]) + lock_ins(tables["interleaved"])
     targets = {

@@ -22,7 +22,8 @@ from typing import Callable, Iterable
 import numpy as np
 import pyarrow as pa
 
-from .experiments.store import SCHEMA
+from .engine.planar import record_trial, trial_records
+from .experiments.store import PER_EXPERT, SCHEMA
 
 
 class Callback:
@@ -56,6 +57,14 @@ def _callbacks(callback) -> list[Callback]:
         return [c for item in callback for c in _callbacks(item)]
     raise TypeError(f"callback {callback!r} is not allowed: give a terl.Callback, a function "
                     f"of the trial record, or a list of them")
+
+
+def agent_record(agent, task_index: int) -> dict:
+    """The agent's part of a trial's row (priors, frozen masks, learning shares, copies), by
+    the lanes' own :func:`terl.engine.planar.record_trial`."""
+    out = trial_records(1, agent.state.W_A.shape[0])
+    record_trial(agent.state, agent.hp, task_index, agent.buf, out, 0, 0, 0.0, 0)
+    return {key: getattr(out, key)[0].tolist() for key in (*PER_EXPERT, "copied")}
 
 
 def run_trial(agent, env, task, task_index: int, reset_options: dict | None = None) -> dict:
@@ -103,16 +112,9 @@ def train(agent, env, tasks, trials, callback=None, progress: bool = True,
             block_rows = []
             for trial in range(n):
                 result = run_trial(agent, env, task, index[task])
-                g_A, g_C = agent.priors(index[task])
                 record = {"experiment": name, "preset": agent.preset, "model": agent.model,
                           "seed": agent.seed, "phase": phase, "block": block, "task": str(task),
-                          "trial": trial, **result, "actor_prior": g_A.tolist(),
-                          "critic_prior": g_C.tolist(),
-                          "actor_frozen": agent.buf.frozen_A.tolist(),
-                          "critic_frozen": agent.buf.frozen_C.tolist(),
-                          "actor_learning": agent.buf.g_LA.tolist(),
-                          "critic_learning": agent.buf.g_LC.tolist(),
-                          "copied": agent.buf.copied.tolist()}
+                          "trial": trial, **result, **agent_record(agent, index[task])}
                 rows.append(record)
                 block_rows.append(record)
                 if bar is not None:

@@ -521,6 +521,8 @@ STATUS_OK = 0
 STATUS_NONFINITE_DELTA = 1
 STATUS_NONFINITE_ACTION = 2
 STATUS_NONFINITE_POSTURE = 3
+
+
 class NumericalError(RuntimeError):
     """The agent produced NaN or inf; the message names where (lane, block, task, trial,
     step) and the quantity (:data:`NONFINITE_QUANTITY`)."""

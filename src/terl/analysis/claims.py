@@ -18,27 +18,21 @@ import pyarrow as pa
 from scipy import stats
 
 from .summary import WINDOW, curves, mean_ci
-from .verdicts import ALPHA, forgetting_letter
+from .verdicts import ALPHA, finite_or_none, forgetting_letter
 
 #: Sec. 3.3: tasks that the paper says TERL learns by transfer in the six-task test
 #: (task learned by transfer -> the earlier task of its cluster)
 SIX_TASK_TRANSFERS = {"C": "A", "E": "A", "D": "B", "F": "B"}
 
 
-def _seed_array(table: pa.Table, model: str, phase: str = "learn") -> tuple[np.ndarray, dict]:
-    """Per seed (ascending), the mean reaching time over all trials of ``phase``."""
+def overall_per_seed(table: pa.Table, model: str) -> np.ndarray:
+    """Per seed (ascending), the mean reaching time over every learning trial (Figs. 9-10's
+    measure, per trial: the six-task sum of Fig. 9 divided by its 3000 trials)."""
     c = {k: table.column(k).to_numpy(zero_copy_only=False)
          for k in ("model", "seed", "phase", "steps")}
-    mask = (c["model"] == model) & (c["phase"] == phase)
-    seeds = np.unique(c["seed"][mask])
-    return seeds, {int(s): float(c["steps"][mask & (c["seed"] == s)].mean()) for s in seeds}
-
-
-def overall_per_seed(table: pa.Table, model: str) -> np.ndarray:
-    """Per seed, the mean reaching time over every learning trial (Figs. 9-10's measure,
-    per trial: the six-task sum of Fig. 9 divided by its 3000 trials)."""
-    seeds, values = _seed_array(table, model)
-    return np.array([values[int(s)] for s in seeds])
+    mask = (c["model"] == model) & (c["phase"] == "learn")
+    return np.array([c["steps"][mask & (c["seed"] == s)].mean()
+                     for s in np.unique(c["seed"][mask])])
 
 
 def _summary(values) -> dict:
@@ -53,15 +47,10 @@ def comparison(better, worse, better_name: str, worse_name: str) -> dict:
     better, worse = np.asarray(better, float), np.asarray(worse, float)
     t, p = stats.ttest_ind(better, worse, equal_var=False)
     holds = bool(better.mean() < worse.mean() and p < ALPHA)
-    return {"test": f"Welch t-test, {better_name} vs {worse_name}", "t": _finite(t),
-            "p_value": _finite(p), "values": {better_name: _summary(better),
+    return {"test": f"Welch t-test, {better_name} vs {worse_name}", "t": finite_or_none(t),
+            "p_value": finite_or_none(p), "values": {better_name: _summary(better),
                                               worse_name: _summary(worse)},
             "holds": holds}
-
-
-def _finite(x) -> float | None:
-    x = float(x)
-    return x if np.isfinite(x) else None
 
 
 def expert_use(pattern: list[bool], chance: float, description: str) -> dict:
@@ -70,7 +59,7 @@ def expert_use(pattern: list[bool], chance: float, description: str) -> dict:
     p = stats.binomtest(k, n, chance, alternative="greater").pvalue if n else float("nan")
     return {"test": f"one-sided binomial test, {k} of {n} seeds vs chance {chance:.2f}",
             "seeds_with_pattern": k, "seeds": n, "chance": chance, "pattern": description,
-            "p_value": _finite(p), "holds": bool(n and k > n / 2 and p < ALPHA)}
+            "p_value": finite_or_none(p), "holds": bool(n and k > n / 2 and p < ALPHA)}
 
 
 def claim(key: str, section: str, quote: str, statistic: dict) -> dict:
@@ -153,8 +142,10 @@ def fig5_claims(tables: dict[str, pa.Table]) -> list[dict]:
 
 # --- first task, six tasks, interleaved ----------------------------------------------
 
-def first50(table: pa.Table, model: str, block: int, task: str) -> np.ndarray | None:
-    steps = curves(table).get((model, block, task))
+def first50(learn: dict, model: str, block: int, task: str) -> np.ndarray | None:
+    """Per seed, the first-WINDOW mean reaching time of (model, block, task) in ``learn``
+    (:func:`terl.analysis.summary.curves`)."""
+    steps = learn.get((model, block, task))
     return None if steps is None else steps[:, :WINDOW].mean(axis=1)
 
 
@@ -166,11 +157,11 @@ def first_task_claims(tables: dict[str, pa.Table]) -> list[dict]:
     for test in ("same", "similar"):  # different's first task is same's A: the same lanes
         if test not in tables:
             continue
-        table = tables[test]
-        task = next((t for (_, b, t) in curves(table) if b == 0), None)
-        terl = first50(table, "TERL", 0, task)
+        learn = curves(tables[test])
+        task = next((t for (_, b, t) in learn if b == 0), None)
+        terl = first50(learn, "TERL", 0, task)
         for baseline in ("EXP", "SIM"):
-            other = first50(table, baseline, 0, task)
+            other = first50(learn, baseline, 0, task)
             if terl is None or other is None:
                 continue
             stat = comparison(terl, other, "TERL", baseline)
@@ -202,8 +193,8 @@ def six_task_claims(table: pa.Table) -> list[dict]:
     learn = curves(table)
     blocks = {task: block for (_, block, task) in learn}
     for task, source in SIX_TASK_TRANSFERS.items():
-        terl, exp = first50(table, "TERL", blocks.get(task, -1), task), \
-            first50(table, "EXP", blocks.get(task, -1), task)
+        terl, exp = first50(learn, "TERL", blocks.get(task, -1), task), \
+            first50(learn, "EXP", blocks.get(task, -1), task)
         if terl is None or exp is None:
             continue
         stat = comparison(terl, exp, "TERL", "EXP")
@@ -240,7 +231,7 @@ def variance_claim(table: pa.Table, test: str) -> dict | None:
                  "statistical variation of the results of different repetitions of the tests",
                  {"test": f"Spearman rank correlation over the {len(models)} models of mean and "
                           f"standard deviation (over seeds) of the reaching time",
-                  "rho": _finite(rho), "p_value": _finite(p),
+                  "rho": finite_or_none(rho), "p_value": finite_or_none(p),
                   "values": {m: {"mean": float(a), "std": float(b)}
                              for m, a, b in zip(models, means, spreads)},
                   "holds": bool(rho > 0)})
@@ -260,7 +251,7 @@ def no_forgetting_claim(tables: dict[str, pa.Table]) -> dict | None:
             letter, t, p = forgetting_letter(b, steps_after.mean(axis=1))
             checks.append({"test": test, "task": task, "after_block": block,
                            "before": float(b.mean()), "after": float(steps_after.mean()),
-                           "p_value": _finite(p), "forgets": letter == "B"})
+                           "p_value": finite_or_none(p), "forgets": letter == "B"})
     if not checks:
         return None
     return claim("TERL_never_forgets", "3.2, 3.3",

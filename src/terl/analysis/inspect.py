@@ -82,9 +82,9 @@ def load_history(run_dir, model: str, seed: int, task: str,
 
 
 def _threshold(run_dir) -> float:
-    from ..config import Config
+    from ..config import AgentConfig, Config
     config = Path(run_dir) / "config.toml"
-    return Config.from_toml(config).agent.freeze_threshold if config.exists() else 0.9
+    return (Config.from_toml(config).agent if config.exists() else AgentConfig()).freeze_threshold
 
 
 def _frozen_for(data, learn, rows, task, threshold) -> list:
@@ -99,6 +99,20 @@ def _frozen_for(data, learn, rows, task, threshold) -> list:
                         if any(g[e] > threshold for g in latest.values())})
         elif data["task"][i] != task:
             latest[data["task"][i]] = data["actor_prior"][i]
+    return out
+
+
+def lock_ins(table, model: str = "TERL") -> list[tuple[int, str, float]]:
+    """(seed, task, last-50 mean) of every learning block of ``model`` in a results table
+    whose last-50 mean reaching time stays above LOCK_IN_STEPS."""
+    from .summary import curves
+
+    seeds = sorted(set(table.column("seed").to_pylist()))
+    out = []
+    for (m, _, task), steps in curves(table).items():
+        if m == model:
+            last = steps[:, -50:].mean(axis=1)
+            out += [(seeds[i], task, float(v)) for i, v in enumerate(last) if v > LOCK_IN_STEPS]
     return out
 
 

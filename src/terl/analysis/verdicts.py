@@ -45,7 +45,7 @@ PAPER_TABLE1 = {
 }
 
 
-def _finite(x: float) -> float | None:
+def finite_or_none(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
@@ -122,4 +122,4 @@ def _cell(test, model, criterion, ours, paper, statistic, t, p, values,
     ``match`` is None."""
     return {"test": test, "model": model, "criterion": criterion, "ours": ours, "paper": paper,
             "match": None if by_definition else ours == paper, "statistic": statistic,
-            "t": _finite(t), "p_value": _finite(p), **values}
+            "t": finite_or_none(t), "p_value": finite_or_none(p), **values}

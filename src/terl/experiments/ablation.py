@@ -11,7 +11,7 @@ from pathlib import Path
 
 
 from ..analysis.claims import overall_per_seed
-from ..analysis.inspect import LOCK_IN_STEPS
+from ..analysis.inspect import LOCK_IN_STEPS, lock_ins
 from ..analysis.metrics import bootstrap_ci
 from ..analysis.summary import curves
 from .protocols import make_config, trial_overrides
@@ -75,8 +75,7 @@ def multi_task_row(variant: str, test: str, table) -> dict:
     row = {"variant": variant, "test": test}
     for model in MODELS:
         row[f"{model}_overall"] = _stat(overall_per_seed(table, model))
-    row["TERL_lock_ins"] = int(sum((steps[:, -50:].mean(axis=1) > LOCK_IN_STEPS).sum()
-                                   for (m, _, _), steps in curves(table).items() if m == "TERL"))
+    row["TERL_lock_ins"] = len(lock_ins(table, "TERL"))
     return row
 
 

@@ -21,11 +21,6 @@ def reproduction_configs(experiments=EXPERIMENTS, seeds=PAPER_SEEDS, preset="rep
             for name in experiments}
 
 
-#: The held-out seeds of the committed reproduction: never used to choose a default
-#: (docs/decisions.md, row 39).
-HOLDOUT_SEEDS = tuple(range(10, 20))
-
-
 def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEEDS,
               preset="reproduce", overrides=(), workers=None, progress=True,
               command="terl reproduce", results_md: str | Path | None = None,
