@@ -142,6 +142,22 @@ def test_a_short_icub_run_executes_end_to_end(tmp_path):
         assert paths[name].stat().st_size > 10_000
 
 
+def test_an_icub_run_of_one_model_and_other_seeds_is_reported(tmp_path):
+    """`terl run icub --models EXP` once crashed in the report (Fig. 14 wanted TERL seed 0)."""
+    from terl import make_config, run_experiment
+    from terl.analysis.paper_figures import fig14_lane
+    from terl.analysis.report import report
+
+    config = make_config("icub", seeds=[3], models=["EXP"],
+                         overrides=["experiment.trials_per_task=[2, 2]",
+                                    "experiment.forgetting_trials=1", "icub.timeout=60"])
+    run_experiment(config, tmp_path, workers=1, progress=False)
+    assert fig14_lane(config, tmp_path) == ("EXP", 3)
+    paths = report(tmp_path)
+    for name in ("fig12", "fig13", "fig14"):
+        assert paths[name].stat().st_size > 10_000
+
+
 @pytest.mark.parametrize("setting,message", [
     ("icub.sphere_B=[0.4, 0.4, 0.9]", "icub.sphere_B = [0.4, 0.4, 0.9] is not allowed: outside the "
                                       "reachable workspace"),

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from terl.analysis.metrics import auc, bootstrap_ci, forward_transfer, normalised_performance, \
+from terl.analysis.metrics import auc, forward_transfer, normalised_performance, \
     task_metrics
 from terl.analysis.verdicts import forgetting_letter, learning_letter, table1
 
@@ -22,16 +22,6 @@ def test_forward_transfer_definition():
     assert forward_transfer(0.75, 0.5) == pytest.approx(0.5)
     assert forward_transfer(0.5, 0.5) == pytest.approx(0.0)
     assert forward_transfer(0.25, 0.5) == pytest.approx(-0.5)
-
-
-def test_bootstrap_ci_covers_the_true_mean_about_95_percent():
-    rng = np.random.default_rng(0)
-    hits = 0
-    for _ in range(300):
-        _, low, high = bootstrap_ci(rng.normal(3.0, 2.0, size=30), samples=1000,
-                                    seed=int(rng.integers(1 << 30)))
-        hits += low <= 3.0 <= high
-    assert 0.88 <= hits / 300 <= 0.99
 
 
 def test_task_metrics_on_hand_made_curves():

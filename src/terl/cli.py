@@ -1,4 +1,4 @@
-"""Command line: `terl run`, `reproduce`, `ablate`, `report`, `inspect`, `config`."""
+"""Command line: `terl run`, `reproduce`, `ablate`, `sweep`, `report`, `inspect`, `config`."""
 
 from __future__ import annotations
 
@@ -46,6 +46,24 @@ allow_code_change_option = click.option(
          "(run.json's source_hash); its finished lanes keep the older code's results")
 
 
+executor_option = click.option(
+    "--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True,
+    help="local: a process pool on this machine; ray: one Ray task per lane (pip install "
+         "'terl[ray]'), a local Ray instance or the cluster at --address")
+address_option = click.option(
+    "--address", metavar="HOST:PORT",
+    help="with --executor ray: an existing Ray cluster (`ray start --head`); the output "
+         "directory must be a path every node sees [default: start a local Ray instance]")
+
+
+def lane_failures(console, err, out) -> None:
+    """Print each failed lane and exit non-zero (the finished lanes are kept)."""
+    for message in err.errors:
+        console.print(f"[red]error:[/] {message}")
+    console.print(f"{len(err.errors)} lane(s) failed; finished lanes are saved in {out}")
+    sys.exit(1)
+
+
 def write_docs_option(what: str):
     return click.option("--write-docs", is_flag=True,
                         help=f"also write {what} of the terl source checkout this runs from")
@@ -90,10 +108,12 @@ def main():
                    "into it resumes")
 @trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
 @workers_option
+@executor_option
+@address_option
 @no_progress_option
 @allow_code_change_option
 def run(experiment, seeds, models, preset, overrides, config_file, out, trials_per_task, workers,
-        no_progress, allow_code_change):
+        executor, address, no_progress, allow_code_change):
     """Run one experiment of the paper (SPEC §5) and report it.
 
     Each model x seed is one lane; lanes run in parallel and are saved as
@@ -132,14 +152,11 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
                   f"seeds={len(config.experiment.seeds)} -> {out}")
     try:
         run_experiment(config, out, workers=workers, progress=not no_progress,
-                       allow_code_change=allow_code_change)
+                       allow_code_change=allow_code_change, executor=executor, address=address)
     except (ConfigError, ICubModelError) as err:
         raise click.UsageError(str(err)) from None
     except LaneErrors as err:
-        for message in err.errors:
-            console.print(f"[red]error:[/] {message}")
-        console.print(f"finished lanes are saved in {out}")
-        sys.exit(1)
+        lane_failures(console, err, out)
     paths = report(out, console)
     console.print(f"figures: {paths['curves']}, {paths['forgetting_plot']}")
 
@@ -236,33 +253,39 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
               help="also write the table here")
 @write_docs_option("docs/ablation.md")
 @workers_option
+@executor_option
+@address_option
 @no_progress_option
 @allow_code_change_option
 def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs, workers,
-           no_progress, allow_code_change):
+           executor, address, no_progress, allow_code_change):
     """Each switch (SPEC §3, decisions 37-39b) and the paper preset against `reproduce`,
     same seeds.
 
     Writes OUT/ablation.md, .csv and .json: per switch and two-task test, TERL's
     and EXP's second-task first-50 reaching time and SIM's and TERL's forgetting;
     per switch and six-task test (sequential, interleaved), SIM's, EXP's and
-    TERL's mean reaching time and TERL's lock-ins.
+    TERL's mean reaching time and TERL's lock-ins.  Each test is a sweep
+    (OUT/TEST/variants/NAME/) over the variants of terl/experiments/ablation.toml.
     """
-    from .experiments.ablation import TESTS, ablate as run_ablation
+    from .experiments.ablation import TESTS, ablate as run_ablation, ablation_sweeps
+    from .experiments.runner import LaneErrors, check_executor
 
     try:
         seed_list = _seeds_or_default(seeds)
         tests = parse_choices(only, "--only", TESTS, TESTS)
-        from .experiments.ablation import ablation_configs
-        ablation_configs(seed_list, tests, trials_per_task, overrides)  # validate before any work
+        ablation_sweeps(seed_list, tests, trials_per_task, overrides)  # validate before any work
+        check_executor(executor, address)
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
     results_md = _markdown_target(write_docs, results_md, "ablation.md")
     try:
         result = run_ablation(out, seed_list, tests, workers, not no_progress, trials_per_task,
-                              overrides, allow_code_change)
+                              overrides, allow_code_change, executor, address)
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
+    except LaneErrors as err:
+        lane_failures(Console(), err, out)
     if results_md is not None:
         Path(results_md).write_text("> This file is generated by `terl ablate`; do not edit it "
                                     "by hand.\n\n" + result["markdown"])
@@ -270,15 +293,98 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
     Console().print(f"written: {result['path']}" + (f", {results_md}" if results_md else ""))
 
 
+@main.command(epilog=_fields_epilog())
+@click.argument("experiment", type=click.Choice(sorted(PROTOCOLS)))
+@click.option("--grid", "grid", multiple=True, metavar="KEY=V1,V2,...",
+              help="a config field and its values; several --grid options sweep their "
+                   "Cartesian product (repeatable), e.g. --grid agent.zeta=3,6,12")
+@click.option("--grid-file", type=click.Path(dir_okay=False),
+              help="TOML file of named variants ([variants.NAME] tables of fields, optional "
+                   "preset and description; optional top-level baseline), for grids that are "
+                   "not products, e.g. terl/experiments/ablation.toml")
+@click.option("--seeds", help="N, A-B or A,B,... [default: 10]")
+@click.option("--models", help=f"comma-separated subset of {','.join(MODELS)} [default: the "
+                               f"experiment's]")
+@click.option("--preset", type=click.Choice(sorted(PRESETS)), default="reproduce",
+              show_default=True, help="the preset of every variant (a grid-file variant may "
+                                      "set its own)")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="override a config field in every variant (before the variant's fields)")
+@trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
+@click.option("--baseline", help="the variant the others are compared with (probability of "
+                                 "improvement) [default: the grid file's, else the first]")
+@click.option("--out", type=click.Path(file_okay=False),
+              help="sweep directory [default: runs/sweep-EXPERIMENT-HASH]; rerunning the same "
+                   "sweep into it resumes, a sweep with more variants extends it")
+@workers_option
+@executor_option
+@address_option
+@no_progress_option
+@allow_code_change_option
+def sweep(experiment, grid, grid_file, seeds, models, preset, overrides, trials_per_task,
+          baseline, out, workers, executor, address, no_progress, allow_code_change):
+    """Run a grid of config variants of one experiment, resumably, and summarise it.
+
+    Writes OUT/sweep.toml, OUT/variants/NAME/ (one run directory per variant),
+    OUT/sweep.parquet (every lane, a column per swept field) and OUT/summary.md,
+    summary.json, summary.png (heatmap.png when two fields are swept): per variant and
+    model, the second-task first-50 reaching time, forgetting and overall reaching time
+    as IQM with 95% stratified-bootstrap intervals, and the probability of improvement
+    over the baseline variant (rliable).  A lane that fails is reported with its variant
+    and seed; the others go on, and the exit status is 1.
+    """
+    from .experiments.runner import LaneErrors, check_executor
+    from .experiments.sweep import make_sweep, run_sweeps
+
+    console = Console()
+    try:
+        plan = make_sweep(experiment, grid, grid_file, preset,
+                          parse_seeds(seeds) if seeds else None,
+                          parse_choices(models, "--models", MODELS), trials_per_task, overrides,
+                          baseline)
+        check_executor(executor, address)
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
+    digest = hashlib.sha256(plan.to_toml().encode()).hexdigest()[:8]
+    out = Path(out) if out else Path("runs") / f"sweep-{experiment}-{digest}"
+    console.print(f"[bold]sweep {experiment}[/] {len(plan.variants)} variants x "
+                  f"{len(next(iter(plan.configs().values())).experiment.seeds)} seeds, "
+                  f"executor {executor} -> {out}")
+    try:
+        run_sweeps([(plan, out)], workers, not no_progress, executor, address,
+                   allow_code_change)
+    except ConfigError as err:
+        raise click.UsageError(str(err)) from None
+    except LaneErrors as err:
+        lane_failures(console, err, out)
+    _print_sweep_summary(console, out)
+
+
+def _print_sweep_summary(console, out: Path) -> None:
+    summary = out / "summary.md"
+    if summary.exists():
+        console.print(summary.read_text(), markup=False)
+    console.print(f"written: {out / 'sweep.parquet'}, {summary}, {out / 'summary.png'}"
+                  + (f", {out / 'heatmap.png'}" if (out / "heatmap.png").exists() else ""))
+
+
 @main.command(name="report")
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
 @click.option("--window", default=10, show_default=True, type=click.IntRange(min=1),
               help="smoothing window of the learning curves [trials]")
 def report_command(run_dir, window):
-    """Re-draw the tables and figures of a stored run (nothing is re-run)."""
+    """Re-draw the tables and figures of a stored run or sweep (nothing is re-run)."""
     from .analysis.report import report
 
     console = Console()
+    if (Path(run_dir) / "sweep.toml").exists():
+        from .experiments.sweep import write_sweep_outputs
+        try:
+            write_sweep_outputs(Path(run_dir))
+        except ConfigError as err:
+            raise click.UsageError(str(err)) from None
+        _print_sweep_summary(console, Path(run_dir))
+        return
     try:
         paths = report(run_dir, console, window)
     except FileNotFoundError as err:

@@ -17,7 +17,8 @@ import numpy as np
 import pyarrow as pa
 from scipy import stats
 
-from .summary import WINDOW, curves, mean_ci
+from .stats import t_interval, welch
+from .summary import WINDOW, curves
 from .verdicts import ALPHA, finite_or_none, forgetting_letter
 
 #: Sec. 3.3: tasks that the paper says TERL learns by transfer in the six-task test
@@ -36,7 +37,7 @@ def overall_per_seed(table: pa.Table, model: str) -> np.ndarray:
 
 
 def _summary(values) -> dict:
-    mean, half = mean_ci(values)
+    mean, half = t_interval(values)
     return {"mean": mean, "low": mean - half, "high": mean + half,
             "per_seed": [float(v) for v in values]}
 
@@ -45,7 +46,7 @@ def comparison(better, worse, better_name: str, worse_name: str) -> dict:
     """'``better_name`` has a lower reaching time than ``worse_name``': the statistic and
     whether it holds (lower mean and Welch p < alpha)."""
     better, worse = np.asarray(better, float), np.asarray(worse, float)
-    t, p = stats.ttest_ind(better, worse, equal_var=False)
+    t, p = welch(better, worse)
     holds = bool(better.mean() < worse.mean() and p < ALPHA)
     return {"test": f"Welch t-test, {better_name} vs {worse_name}", "t": finite_or_none(t),
             "p_value": finite_or_none(p), "values": {better_name: _summary(better),

@@ -10,8 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pyarrow as pa  # noqa: E402
-from scipy import stats  # noqa: E402
 
+from .stats import t_band  # noqa: E402
 from .summary import curves, forgetting_table  # noqa: E402
 
 COLOURS = {"SIM": "tab:orange", "EXP": "tab:blue", "TERL": "tab:green", "TERLs": "tab:purple"}
@@ -28,11 +28,9 @@ def smooth(curve: np.ndarray, window: int) -> np.ndarray:
 
 def band(ax, x, per_seed, colour, label, alpha=1.0):
     """Mean over seeds (rows) and its 95% t confidence band."""
-    mean = per_seed.mean(axis=0)
+    mean, half = t_band(per_seed)
     ax.plot(x, mean, color=colour, label=label, lw=1.5, alpha=alpha)
-    n = per_seed.shape[0]
-    if n > 1:
-        half = stats.t.ppf(0.975, n - 1) * per_seed.std(axis=0, ddof=1) / np.sqrt(n)
+    if half is not None:
         ax.fill_between(x, mean - half, mean + half, color=colour, alpha=0.2, lw=0)
 
 

@@ -1,5 +1,6 @@
 """Transfer metrics per task (SPEC §6): first/last 50, AUC, jumpstart, forward transfer,
-forgetting — each with a 95% bootstrap confidence interval over seeds.
+forgetting — each with a 95% BCa bootstrap confidence interval over seeds
+(:func:`terl.analysis.stats.bootstrap_interval`).
 
 Performance is normalised as p = 1 - steps / timeout (1 = instant reach,
 0 = timeout), as Continual World normalises success.  Over a task's learning
@@ -20,9 +21,9 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
+from .stats import bootstrap_interval
 from .summary import curves
 
-BOOTSTRAP_SAMPLES = 2000
 JUMPSTART_TRIALS = 10
 WINDOW = 50
 
@@ -43,20 +44,8 @@ def forward_transfer(auc_model, auc_baseline):
     return (auc_model - auc_baseline) / (1.0 - auc_baseline)
 
 
-def bootstrap_ci(values, samples: int = BOOTSTRAP_SAMPLES, seed: int = 0,
-                 level: float = 0.95) -> tuple[float, float, float]:
-    """(mean, low, high): percentile bootstrap CI of the mean over the first axis (seeds)."""
-    values = np.asarray(values, dtype=float)
-    if len(values) == 0:
-        return float("nan"), float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    means = values[rng.integers(len(values), size=(samples, len(values)))].mean(axis=1)
-    alpha = (1.0 - level) / 2.0
-    return float(values.mean()), float(np.quantile(means, alpha)), float(np.quantile(means, 1 - alpha))
-
-
 def _with_ci(row: dict, name: str, values) -> None:
-    mean, low, high = bootstrap_ci(values)
+    mean, low, high = bootstrap_interval(values)
     row[name], row[f"{name}_low"], row[f"{name}_high"] = mean, low, high
 
 

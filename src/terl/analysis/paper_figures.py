@@ -15,9 +15,10 @@ from ..config import Config
 from ..engine.planar import OUTCOMES, trace_width
 from ..envs.planar_arm import desired_posture, hand_position
 from ..experiments.lane import Lane
+from ..experiments.store import agent_path
 from .figures import COLOURS, band, draw_forgetting, draw_learning_curves, learning_panels, \
     save, smooth
-from .metrics import bootstrap_ci
+from .stats import bootstrap_interval
 from .summary import curves, model_order
 
 SEQUENTIAL = ("same", "similar", "different")
@@ -111,7 +112,7 @@ def overall_performance(table: pa.Table) -> list[dict]:
     for model in model_order({m for m, _, _ in data}):
         per_seed = sum(steps.sum(axis=1) for (m, _, _), steps in data.items() if m == model)
         trials = sum(steps.shape[1] for (m, _, _), steps in data.items() if m == model)
-        mean, low, high = bootstrap_ci(per_seed)
+        mean, low, high = bootstrap_interval(per_seed)
         rows.append({"model": model, "total_steps": mean, "total_steps_low": low,
                      "total_steps_high": high, "mean_steps": mean / trials, "trials": trials})
     return rows
@@ -251,9 +252,22 @@ def fig13(table: pa.Table, path, window: int = 100) -> Path:
     return _icub_panels(table, "steps", "reaching time [steps]", path, window)
 
 
-def fig14(config: Config, run_dir: Path, path, seed: int = 0) -> Path:
-    """Fig. 14: hand trajectories of the trained TERL (frozen trials) for B and C around A."""
-    lane = Lane.trained(config, run_dir, "TERL", seed)
+def fig14_lane(config: Config, run_dir: Path) -> tuple[str, int] | None:
+    """The (model, seed) Fig. 14 draws: TERL's first finished seed, else the first finished
+    lane of another model (the run's models in order); None if no lane has finished."""
+    models = sorted(config.experiment.models, key=lambda m: m != "TERL")
+    return next(((m, s) for m in models for s in config.experiment.seeds
+                 if agent_path(run_dir, m, s).exists()), None)
+
+
+def fig14(config: Config, run_dir: Path, path) -> Path | None:
+    """Fig. 14: hand trajectories of a trained lane (frozen trials; TERL where the run has
+    it, :func:`fig14_lane`) for B and C around A.  None when no lane has finished."""
+    chosen = fig14_lane(config, Path(run_dir))
+    if chosen is None:
+        return None
+    model, seed = chosen
+    lane = Lane.trained(config, run_dir, model, seed)
     icub = config.icub
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
@@ -278,7 +292,7 @@ def fig14(config: Config, run_dir: Path, path, seed: int = 0) -> Path:
     ax.set_xlabel("x [m] (backward)")
     ax.set_ylabel("y [m] (right)")
     ax.set_zlabel("z [m]")
-    ax.set_title(f"trained TERL, seed {seed}: hand trajectories")
+    ax.set_title(f"trained {model}, seed {seed}: hand trajectories")
     ax.legend(fontsize=7, loc="upper left")
     return save(fig, path)
 

@@ -33,7 +33,7 @@ FIGURES = {"fig3": "Fig. 3 — reaching time in the three sequential tests",
            "fig11": "Fig. 11 — the iCub scene: obstacle A (red), targets B (green), C (blue)",
            "fig12": "Fig. 12 — iCub: reward per trial (100-trial mean)",
            "fig13": "Fig. 13 — iCub: reaching time per trial (100-trial mean)",
-           "fig14": "Fig. 14 — iCub: hand trajectories of the trained TERL"}
+           "fig14": "Fig. 14 — iCub: hand trajectories of a trained lane (TERL seed 0 in a full run)"}
 
 
 def _ci(row, name, digits=0):
@@ -92,12 +92,12 @@ def overall_markdown(table: pa.Table) -> str:
 
 def icub_markdown(table: pa.Table) -> str:
     """Mean reward per trial over the first and last 500 trials of B and C, per model."""
-    from .metrics import bootstrap_ci
+    from .stats import bootstrap_interval
     lines = ["| model | task | first 500: mean reward (95% CI) | last 500 | first 500: reaching "
              "time |", "|---|---|---|---|---|"]
     rewards, steps = curves(table, value="reward"), curves(table)
     for (model, block, task), values in rewards.items():
-        first, low, high = bootstrap_ci(values[:, :500].mean(axis=1))
+        first, low, high = bootstrap_interval(values[:, :500].mean(axis=1))
         last = values[:, -500:].mean()
         lines.append(f"| {model} | {task} | {first:.3f} [{low:.3f}, {high:.3f}] | {last:.3f} | "
                      f"{steps[(model, block, task)][:, :500].mean():.0f} |")
@@ -131,11 +131,9 @@ def draw_figures(out: Path, tables: dict[str, pa.Table], configs: dict[str, Conf
 def icub_figures(out: Path, table: pa.Table, config: Config, run_dir: Path) -> dict:
     """Figs. 11-14 of the 3D experiment (Fig. 11 only where a GL backend works)."""
     paths = {"fig12": P.fig12(table, out / "fig12.png"), "fig13": P.fig13(table, out / "fig13.png"),
-             "fig14": P.fig14(config, run_dir, out / "fig14.png")}
-    scene = P.fig11(config, out / "fig11.png")
-    if scene is not None:
-        paths["fig11"] = scene
-    return paths
+             "fig14": P.fig14(config, run_dir, out / "fig14.png"),
+             "fig11": P.fig11(config, out / "fig11.png")}
+    return {name: path for name, path in paths.items() if path is not None}
 
 
 def holdout_markdown(holdout: dict) -> str:

@@ -1,27 +1,18 @@
 """Summary statistics of a run: first-50 / last-50 reaching times and forgetting.
 
 Every statistic is computed per seed first, then averaged over seeds with a
-95% confidence interval (Student t over seeds).
+95% confidence interval (Student t over seeds, :func:`terl.analysis.stats.t_interval`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pyarrow as pa
-from scipy import stats
 
 from ..config import MODELS
+from .stats import t_interval
 
 WINDOW = 50  #: trials averaged for "first" and "last" (SPEC §5)
-
-
-def mean_ci(values) -> tuple[float, float]:
-    """Mean over seeds and the half-width of its 95% t confidence interval (nan if n < 2)."""
-    values = np.asarray(values, dtype=float)
-    if len(values) < 2:
-        return float(values.mean()) if len(values) else float("nan"), float("nan")
-    half = stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values))
-    return float(values.mean()), float(half)
 
 
 def _columns(table: pa.Table, value: str) -> dict:
@@ -57,8 +48,8 @@ def summary_table(table: pa.Table) -> pa.Table:
     rows = []
     experiment = str(table.column("experiment")[0]) if len(table) else ""
     for (model, block, task), steps in curves(table).items():
-        first, first_ci = mean_ci(steps[:, :WINDOW].mean(axis=1))
-        last, last_ci = mean_ci(steps[:, -WINDOW:].mean(axis=1))
+        first, first_ci = t_interval(steps[:, :WINDOW].mean(axis=1))
+        last, last_ci = t_interval(steps[:, -WINDOW:].mean(axis=1))
         rows.append({"experiment": experiment, "model": model, "block": block, "task": task,
                      "seeds": steps.shape[0], "trials": steps.shape[1],
                      "first50": first, "first50_ci": first_ci,
@@ -79,9 +70,9 @@ def forgetting_table(table: pa.Table) -> pa.Table:
         steps_before = before[max(own, key=lambda k: k[1])]
         b = steps_before.mean(axis=1)
         a = steps_after.mean(axis=1)
-        mb, cb = mean_ci(b)
-        ma, ca = mean_ci(a)
-        md, cd = mean_ci(a - b)
+        mb, cb = t_interval(b)
+        ma, ca = t_interval(a)
+        md, cd = t_interval(a - b)
         rows.append({"model": model, "task": task, "after_block": block,
                      "seeds": len(a), "before": mb, "before_ci": cb,
                      "after": ma, "after_ci": ca, "forgetting": md, "forgetting_ci": cd})

@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 import pyarrow as pa
-from scipy import stats
 
+from .stats import paired, welch
 from .summary import curves
 
 ALPHA = 0.05
@@ -53,7 +53,7 @@ def learning_letter(model_first50, exp_first50, alpha: float = ALPHA,
                     higher_is_better: bool = False) -> tuple[str, float, float]:
     """(letter, Welch t statistic, p-value); G = significantly better than EXP (lower
     reaching time, or higher reward with ``higher_is_better``)."""
-    t, p = stats.ttest_ind(model_first50, exp_first50, equal_var=False)
+    t, p = welch(model_first50, exp_first50)
     if not (p < alpha):  # also when the test is undefined (no variance)
         return "N", float(t), float(p)
     better = np.mean(model_first50) < np.mean(exp_first50)
@@ -67,7 +67,7 @@ def forgetting_letter(before, after, alpha: float = ALPHA) -> tuple[str, float, 
     with no statistic."""
     if np.array_equal(after, before):
         return "G", float("nan"), float("nan")
-    t, p = stats.ttest_rel(after, before)
+    t, p = paired(after, before)
     worse = np.mean(after) > np.mean(before)
     return ("B" if p < alpha and worse else "G"), float(t), float(p)
 

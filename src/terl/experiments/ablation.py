@@ -1,7 +1,11 @@
 """`terl ablate`: each switch of SPEC §0/§3 and of decisions 37-39b flipped back to the
 literal reading, against `reproduce`, on the same seeds, for the same/similar/different
 tests (second-task learning speed, forgetting) and the six-task and interleaved tests
-(overall reaching time, lock-ins)."""
+(overall reaching time, lock-ins).
+
+The ablation is one sweep per test (:mod:`terl.experiments.sweep`) over the named
+variants of ``ablation.toml`` (beside this module; ``terl sweep TEST --grid-file`` runs
+it too): OUT/TEST/ is a sweep directory (sweep.toml, variants/NAME/, sweep.parquet)."""
 
 from __future__ import annotations
 
@@ -9,42 +13,24 @@ import csv
 import json
 from pathlib import Path
 
-
 from ..analysis.claims import overall_per_seed
 from ..analysis.inspect import LOCK_IN_STEPS, lock_ins
-from ..analysis.metrics import bootstrap_ci
+from ..analysis.stats import bootstrap_interval
 from ..analysis.summary import curves
-from .protocols import make_config, trial_overrides
 from .reproduce import PAPER_SEEDS
-from .runner import run_many
+from .sweep import Sweep, grid_file_variants, run_sweeps
 
 SEQUENTIAL = ("same", "similar", "different")
 MULTI_TASK = ("six-tasks", "interleaved")
 TESTS = (*SEQUENTIAL, *MULTI_TASK)
 MODELS = ("SIM", "EXP", "TERL")
 
-#: variant -> (directory, preset, overrides). Each single switch is the literal value of
-#: one field (SPEC §3), all else as in `reproduce`.
-VARIANTS = {
-    "reproduce": ("reproduce", "reproduce", ()),
-    "paper (all switches)": ("paper", "paper", ()),
-    "noise: eq. 7 mixture": ("noise-eq7", "reproduce", ("agent.noise='eq7'",)),
-    "epsilon = 20": ("epsilon-20", "reproduce", ("agent.epsilon=20.0",)),
-    "no actor-bias learning": ("no-actor-bias", "reproduce", ("agent.learn_actor_bias=false",)),
-    "eq. 16 with h_{t-1}": ("eq16-h-t-1", "reproduce", ("agent.eq16_posterior='h_t-1'",)),
-    "freezing on current task (no copies)": ("freeze-current-task", "reproduce",
-                                 ("agent.freeze_scope='current_task'", "agent.recruit_copy=false")),
-    "no recruited copies (decision 37)": ("no-recruit-copy", "reproduce",
-                                          ("agent.recruit_copy=false",)),
-    "copies after any failed trial (decision 39b off)": ("failure-memory-1", "reproduce",
-                                                         ("agent.failure_memory=1.0",)),
-    "baselines at g^L = 1 (decision 38)": ("baseline-rate-one", "reproduce",
-                                           ("agent.baseline_rate='one'",)),
-}
+#: the ablation's variants (a sweep grid file)
+ABLATION_GRID = Path(__file__).with_name("ablation.toml")
 
 
 def _stat(values):
-    mean, low, high = bootstrap_ci(values)
+    mean, low, high = bootstrap_interval(values)
     return {"mean": mean, "low": low, "high": high}
 
 
@@ -112,23 +98,30 @@ def ablation_markdown(rows: list[dict], seeds) -> str:
     return "\n".join(lines) + "\n"
 
 
-def ablation_configs(seeds=PAPER_SEEDS, tests=TESTS, trials_per_task=None, overrides=()) -> dict:
-    """{(variant, test): config} of every run of the ablation."""
-    return {(variant, test): make_config(
-        test, preset=preset, seeds=seeds, models=MODELS,
-        overrides=[*trial_overrides(test, trials_per_task), *overrides, *switch])
-        for variant, (_, preset, switch) in VARIANTS.items() for test in tests}
+def ablation_sweeps(seeds=PAPER_SEEDS, tests=TESTS, trials_per_task=None,
+                    overrides=()) -> dict[str, Sweep]:
+    """{test: its sweep over the ablation's variants}, every config validated."""
+    variants, baseline = grid_file_variants(ABLATION_GRID)
+    sweeps = {test: Sweep(test, variants, "reproduce", tuple(seeds), MODELS, trials_per_task,
+                          tuple(overrides), baseline) for test in tests}
+    for sweep in sweeps.values():
+        sweep.configs()
+    return sweeps
 
 
 def ablate(out_dir="runs/ablate", seeds=PAPER_SEEDS, tests=TESTS, workers=None,
            progress=True, trials_per_task: int | None = None, overrides=(),
-           allow_code_change: bool = False) -> dict:
+           allow_code_change: bool = False, executor: str = "local",
+           address: str | None = None) -> dict:
     """Run every variant x test (resumable) and write ablation.md/.csv/.json into ``out_dir``."""
     out = Path(out_dir)
-    configs = ablation_configs(seeds, tests, trials_per_task, overrides)
-    results = run_many([(c, out / VARIANTS[v][0] / t) for (v, t), c in configs.items()], workers,
-                       progress, label="ablate", allow_code_change=allow_code_change)
-    rows = ablation_rows(dict(zip(configs, results)))
+    sweeps = ablation_sweeps(seeds, tests, trials_per_task, overrides)
+    results = run_sweeps([(sweep, out / test) for test, sweep in sweeps.items()], workers,
+                         progress, executor, address, allow_code_change, label="ablate",
+                         summary=False)
+    variants = next(iter(sweeps.values())).variants
+    rows = ablation_rows({(v.description or v.name, test): results[out / test][v.name]
+                          for v in variants for test in sweeps if v.name in results[out / test]})
     (out / "ablation.json").write_text(json.dumps(rows, indent=2))
     with open(out / "ablation.csv", "w", newline="") as handle:
         writer = csv.writer(handle)

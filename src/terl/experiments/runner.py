@@ -2,9 +2,16 @@
 
 Lanes are independent: each has its own agent and generators derived from its
 seed alone (:func:`terl.experiments.lane.lane_generators`), so its results are
-bit-identical whether it runs alone, in-process or beside other lanes in a
-worker process.  Each lane file is written as soon as the lane finishes;
-rerunning into the same directory skips finished lanes.
+bit-identical whether it runs alone, in-process, beside other lanes in a worker
+process or as a Ray task on another machine.  Each lane file is written as soon as
+the lane finishes; rerunning into the same directory skips finished lanes, whichever
+executor ran them.  A lane that fails is reported (run directory, model, seed) and
+the others go on; :class:`LaneErrors` is raised at the end.
+
+Executors (:data:`EXECUTORS`): ``local``, a process pool on this machine (the default,
+no extra dependency), and ``ray``, one Ray task per lane (``num_cpus=1``, retried on
+worker loss) on a local Ray instance or an existing cluster (``address``); Ray is the
+optional extra ``terl[ray]``, imported only when chosen.
 """
 
 from __future__ import annotations
@@ -23,9 +30,41 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
 
 from ..config import Config
 from ..engine.plants import PLANTS
-from .lane import NumericalError, lane_trial_count, run_lane_with_agent
+from ..config import ConfigError
+from .lane import lane_trial_count, run_lane_with_agent
 from .store import agent_path, lane_path, load_results, now, prepare_run_dir, \
     previous_lane_seconds, write_agent, write_lane, write_metadata
+
+
+EXECUTORS = ("local", "ray")
+#: Ray task retries when a worker dies (a node lost, a process killed); a lane that raises
+#: is not retried: it is reported.
+RAY_MAX_RETRIES = 3
+
+
+class ExecutorError(ConfigError):
+    """An executor that cannot be used (unknown name, Ray not installed or unreachable)."""
+
+
+def check_executor(executor: str, address: str | None = None) -> None:
+    """Before any work: the executor exists, and Ray is installed when chosen."""
+    if executor not in EXECUTORS:
+        raise ExecutorError(f"executor {executor!r} is not allowed: choose one of "
+                            f"{', '.join(EXECUTORS)}")
+    if address is not None and executor != "ray":
+        raise ExecutorError(f"an address ({address!r}) is only used by the 'ray' executor")
+    if executor == "ray":
+        import_ray()
+
+
+def import_ray():
+    """The ``ray`` module, or a one-line error naming the install command."""
+    try:
+        import ray
+    except ImportError:
+        raise ExecutorError("the 'ray' executor needs Ray, an optional extra: "
+                            "pip install 'terl[ray]'") from None
+    return ray
 
 
 class LaneErrors(RuntimeError):
@@ -72,6 +111,7 @@ class _Job:
 
     config: Config
     run_dir: Path | None
+    label: str = ""
     todo: list = field(default_factory=list)
     done: list = field(default_factory=list)
     seconds: dict = field(default_factory=dict)
@@ -86,7 +126,8 @@ class _Job:
 
 
 def run_experiment(config: Config, out_dir: str | Path | None = None, workers: int | None = None,
-                   progress: bool = True, allow_code_change: bool = False) -> pa.Table:
+                   progress: bool = True, allow_code_change: bool = False,
+                   executor: str = "local", address: str | None = None) -> pa.Table:
     """Run all lanes of ``config``; return the per-trial table of every lane.
 
     With ``out_dir`` the run is stored there (and resumed if it already holds
@@ -95,17 +136,26 @@ def run_experiment(config: Config, out_dir: str | Path | None = None, workers: i
     different package source is refused unless ``allow_code_change``.
     """
     return run_many([(config, out_dir)], workers, progress,
-                    allow_code_change=allow_code_change)[0]
+                    allow_code_change=allow_code_change, executor=executor, address=address)[0]
 
 
 def run_many(runs, workers: int | None = None, progress: bool = True,
-             label: str | None = None, allow_code_change: bool = False) -> list[pa.Table]:
-    """Run several ``(config, out_dir)`` pairs through one pool and one progress bar."""
+             label: str | None = None, allow_code_change: bool = False,
+             executor: str = "local", address: str | None = None,
+             labels: list[str] | None = None) -> list[pa.Table]:
+    """Run several ``(config, out_dir)`` pairs through one executor and one progress bar
+    (trials and lanes done, ETA).  ``labels`` name each run in failure messages [default:
+    its directory, else its experiment].  ``workers``: parallel lanes of the local
+    executor, the CPUs of a local Ray instance [default: cores]."""
+    check_executor(executor, address)
     for config, _ in runs:  # before any work: what the config alone cannot check
         PLANTS[config.experiment.plant].validate(config)
     jobs = []
-    for config, out_dir in runs:
-        job = _Job(config, Path(out_dir) if out_dir is not None else None, started=now())
+    for i, (config, out_dir) in enumerate(runs):
+        run_dir = Path(out_dir) if out_dir is not None else None
+        name = labels[i] if labels is not None else \
+            str(run_dir) if run_dir is not None else config.experiment.name
+        job = _Job(config, run_dir, name, started=now())
         lanes = [(m, s) for m in config.experiment.models for s in config.experiment.seeds]
         if job.run_dir is not None:
             prepare_run_dir(job.run_dir, config, allow_code_change)
@@ -122,9 +172,16 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
         label = f"{jobs[0].config.experiment.name} [{jobs[0].config.preset}]" if len(jobs) == 1 \
             else f"{len(jobs)} experiments"
     total = sum(lane_trial_count(j.config) * len(j.todo) for j in jobs)
+    lanes = sum(len(j.todo) for j in jobs)
     with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TextColumn("trials"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), disable=not progress) as bar:
-        task = bar.add_task("trials", total=total)
+                  TextColumn("lanes {task.fields[lanes]}"), TimeElapsedColumn(),
+                  TimeRemainingColumn(), disable=not progress) as bar:
+        task = bar.add_task("trials", total=total, lanes=f"0/{lanes}")
+        count = {"done": 0}
+
+        def lane_over():
+            count["done"] += 1
+            bar.update(task, lanes=f"{count['done']}/{lanes}")
 
         def finished(job, model, seed, result):
             table, seconds = result
@@ -134,19 +191,29 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
             if table is not None:
                 job.tables[(model, seed)] = table
             job.save_metadata(workers)
+            lane_over()
 
-        if workers == 1:
+        def failed(job, model, seed, err):
+            message = f"{job.label}: {model} seed {seed}: {type(err).__name__}: {err}"
+            job.errors.append(message)
+            job.save_metadata(workers)
+            bar.console.print(f"[red]lane failed:[/] {message}")
+            lane_over()
+
+        if executor == "ray":
+            _run_ray(jobs, workers, address, bar, task, finished, failed)
+        elif workers == 1:
             for job in jobs:
                 for model, seed in job.todo:
                     try:
                         result = _run_and_store(job.config, model, seed, job.run_dir,
                                                 lambda n: bar.advance(task, n))
-                    except NumericalError as err:
-                        job.errors.append(str(err))
+                    except Exception as err:  # reported; the other lanes go on
+                        failed(job, model, seed, err)
                         continue
                     finished(job, model, seed, result)
         else:
-            _run_pool(jobs, workers, bar, task, finished)
+            _run_pool(jobs, workers, bar, task, finished, failed)
     for job in jobs:
         job.save_metadata(workers, finished=now())
     errors = [e for job in jobs for e in job.errors]
@@ -156,7 +223,7 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
             else pa.concat_tables([j.tables[lane] for lane in j.todo]) for j in jobs]
 
 
-def _run_pool(jobs, workers, bar, task, finished):
+def _run_pool(jobs, workers, bar, task, finished, failed):
     ctx = mp.get_context("spawn")
     progress_queue = ctx.Queue()
 
@@ -184,11 +251,56 @@ def _run_pool(jobs, workers, bar, task, finished):
                     job, model, seed = futures[future]
                     try:
                         result = future.result()
-                    except NumericalError as err:
-                        job.errors.append(str(err))
+                    except Exception as err:  # reported; the other lanes go on
+                        failed(job, model, seed, err)
                         continue
                     finished(job, model, seed, result)
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
     drain()
+
+
+def _run_ray(jobs, workers, address, bar, task, finished, failed):
+    """One Ray task per lane; uses an already initialised Ray, else starts a local instance
+    (``workers`` CPUs) or connects to ``address``.  Workers write their lane files into
+    the run directories, which every node must see."""
+    ray = import_ray()
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    started_here = not ray.is_initialized()
+    if started_here:
+        try:
+            ray.init(**({"address": address} if address else {"num_cpus": workers}),
+                     include_dashboard=False, logging_level="WARNING")
+        except (ConnectionError, RuntimeError) as err:
+            raise ExecutorError(f"cannot start or reach Ray (address {address!r}): {err}") from None
+    lane = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES)(_lane_job)
+    refs = {}
+    try:
+        for job in jobs:
+            config_dict = job.config.to_dict()
+            out = str(job.run_dir.resolve()) if job.run_dir is not None else None
+            for model, seed in job.todo:
+                refs[lane.remote(config_dict, model, seed, out)] = (job, model, seed)
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
+            for ref in done:
+                job, model, seed = refs[ref]
+                try:
+                    result = ray.get(ref)
+                except ray.exceptions.RayTaskError as err:  # the lane's own exception
+                    failed(job, model, seed, err.cause if err.cause is not None else err)
+                    continue
+                except ray.exceptions.RayError as err:  # worker lost beyond the retries
+                    failed(job, model, seed, err)
+                    continue
+                bar.advance(task, lane_trial_count(job.config))
+                finished(job, model, seed, result)
+    except BaseException:
+        for ref in refs:
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        if started_here:
+            ray.shutdown()

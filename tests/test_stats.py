@@ -1,0 +1,100 @@
+"""The one statistics module against hand-computed values (terl.analysis.stats)."""
+
+import numpy as np
+import pytest
+from scipy import stats as scipy_stats
+
+from terl.analysis import stats as S
+
+
+def test_t_interval_by_hand():
+    # 1..5: mean 3, sd sqrt(2.5), t_{0.975, 4} = 2.776445
+    mean, half = S.t_interval([1, 2, 3, 4, 5])
+    assert mean == 3.0
+    assert half == pytest.approx(2.776445105 * np.sqrt(2.5) / np.sqrt(5), rel=1e-8)
+    assert np.isnan(S.t_interval([7.0])[1])
+
+
+def test_t_band_is_the_t_interval_per_column():
+    per_seed = np.array([[1.0, 10.0], [2.0, 10.0], [3.0, 13.0], [4.0, 11.0], [5.0, 10.0]])
+    mean, half = S.t_band(per_seed)
+    for j in range(2):
+        m, h = S.t_interval(per_seed[:, j])
+        assert mean[j] == pytest.approx(m) and half[j] == pytest.approx(h)
+    assert S.t_band(per_seed[:1])[1] is None
+
+
+def test_welch_and_paired_are_the_papers_tests():
+    a, b = [1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 9.0]
+    # Welch by hand: t = (m_a - m_b) / sqrt(s_a^2/n + s_b^2/n)
+    t_hand = (2.5 - 5.25) / np.sqrt(np.var(a, ddof=1) / 4 + np.var(b, ddof=1) / 4)
+    assert S.welch(a, b)[0] == pytest.approx(t_hand)
+    # paired by hand: t = mean(d) / (sd(d) / sqrt(n)), d = after - before
+    d = np.subtract(b, a)
+    assert S.paired(b, a)[0] == pytest.approx(d.mean() / (d.std(ddof=1) / 2.0))
+
+
+def test_bootstrap_interval_is_bca_and_fixed():
+    values = np.array([3.0, 5.0, 4.0, 9.0, 4.5, 6.0, 5.5, 2.0, 7.0, 4.0])
+    mean, low, high = S.bootstrap_interval(values)
+    assert mean == pytest.approx(values.mean())
+    assert low < mean < high
+    reference = scipy_stats.bootstrap((values,), np.mean, n_resamples=S.BOOTSTRAP_RESAMPLES,
+                                      method="BCa", rng=np.random.default_rng(S.BOOTSTRAP_SEED))
+    assert (low, high) == (reference.confidence_interval.low, reference.confidence_interval.high)
+    assert S.bootstrap_interval(values) == (mean, low, high)  # the same each time
+    assert S.bootstrap_interval([2.0, 2.0, 2.0]) == (2.0, 2.0, 2.0)
+
+
+def test_bootstrap_interval_covers_the_true_mean_about_95_percent():
+    rng = np.random.default_rng(0)
+    hits = sum(low <= 3.0 <= high for low, high in
+               (S.bootstrap_interval(rng.normal(3.0, 2.0, size=30), resamples=1000)[1:]
+                for _ in range(200)))
+    assert 0.88 <= hits / 200 <= 0.99
+
+
+def test_iqm_by_hand():
+    # the middle half of 1..8 is 3, 4, 5, 6
+    assert S.iqm(np.arange(1, 9)) == pytest.approx(4.5)
+    # one outlier does not move the IQM: rows are runs, columns tasks
+    scores = np.array([[1.0, 2.0], [3.0, 4.0], [5.0, 6.0], [7.0, 1000.0]])
+    assert S.iqm(scores) == pytest.approx(np.mean([3.0, 4.0, 5.0, 6.0]))
+
+
+def test_iqm_interval_is_stratified_and_reproducible():
+    rng = np.random.default_rng(3)
+    scores = np.column_stack([rng.normal(0, 1, 12), rng.normal(100, 1, 12)])
+    point, low, high = S.iqm_interval(scores)
+    assert low < point < high
+    # stratified: every resample keeps 12 runs of each task, so the IQM stays between the
+    # two task clusters' centres; an unstratified resample of all 24 values would not
+    assert 30 < low and high < 70
+    state = np.random.get_state()[1].copy()
+    assert S.iqm_interval(scores) == (point, low, high)
+    assert np.array_equal(np.random.get_state()[1], state)  # the global generator is restored
+
+
+def test_probability_of_improvement_by_hand():
+    # lower is better: pairs (x, y) with x < y are 6 of 9, ties 2 of 9 -> (6 + 1) / 9
+    x, y = np.array([1.0, 2.0, 3.0]), np.array([2.0, 3.0, 4.0])
+    assert S.probability_of_improvement(x, y)[0] == pytest.approx(7 / 9)
+    assert S.probability_of_improvement(x, y, lower_is_better=False)[0] == pytest.approx(2 / 9)
+    assert S.probability_of_improvement(x, x)[0] == pytest.approx(0.5)
+
+
+def test_probability_of_improvement_is_rliables():
+    from rliable import metrics
+
+    rng = np.random.default_rng(5)
+    x, y = rng.normal(0, 1, (10, 3)), rng.normal(0.4, 1, (10, 3))
+    point, low, high = S.probability_of_improvement(x, y, lower_is_better=False)
+    assert point == pytest.approx(metrics.probability_of_improvement(x, y))
+    assert low < point < high
+
+
+def test_bad_score_matrices_are_refused():
+    with pytest.raises(ValueError, match="tasks"):
+        S.probability_of_improvement(np.ones((3, 2)), np.ones((3, 1)))
+    with pytest.raises(ValueError, match="runs, tasks"):
+        S.iqm(np.ones((2, 2, 2)))
