@@ -129,7 +129,7 @@ def fig9(table: pa.Table, path) -> Path:
     ax.bar(x, means, yerr=err, capsize=4, color=[COLOURS.get(r["model"], "k") for r in rows])
     ax.set_xticks(x, [r["model"] for r in rows])
     ax.set_ylabel("sum over tasks of reaching time [steps]\n(lower is better)")
-    ax.set_title("six tasks: overall performance (95% bootstrap CI)")
+    ax.set_title("six tasks: overall performance (95% BCa bootstrap CI)")
     ax.grid(alpha=0.3, axis="y")
     return save(fig, path)
 

@@ -187,7 +187,7 @@ def build_markdown(tables, configs, cells, paths, command, title_note="", claims
         parts += ["### A trained TERL reaching (frozen trial)", "",
                   f"![TERL reaching]({paths['gif'].name})", ""]
     parts += ["## Metrics per task", "",
-              "Mean over seeds [95% bootstrap CI]. Reaching times in steps; AUC, forward "
+              "Mean over seeds [95% BCa bootstrap CI]. Reaching times in steps; AUC, forward "
               "transfer and forgetting on the normalised performance 1 − steps/timeout "
               "(Continual World's definitions; forgetting = before − after, at the end of the "
               "sequence). Jumpstart = EXP's first-10 mean − the model's.", ""]
