@@ -4,9 +4,10 @@ and (``--full``) the wall time of a 9-variant x 10-seed sweep with each executor
     python benchmarks/sweep.py [--full] [--json] [--workers N]
 
 * ``ray_init_s``: ``ray.init(num_cpus=N)`` of a local instance (and ``ray_shutdown_s``);
-* ``lane_overhead_ms``: per executor, (wall time of a sweep of tiny lanes - the same lanes
-  run in-process one after the other) / lanes, on a warm Numba cache (Ray's start-up
-  included for ``ray``; pool start-up for ``local``);
+* per executor, from two sweeps of tiny lanes (40 and 160 lanes of one trial each, on a
+  warm Numba cache): ``lane_overhead_ms``, the slope (extra wall time per extra lane
+  beyond running it in-process, divided over the workers), and ``startup_s``, the
+  intercept (pool start or ``ray.init`` + worker start, the summary of a sweep included);
 * ``sweep_9x10_s`` (``--full``): `terl sweep similar --grid agent.zeta=3,6,12 --grid
   agent.n_experts=5,10,30 --seeds 10 --models TERL,EXP` per executor (180 lanes), summary
   included, each into a fresh directory.
@@ -26,13 +27,14 @@ from terl.experiments.lane import run_lane
 from terl.experiments.runner import default_workers
 from terl.experiments.sweep import make_sweep, run_sweeps
 
-TINY = dict(seeds=tuple(range(10)), models=("EXP", "TERL"), trials_per_task=1,
+TINY = dict(models=("EXP", "TERL"), trials_per_task=1,
             overrides=("experiment.forgetting_trials=1", "arm.timeout=50"))
 FULL_GRID = ("agent.zeta=3,6,12", "agent.n_experts=5,10,30")
 
 
-def tiny_sweep():
-    return make_sweep("similar", grid=("agent.zeta=3,6",), **TINY)  # 40 tiny lanes
+def tiny_sweep(seeds: int):
+    """2 variants x 2 models x ``seeds`` lanes of one trial per task."""
+    return make_sweep("similar", grid=("agent.zeta=3,6",), seeds=tuple(range(seeds)), **TINY)
 
 
 def in_process_seconds(sweep) -> float:
@@ -62,25 +64,23 @@ def main() -> None:
     out: dict = {"workers": args.workers}
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        sweep = tiny_sweep()
-        in_process_seconds(sweep)  # compile / load the cache once
-        base = in_process_seconds(sweep)
-        lanes = sum(len(c.experiment.models) * len(c.experiment.seeds)
-                    for c in sweep.configs().values())
+        small, large = tiny_sweep(10), tiny_sweep(40)
+        in_process_seconds(small)  # compile / load the cache once
+        base = {n: in_process_seconds(s) / (4 * n) for n, s in ((10, small), (40, large))}
         start = time.perf_counter()
         ray.init(num_cpus=args.workers, include_dashboard=False, logging_level="WARNING")
         out["ray_init_s"] = round(time.perf_counter() - start, 2)
         start = time.perf_counter()
         ray.shutdown()
         out["ray_shutdown_s"] = round(time.perf_counter() - start, 2)
-        # per-lane cost over running the lanes in-process one after the other; the
-        # executors run `workers` lanes at a time, so the in-process time is divided too
-        out["lane_overhead_ms"] = {
-            executor: round(1000 * (sweep_seconds(sweep, executor, args.workers, root,
-                                                  f"tiny-{executor}") - base / args.workers)
-                            / lanes, 1)
-            for executor in ("local", "ray")}
-        out["tiny_lanes"], out["tiny_in_process_s"] = lanes, round(base, 2)
+        out["in_process_lane_ms"] = round(1000 * base[40], 2)
+        out["lane_overhead_ms"], out["startup_s"] = {}, {}
+        for executor in ("local", "ray"):
+            walls = {n: sweep_seconds(s, executor, args.workers, root, f"tiny{n}-{executor}")
+                     for n, s in ((10, small), (40, large))}
+            slope = (walls[40] - walls[10]) / (4 * 30)  # seconds per extra lane
+            out["lane_overhead_ms"][executor] = round(1000 * (slope - base[40] / args.workers), 1)
+            out["startup_s"][executor] = round(walls[10] - 40 * slope, 2)
         if args.full:
             full = make_sweep("similar", grid=FULL_GRID, seeds=tuple(range(10)),
                               models=("TERL", "EXP"))

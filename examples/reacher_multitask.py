@@ -13,6 +13,12 @@ after each block every learned goal is tested with learning off (the forgetting 
 The script writes a learning-curve PNG and prints the forgetting numbers.
 
     python examples/reacher_multitask.py --trials 300 --seeds 3 --out runs/reacher
+
+Importing this module also registers ``TaskReacher-v0``: the same task, with eq. 1's
+inputs as its (bounded) observation, so that the lanes of ``terl run`` / ``terl sweep``
+can drive it as a ``gym`` plant (``examples/reacher_gym.toml``)::
+
+    PYTHONPATH=examples terl run --config examples/reacher_gym.toml
 """
 
 from __future__ import annotations
@@ -60,6 +66,26 @@ FEATURE_RANGE = ([-ANGLE_RANGE] * 2 + [-SPEED_RANGE] * 2, [ANGLE_RANGE] * 2 + [S
 
 def make_env():
     return FixedGoalReacher(gym.make("Reacher-v5", max_episode_steps=HORIZON))
+
+
+class ReacherInputs(gym.ObservationWrapper):
+    """Observations = :func:`inputs`, in the box ``FEATURE_RANGE``."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        low, high = (np.array(b, float) for b in FEATURE_RANGE)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float64)
+
+    def observation(self, observation):
+        return inputs(observation)
+
+
+def make_task_env():
+    """The entry point of ``TaskReacher-v0`` (``gym.make`` adds the lane's timeout)."""
+    return ReacherInputs(make_env())
+
+
+gym.register("TaskReacher-v0", entry_point=make_task_env)
 
 
 def run(model: str, seed: int, tasks, trials: int, test_trials: int):

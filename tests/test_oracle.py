@@ -27,7 +27,7 @@ import pytest
 
 import oracle as O
 from terl import make_config
-from terl.engine.icub import start as compiled_start, step as compiled_step
+from terl.engine.steps import start as compiled_start, step as compiled_step
 from terl.envs.planar_arm import arm_step, sample_start_posture, target_reached
 from terl.experiments.lane import Lane
 

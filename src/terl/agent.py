@@ -209,7 +209,7 @@ class TERL:
     def start(self, obs, task: int) -> np.ndarray:
         """Begin a trial of ``task`` (0-based) at observation ``obs``; returns the first
         action (eq. 7 / SPEC §3.2 with u_0 = v). No learning happens at t = 0."""
-        from .engine.icub import start
+        from .engine.steps import start
 
         if not (isinstance(task, (int, np.integer)) and 0 <= task < self.n_tasks):
             raise ValueError(f"task {task!r} is not allowed: use 0 .. {self.n_tasks - 1}")
@@ -223,7 +223,7 @@ class TERL:
         """The transition to ``obs`` with ``reward``: TD error (eqs. 12-13) and, if
         ``learning``, every update (eqs. 14-22, Sec. 2.3.7, decision 37). Returns the next
         action, or None once ``terminated`` or ``truncated`` ended the trial."""
-        from .engine.icub import step
+        from .engine.steps import step
 
         if self.task is None:
             raise RuntimeError("step() before start(): begin each trial with agent.start(obs, task)")

@@ -136,7 +136,7 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
         config = make_config(name, preset=preset if (preset or base is not None) else "reproduce",
                              seeds=parse_seeds(seeds) if seeds else None,
                              models=parse_choices(models, "--models", MODELS),
-                             overrides=[*trial_overrides(name, trials_per_task), *overrides],
+                             overrides=[*trial_overrides(name, trials_per_task, base), *overrides],
                              base=base)
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
@@ -294,7 +294,10 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
 
 
 @main.command(epilog=_fields_epilog())
-@click.argument("experiment", type=click.Choice(sorted(PROTOCOLS)))
+@click.argument("experiment", required=False, type=click.Choice(sorted(PROTOCOLS)))
+@click.option("--config", "config_file", type=click.Path(dir_okay=False),
+              help="TOML config to sweep around instead of a protocol's (e.g. a `gym` plant: "
+                   "examples/reacher_gym.toml)")
 @click.option("--grid", "grid", multiple=True, metavar="KEY=V1,V2,...",
               help="a config field and its values; several --grid options sweep their "
                    "Cartesian product (repeatable), e.g. --grid agent.zeta=3,6,12")
@@ -305,9 +308,9 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
 @click.option("--seeds", help="N, A-B or A,B,... [default: 10]")
 @click.option("--models", help=f"comma-separated subset of {','.join(MODELS)} [default: the "
                                f"experiment's]")
-@click.option("--preset", type=click.Choice(sorted(PRESETS)), default="reproduce",
-              show_default=True, help="the preset of every variant (a grid-file variant may "
-                                      "set its own)")
+@click.option("--preset", type=click.Choice(sorted(PRESETS)),
+              help="the preset of every variant (a grid-file variant may set its own) "
+                   "[default: reproduce, or the --config file's agent fields]")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="override a config field in every variant (before the variant's fields)")
 @trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
@@ -321,8 +324,9 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
 @address_option
 @no_progress_option
 @allow_code_change_option
-def sweep(experiment, grid, grid_file, seeds, models, preset, overrides, trials_per_task,
-          baseline, out, workers, executor, address, no_progress, allow_code_change):
+def sweep(experiment, config_file, grid, grid_file, seeds, models, preset, overrides,
+          trials_per_task, baseline, out, workers, executor, address, no_progress,
+          allow_code_change):
     """Run a grid of config variants of one experiment, resumably, and summarise it.
 
     Writes OUT/sweep.toml, OUT/variants/NAME/ (one run directory per variant),
@@ -338,16 +342,18 @@ def sweep(experiment, grid, grid_file, seeds, models, preset, overrides, trials_
 
     console = Console()
     try:
+        if experiment is None and config_file is None:
+            raise ConfigError(f"give an EXPERIMENT ({', '.join(PROTOCOLS)}) or --config FILE")
         plan = make_sweep(experiment, grid, grid_file, preset,
                           parse_seeds(seeds) if seeds else None,
                           parse_choices(models, "--models", MODELS), trials_per_task, overrides,
-                          baseline)
+                          baseline, config_file)
         check_executor(executor, address)
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
     digest = hashlib.sha256(plan.to_toml().encode()).hexdigest()[:8]
-    out = Path(out) if out else Path("runs") / f"sweep-{experiment}-{digest}"
-    console.print(f"[bold]sweep {experiment}[/] {len(plan.variants)} variants x "
+    out = Path(out) if out else Path("runs") / f"sweep-{plan.experiment}-{digest}"
+    console.print(f"[bold]sweep {plan.experiment}[/] {len(plan.variants)} variants x "
                   f"{len(next(iter(plan.configs().values())).experiment.seeds)} seeds, "
                   f"executor {executor} -> {out}")
     try:

@@ -98,7 +98,7 @@ def _coerce(section, f, value):
         if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
             raise ConfigError(f"{where} is not allowed: must be a list")
         items = tuple(value)
-        element = type(f.default[0])
+        element = type(f.default[0]) if f.default else float  # empty default: numbers
         if element is float:
             if not all(_is_number(i) for i in items):
                 raise ConfigError(f"{where} is not allowed: every element must be a number")
@@ -270,6 +270,37 @@ class ICubConfig(_Section):
     timeout: int = param(800, "trial timeout T' [steps] (Table 2, 3D)", ">= 1", lambda x: x >= 1)
 
 
+def _numbers(x):
+    return all(math.isfinite(v) for v in x)
+
+
+@dataclass(frozen=True)
+class GymConfig(_Section):
+    """Any Gymnasium environment as the plant of the lanes (``experiment.plant = 'gym'``):
+    each task name of ``experiment.tasks`` is passed as ``reset(options={task_option:
+    name})``; eq. 1's grid spans the observation (a ``Box``, or a ``Dict``'s finite
+    ``Box`` entries); TERL's [0, 1] outputs are mapped onto the ``Box`` action space."""
+
+    _name = "gym"
+    env_id: str = param("", "Gymnasium id of the environment ('module:Name-v0' imports "
+                        "module first, which registers it); needed with plant 'gym'")
+    task_option: str = param("task", "the reset option that names the task")
+    timeout: int = param(200, "trial timeout T' [steps] (the env is made with this "
+                         "max_episode_steps)", ">= 1", lambda x: x >= 1)
+    feature_low: tuple = param((), "low end of eq. 1's grid per observation entry (empty: "
+                               "the observation space's bounds, which must then be finite)",
+                               "a list of finite numbers", _numbers)
+    feature_high: tuple = param((), "high end of eq. 1's grid per observation entry (empty: "
+                                "the observation space's bounds)", "a list of finite numbers",
+                                _numbers)
+
+    def __post_init__(self):
+        super().__post_init__()
+        if len(self.feature_low) != len(self.feature_high):
+            raise ConfigError(f"gym.feature_low and gym.feature_high need the same length; got "
+                              f"{len(self.feature_low)} and {len(self.feature_high)}")
+
+
 #: Preset name -> the agent fields that define it (SPEC §0, §3): a preset sets these and
 #: nothing else.  ``reproduce`` is also the agent defaults.
 _PAPER = {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
@@ -310,8 +341,9 @@ class ExperimentConfig(_Section):
     _name = "experiment"
     name: str = param("similar", "experiment name (a protocol: same, similar, different, "
                       "six-tasks, interleaved)")
-    plant: str = param("planar", "the arm: 'planar' (Sec. 3.2) or 'icub' (Sec. 3.5; tasks B "
-                       "and C, the [icub] section)", choices=("planar", "icub"))
+    plant: str = param("planar", "the arm: 'planar' (Sec. 3.2), 'icub' (Sec. 3.5; tasks B "
+                       "and C, the [icub] section) or 'gym' (any Gymnasium environment, the "
+                       "[gym] section)", choices=("planar", "icub", "gym"))
     schedule: str = param("sequential", "'sequential': the tasks in blocks, in order; "
                           "'interleaved': one block whose trials each draw a task uniformly",
                           choices=("sequential", "interleaved"))
@@ -336,7 +368,7 @@ SIX_TARGETS = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.41, 0.045), "D": (0
                "E": (0.35, 0.08), "F": (0.40, 0.23)}
 
 SECTIONS = {"experiment": ExperimentConfig, "arm": ArmConfig, "features": FeatureConfig,
-            "agent": AgentConfig, "icub": ICubConfig}
+            "agent": AgentConfig, "icub": ICubConfig, "gym": GymConfig}
 
 
 @dataclass(frozen=True)
@@ -348,6 +380,7 @@ class Config:
     features: FeatureConfig = field(default_factory=FeatureConfig)
     agent: AgentConfig = field(default_factory=AgentConfig)
     icub: ICubConfig = field(default_factory=ICubConfig)
+    gym: GymConfig = field(default_factory=GymConfig)
     targets: dict = field(default_factory=lambda: dict(FOUR_TARGETS))
     preset: str = "reproduce"
 
@@ -366,7 +399,10 @@ class Config:
         object.__setattr__(self, "targets", targets)
         exp = self.experiment
         names = ("B", "C") if exp.plant == "icub" else tuple(targets)
-        for task in exp.tasks:
+        if exp.plant == "gym" and not self.gym.env_id:
+            raise ConfigError("experiment.plant = 'gym' needs gym.env_id, the Gymnasium id of "
+                              "the environment")
+        for task in exp.tasks if exp.plant != "gym" else ():  # a gym env names its own tasks
             if task not in names:
                 raise ConfigError(f"experiment.tasks contains {task!r}, which is not a target: "
                                   f"defined targets are {', '.join(names)}")
@@ -393,7 +429,8 @@ class Config:
     @property
     def timeout(self) -> int:
         """The trial timeout T' of the experiment's plant [steps]."""
-        return self.icub.timeout if self.experiment.plant == "icub" else self.arm.timeout
+        plant = self.experiment.plant
+        return {"icub": self.icub.timeout, "gym": self.gym.timeout}.get(plant, self.arm.timeout)
 
     @property
     def tasks(self) -> tuple[str, ...]:

@@ -1,34 +1,17 @@
 """The iCub trial loop: MuJoCo plant (:class:`terl.envs.icub.ICubScene`) + one agent.
 
 MuJoCo steps from Python, so this loop is Python; each step calls the same
-compiled agent functions as the planar loop (:func:`terl.agents.terl.agent_start`,
-:func:`terl.agents.terl.agent_step`), through the two thin compiled entry
-points below.
+compiled agent functions as the planar loop, through the entry points of
+:mod:`terl.engine.steps`.
 """
 
 from __future__ import annotations
 
-from .._jit import jit
-from ..agents.terl import STATUS_OK, agent_start, agent_step
+from ..agents.terl import STATUS_OK
 from ..envs.icub import touch_outcome, touch_reward
 from ..envs.icub_env import TASKS
 from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step, record_trial
-
-
-@jit
-def start(agent, hp, grid, task, learning, buf, rng_agent):
-    """Compiled entry point of :func:`terl.agents.terl.agent_start`."""
-    return agent_start(agent, hp, grid, task, learning, buf, rng_agent)
-
-
-@jit
-def step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, timed_out, u, trace):
-    """Compiled entry point of :func:`terl.agents.terl.agent_step` (and the trace row)."""
-    status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended,
-                           timed_out, u)
-    if not (ended or timed_out):
-        record_step(trace, t, buf, cur)
-    return status, u
+from .steps import start, step
 
 
 def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):

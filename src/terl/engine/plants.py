@@ -1,18 +1,19 @@
-"""The plants a lane can drive: one interface for the planar arm and the iCub arm.
+"""The plants a lane can drive: one interface for the planar arm, the iCub arm and any
+Gymnasium environment.
 
-A plant knows its number of joints (``n_joints``: the actions), the joint box its
-features span (``low``, ``high`` [rad]), how to check a config before any work
-(``validate``) and how to run a block of trials of a lane's agent, filling the same
-per-trial records (:class:`terl.engine.planar.TrialRecords`) through the same compiled
-agent functions (``run``).  Any other Gymnasium environment runs through the public
-agent, :class:`terl.TERL` (and :func:`terl.train`), on the same functions.
+A plant knows its number of actions (``n_joints``), the box its features span
+(``low``, ``high``: joint angles [rad] for the arms, the observation entries for a
+Gymnasium environment), how to check a config before any work (``validate``) and how
+to run a block of trials of a lane's agent, filling the same per-trial records
+(:class:`terl.engine.planar.TrialRecords`) through the same compiled agent functions
+(``run``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..config import Config
+from ..config import Config, ConfigError
 from ..envs.planar_arm import arm_params
 from .planar import run_trials
 
@@ -65,4 +66,70 @@ class ICubPlant:
         return icub.run_trials(lane, tasks, learning, rng_agent, out, trace, hand)
 
 
-PLANTS = {"planar": PlanarPlant, "icub": ICubPlant}
+class GymPlant:
+    """Any Gymnasium environment (the ``[gym]`` section) behind the plant interface: the
+    loop of :mod:`terl.engine.gym_loop`, with the public agent's inputs and action map."""
+
+    def __init__(self, config: Config, task_names):
+        from ..agent import _inputs_from_spec, action_bounds
+
+        g = config.gym
+        self.env, spec, self.low, self.high = make_gym_env(config)
+        self.inputs = _inputs_from_spec(spec, None)
+        self.action_low, self.action_high = action_bounds(self.env.action_space)
+        self.n_joints = len(self.action_low)
+        self.action_shape = self.env.action_space.shape
+        self.task_names, self.task_option, self.timeout = task_names, g.task_option, g.timeout
+
+    def action(self, a):
+        """TERL's [0, 1] action mapped onto the env's Box (as :class:`terl.TERL` does)."""
+        return (self.action_low + a * (self.action_high - self.action_low)).reshape(
+            self.action_shape)
+
+    @staticmethod
+    def validate(config: Config) -> None:
+        """Make the env once: its id, spaces, feature box and feature count."""
+        from ..agent import MAX_FEATURES, action_bounds
+
+        env, _, low, _ = make_gym_env(config)
+        try:
+            action_bounds(env.action_space)
+        finally:
+            env.close()
+        n = config.features.grid_size ** len(low)
+        if n > MAX_FEATURES:
+            raise ConfigError(f"features.grid_size = {config.features.grid_size} over {len(low)} "
+                              f"observation entries gives {n} features, more than "
+                              f"{MAX_FEATURES}: lower features.grid_size or use fewer entries")
+
+    def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
+        if hand is not None:
+            raise ValueError("hand trajectories are recorded for the iCub plant only")
+        from .gym_loop import run_trials as run_gym_trials
+        return run_gym_trials(lane, tasks, learning, rng_env, rng_agent, out, trace)
+
+
+def make_gym_env(config: Config):
+    """(env, input spec, low, high): ``gym.make(gym.env_id, max_episode_steps=gym.timeout)``
+    and eq. 1's box over its observation (``gym.feature_low/high`` or the space's bounds),
+    with the public agent's checks and messages."""
+    import gymnasium as gym
+
+    from ..agent import observation_inputs
+
+    g = config.gym
+    try:
+        env = gym.make(g.env_id, max_episode_steps=g.timeout)
+    except (gym.error.Error, ImportError, ModuleNotFoundError, AttributeError) as err:
+        raise ConfigError(f"gym.env_id = {g.env_id!r} cannot be made: {err}") from None
+    feature_range = (g.feature_low, g.feature_high) if g.feature_low else None
+    try:
+        spec, low, high = observation_inputs(env.observation_space, feature_range)
+    except ConfigError as err:
+        env.close()
+        raise ConfigError(f"gym.env_id = {g.env_id!r}: {err} (gym.feature_low / "
+                          f"gym.feature_high set the range)") from None
+    return env, spec, low, high
+
+
+PLANTS = {"planar": PlanarPlant, "icub": ICubPlant, "gym": GymPlant}

@@ -58,7 +58,7 @@ class Lane:
         self.agent = initial_state(model, config.agent, len(self.task_names),
                                    self.plant.n_joints, self.grid.n_features, self.rng_agent)
         self.n_experts = self.agent.W_A.shape[0]
-        self.buf = make_scratch(self.n_experts, self.grid)
+        self.buf = make_scratch(self.n_experts, self.grid, self.plant.n_joints)
 
     @classmethod
     def trained(cls, config: Config, run_dir, model: str = "TERL", seed: int = 0) -> "Lane":

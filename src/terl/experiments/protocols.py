@@ -110,13 +110,16 @@ def parse_choices(text: str | None, option: str, allowed, default=None):
     return names
 
 
-def trial_overrides(name: str, trials_per_task: int | None) -> tuple[str, ...]:
-    """``--trials-per-task N``: every task of ``name`` gets N trials (interleaved: N x tasks)."""
+def trial_overrides(name: str, trials_per_task: int | None,
+                    base: Config | None = None) -> tuple[str, ...]:
+    """``--trials-per-task N``: every task of ``name`` (or of the config ``base``, e.g. a
+    ``--config`` file) gets N trials (interleaved: N x tasks)."""
     if trials_per_task is None:
         return ()
     if trials_per_task < 1:
         raise ConfigError(f"--trials-per-task {trials_per_task} is not allowed: must be >= 1")
-    protocol = PROTOCOLS[name]
-    counts = [trials_per_task * len(protocol.tasks)] if protocol.schedule == "interleaved" \
-        else [trials_per_task] * len(protocol.tasks)
+    tasks, schedule = (base.experiment.tasks, base.experiment.schedule) if base is not None \
+        else (PROTOCOLS[name].tasks, PROTOCOLS[name].schedule)
+    counts = [trials_per_task * len(tasks)] if schedule == "interleaved" \
+        else [trials_per_task] * len(tasks)
     return (f"experiment.trials_per_task={counts}",)

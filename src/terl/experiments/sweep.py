@@ -89,13 +89,14 @@ class Sweep:
 
     experiment: str
     variants: tuple[Variant, ...]
-    preset: str = "reproduce"
+    preset: str | None = "reproduce"  #: None: the --config file's own agent fields
     seeds: tuple[int, ...] | None = None  #: None: the protocol's
     models: tuple[str, ...] | None = None  #: None: the protocol's
     trials_per_task: int | None = None
     overrides: tuple[str, ...] = ()  #: ``--set``, applied before each variant's fields
     baseline: str | None = None  #: the variant compared with [default: the first]
     axes: tuple[str, ...] = ()  #: the swept keys of a ``--grid`` product
+    base: dict | None = None  #: a ``--config`` file's config (replaces the protocol's)
 
     def __post_init__(self):
         names = [v.name for v in self.variants]
@@ -124,12 +125,13 @@ class Sweep:
     def configs(self) -> dict[str, Config]:
         """{variant name: its validated config} (every error names the variant)."""
         out = {}
+        base = Config.from_dict(self.base) if self.base is not None else None
         for variant in self.variants:
             try:
                 out[variant.name] = make_config(
                     self.experiment, preset=variant.preset or self.preset, seeds=self.seeds,
-                    models=self.models,
-                    overrides=[*trial_overrides(self.experiment, self.trials_per_task),
+                    models=self.models, base=base,
+                    overrides=[*trial_overrides(self.experiment, self.trials_per_task, base),
                                *self.overrides, *variant.assignments()])
             except ConfigError as err:
                 raise ConfigError(f"variant {variant.name!r}: {err}") from None
@@ -137,14 +139,17 @@ class Sweep:
 
     def settings(self) -> dict:
         """What every variant shares (compared on resume)."""
-        out = {"experiment": self.experiment, "preset": self.preset,
-               "overrides": list(self.overrides)}
+        out = {"experiment": self.experiment, "overrides": list(self.overrides)}
+        if self.preset is not None:
+            out["preset"] = self.preset
         if self.seeds is not None:
             out["seeds"] = list(self.seeds)
         if self.models is not None:
             out["models"] = list(self.models)
         if self.trials_per_task is not None:
             out["trials_per_task"] = self.trials_per_task
+        if self.base is not None:
+            out["base"] = self.base
         return out
 
     def to_toml(self) -> str:
@@ -159,12 +164,12 @@ class Sweep:
     @classmethod
     def from_toml(cls, path: str | Path) -> "Sweep":
         data = _read_toml(path)
-        return cls(experiment=data["experiment"], preset=data.get("preset", "reproduce"),
+        return cls(experiment=data["experiment"], preset=data.get("preset"),
                    seeds=tuple(data["seeds"]) if "seeds" in data else None,
                    models=tuple(data["models"]) if "models" in data else None,
                    trials_per_task=data.get("trials_per_task"),
                    overrides=tuple(data.get("overrides", ())), baseline=data.get("baseline"),
-                   axes=tuple(data.get("axes", ())),
+                   axes=tuple(data.get("axes", ())), base=data.get("base"),
                    variants=variants_from_tables(data.get("variants", {}), str(path)))
 
 
@@ -292,12 +297,23 @@ def grid_file_variants(path) -> tuple[tuple[Variant, ...], str | None]:
     return variants_from_tables(data["variants"], str(path)), data.get("baseline")
 
 
-def make_sweep(experiment: str, grid=(), grid_file=None, preset: str = "reproduce", seeds=None,
-               models=None, trials_per_task=None, overrides=(), baseline=None) -> Sweep:
-    """The sweep of the CLI's options, every variant's config validated (before any work)."""
-    if experiment not in PROTOCOLS:
+def make_sweep(experiment: str | None, grid=(), grid_file=None, preset: str | None = None,
+               seeds=None, models=None, trials_per_task=None, overrides=(), baseline=None,
+               config_file=None) -> Sweep:
+    """The sweep of the CLI's options, every variant's config validated (before any work).
+
+    ``config_file`` (a TOML config, e.g. of a ``gym`` plant) replaces the protocol's
+    defaults, as ``terl run --config`` does; ``preset`` then defaults to the file's."""
+    base = None
+    if config_file is not None:
+        loaded = Config.from_toml(config_file)
+        if experiment is not None and experiment != loaded.experiment.name:
+            raise ConfigError(f"EXPERIMENT {experiment!r} disagrees with the --config file's "
+                              f"experiment.name = {loaded.experiment.name!r}")
+        experiment, base = loaded.experiment.name, loaded.to_dict()
+    elif experiment not in PROTOCOLS:
         raise ConfigError(f"experiment {experiment!r} is not allowed: choose one of "
-                          f"{', '.join(PROTOCOLS)}")
+                          f"{', '.join(PROTOCOLS)} (or give --config FILE)")
     if bool(grid) == bool(grid_file):
         raise ConfigError("give either --grid options (a product of values) or one "
                           "--grid-file (named variants)")
@@ -305,9 +321,10 @@ def make_sweep(experiment: str, grid=(), grid_file=None, preset: str = "reproduc
         (variants, axes), file_baseline = grid_variants(grid), None
     else:
         (variants, file_baseline), axes = grid_file_variants(grid_file), ()
-    sweep = Sweep(experiment, variants, preset, tuple(seeds) if seeds is not None else None,
+    sweep = Sweep(experiment, variants, preset or (None if base else "reproduce"),
+                  tuple(seeds) if seeds is not None else None,
                   tuple(models) if models is not None else None, trials_per_task,
-                  tuple(overrides), baseline or file_baseline, axes)
+                  tuple(overrides), baseline or file_baseline, axes, base)
     sweep.configs()
     return sweep
 
