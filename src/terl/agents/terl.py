@@ -125,7 +125,7 @@ def make_scratch(n_experts: int, grid, n_actions: int | None = None) -> Scratch:
 
 # --- gating networks: functioning -------------------------------------------
 
-@jit
+@jit(inline=True)
 def prior(gating_row, kappa, out):
     """Eqs. 2-3 (actor) and 8-9 (critic): g_e = softmax_e(p_e / kappa), p = W z.
 
@@ -142,7 +142,7 @@ def prior(gating_row, kappa, out):
         out[e] /= total
 
 
-@jit
+@jit(inline=True)
 def fixed_prior(expert, out):
     """SIM and EXP: the task's own expert has prior 1, all others 0."""
     out[:] = 0.0
@@ -151,7 +151,7 @@ def fixed_prior(expert, out):
 
 # --- experts: functioning ---------------------------------------------------
 
-@jit
+@jit(inline=True)
 def logistic(p):
     """Eq. 5: 1 / (1 + e^-p), without overflow for any p.
 
@@ -164,29 +164,64 @@ def logistic(p):
     return 1.0 / (1.0 + math.exp(-p))
 
 
-@jit
+@jit(inline=True)
 def expert_actions(W_A, b_A, index, value, nnz, out):
-    """Eqs. 4-5: a^A_e = logistic(W^A_e f + b^A_e) for every expert e."""
+    """Eqs. 4-5: a^A_e = logistic(W^A_e f + b^A_e) for every expert e.
+
+    Each sum p_ej = b_ej + sum_k w_ej,d_k f_k is accumulated in the order of k; four
+    sums advance together (independent additions instead of one chain of dependent
+    ones): the same operations in the same order per sum, hence the same result bit for
+    bit, in less time.
+    """
     n_experts, n_joints, _ = W_A.shape
-    for e in range(n_experts):
-        for j in range(n_joints):
-            p = b_A[e, j]
-            for k in range(nnz):
-                p += W_A[e, j, index[k]] * value[k]
-            out[e, j] = logistic(p)
-
-
-@jit
-def critic_values(W_C, b_C, index, value, nnz, out):
-    """Eq. 10: v^C_e = w^C_e . f + b^C_e for every expert e."""
-    for e in range(W_C.shape[0]):
-        v = b_C[e]
+    W = W_A.reshape(n_experts * n_joints, W_A.shape[2])
+    b = b_A.reshape(n_experts * n_joints)
+    a = out.reshape(n_experts * n_joints)
+    rows = W.shape[0]
+    r = 0
+    while r + 4 <= rows:
+        p0, p1, p2, p3 = b[r], b[r + 1], b[r + 2], b[r + 3]
         for k in range(nnz):
-            v += W_C[e, index[k]] * value[k]
-        out[e] = v
+            d, f = index[k], value[k]
+            p0 += W[r, d] * f
+            p1 += W[r + 1, d] * f
+            p2 += W[r + 2, d] * f
+            p3 += W[r + 3, d] * f
+        a[r], a[r + 1], a[r + 2], a[r + 3] = logistic(p0), logistic(p1), logistic(p2), logistic(p3)
+        r += 4
+    while r < rows:
+        p = b[r]
+        for k in range(nnz):
+            p += W[r, index[k]] * value[k]
+        a[r] = logistic(p)
+        r += 1
 
 
-@jit
+@jit(inline=True)
+def critic_values(W_C, b_C, index, value, nnz, out):
+    """Eq. 10: v^C_e = w^C_e . f + b^C_e for every expert e (summed in the order of k, four
+    experts together, as in :func:`expert_actions`)."""
+    rows = W_C.shape[0]
+    r = 0
+    while r + 4 <= rows:
+        v0, v1, v2, v3 = b_C[r], b_C[r + 1], b_C[r + 2], b_C[r + 3]
+        for k in range(nnz):
+            d, f = index[k], value[k]
+            v0 += W_C[r, d] * f
+            v1 += W_C[r + 1, d] * f
+            v2 += W_C[r + 2, d] * f
+            v3 += W_C[r + 3, d] * f
+        out[r], out[r + 1], out[r + 2], out[r + 3] = v0, v1, v2, v3
+        r += 4
+    while r < rows:
+        v = b_C[r]
+        for k in range(nnz):
+            v += W_C[r, index[k]] * value[k]
+        out[r] = v
+        r += 1
+
+
+@jit(inline=True)
 def mix_actions(g, a_E, out):
     """Eq. 6: a^A = sum_e g^AG_e a^A_e."""
     for j in range(a_E.shape[1]):
@@ -196,7 +231,7 @@ def mix_actions(g, a_E, out):
         out[j] = total
 
 
-@jit
+@jit(inline=True)
 def mix_values(g, v_E):
     """Eq. 11: v = sum_e g^CG_e v^C_e."""
     total = 0.0
@@ -207,7 +242,7 @@ def mix_values(g, v_E):
 
 # --- noise generator and executed action (Sec. 2.3.8) ------------------------
 
-@jit
+@jit(inline=True)
 def noise_step(a_N, tau, epsilon, rng):
     """Eq. 23: a^N_t = a^N_{t-1} + tau (-a^N_{t-1} + n_t), n_t ~ U[-eps, eps]^J."""
     for j in range(a_N.shape[0]):
@@ -215,7 +250,7 @@ def noise_step(a_N, tau, epsilon, rng):
         a_N[j] += tau * (-a_N[j] + n)
 
 
-@jit
+@jit(inline=True)
 def exploitation_level(t, u_prev, v, beta, M):
     """u_t = v for t <= M, else u_{t-1} - beta u_{t-1} (Sec. 2.3.8)."""
     if t <= M:
@@ -223,7 +258,7 @@ def exploitation_level(t, u_prev, v, beta, M):
     return u_prev - beta * u_prev
 
 
-@jit
+@jit(inline=True)
 def executed_action(a_A, a_N, u, centred, out):
     """The executed action, clipped to [0, 1].
 
@@ -240,7 +275,7 @@ def executed_action(a_A, a_N, u, centred, out):
 
 # --- critic: TD errors --------------------------------------------------------
 
-@jit
+@jit(inline=True)
 def td_error(t, terminal, r, v_t, v_prev, gamma):
     """Eqs. 12-13: 0 at t = 0; r_t - v_{t-1} at t = T; else r_t + gamma v_t - v_{t-1}."""
     if t == 0:
@@ -252,7 +287,7 @@ def td_error(t, terminal, r, v_t, v_prev, gamma):
 
 # --- gating networks: learning ------------------------------------------------
 
-@jit
+@jit(inline=True)
 def actor_likelihood(a, a_E, sigma2, out):
     """Eq. 14: l^AG_e = exp(-||a_{t-1} - a^A_{e,t-1}||^2 / (2 sigma_AG^2))."""
     for e in range(a_E.shape[0]):
@@ -262,14 +297,14 @@ def actor_likelihood(a, a_E, sigma2, out):
         out[e] = math.exp(-sq / (2.0 * sigma2))
 
 
-@jit
+@jit(inline=True)
 def critic_likelihood(td_E, sigma2, out):
     """Eq. 19: l^CG_e = exp(-(delta^C_e)^2 / (2 sigma_CG^2))."""
     for e in range(td_E.shape[0]):
         out[e] = math.exp(-(td_E[e] ** 2) / (2.0 * sigma2))
 
 
-@jit
+@jit(inline=True)
 def posterior(likelihood, g_prev, out):
     """Eqs. 15 and 20 (Bayes): h_e = l_e g_e / sum_e' l_e' g_e'.
 
@@ -283,7 +318,7 @@ def posterior(likelihood, g_prev, out):
         out[e] = out[e] / total if total > 0.0 else g_prev[e]
 
 
-@jit
+@jit(inline=True)
 def gating_update(gating_row, rate, h, g_prev):
     """Eqs. 16 and 21: w_ek += rate (h_e - g_e) z_k, on the current task's row.
 
@@ -293,7 +328,7 @@ def gating_update(gating_row, rate, h, g_prev):
         gating_row[e] += rate * (h[e] - g_prev[e])
 
 
-@jit
+@jit(inline=True)
 def learning_responsibility(g, frozen, tie_rank, zeta, n_ranks, exclude_frozen, out):
     """Eq. 17: g^L_e = zeta^(-r_e) / sum_r zeta^(-r), ranks r_e >= ``n_ranks`` get 0.
 
@@ -304,23 +339,32 @@ def learning_responsibility(g, frozen, tie_rank, zeta, n_ranks, exclude_frozen, 
     n_experts = g.shape[0]
     n_ranked = 0
     for e in range(n_experts):
+        out[e] = 0.0
         if not (exclude_frozen and frozen[e]):
             n_ranked += 1
+    top = min(n_ranks, n_ranked)
     norm = 0.0
-    for r in range(min(n_ranks, n_ranked)):
+    for r in range(top):
         norm += zeta ** (-r)
-    for e in range(n_experts):
-        out[e] = 0.0
-        if frozen[e]:
-            continue
-        r = 0
-        for other in range(n_experts):
-            if other == e or (exclude_frozen and frozen[other]):
+    # ranks 0 .. top-1 by partial selection (O(E x ranks)): the expert of rank r is the
+    # best of those ranked below the expert of rank r - 1 (priors, then tie_rank, order
+    # the experts strictly); every other expert has rank >= n_ranks and g^L = 0
+    # (a ranks before b: g_a > g_b, or g_a = g_b and tie_rank_a < tie_rank_b; written out
+    # in place: a helper taking the arrays costs more than the comparisons)
+    above = -1
+    for r in range(top):
+        best = -1
+        for e in range(n_experts):
+            if exclude_frozen and frozen[e]:
                 continue
-            if g[other] > g[e] or (g[other] == g[e] and tie_rank[other] < tie_rank[e]):
-                r += 1
-        if r < n_ranks:
-            out[e] = zeta ** (-r) / norm
+            if above >= 0 and not (g[above] > g[e] or (g[above] == g[e]
+                                                        and tie_rank[above] < tie_rank[e])):
+                continue  # not below the expert of rank r - 1
+            if best < 0 or g[e] > g[best] or (g[e] == g[best] and tie_rank[e] < tie_rank[best]):
+                best = e
+        if not frozen[best]:
+            out[best] = zeta ** (-r) / norm
+        above = best
 
 
 @jit
@@ -384,7 +428,7 @@ def recruit_copy(W, b, gating, trained, task, kappa, threshold, frozen, g, usage
 
 # --- experts: learning --------------------------------------------------------
 
-@jit
+@jit(inline=True)
 def actor_expert_update(W_A, b_A, rate, g_L, a, a_E, index, value, nnz, learn_bias):
     """Eq. 18: w^A_ejd += eta^A delta_t g^L_e m_ejd, m_ejd = (a_j - a_ej) a_ej (1 - a_ej) f_d.
 
@@ -402,7 +446,7 @@ def actor_expert_update(W_A, b_A, rate, g_L, a, a_E, index, value, nnz, learn_bi
                 b_A[e, j] += c
 
 
-@jit
+@jit(inline=True)
 def critic_expert_update(W_C, b_C, eta, td_E, g_L, index, value, nnz, learn_bias):
     """Eq. 22: w^C_ed += eta^C delta^C_e g^LCG_e f_d (f of t - 1); bias with f = 1 if asked."""
     for e in range(W_C.shape[0]):
