@@ -34,7 +34,7 @@ def main():
                         "--seeds", args.seeds, *only, "--out", out, "--results-md",
                         str(Path(out) / "results.md")], check=True, capture_output=True)
         total = time.perf_counter() - start
-        experiments, workers, last_lane_end = {}, 1, None
+        experiments, workers = {}, 1
         for run in sorted(Path(out).glob("*/run.json")):
             meta = json.loads(run.read_text())
             experiments[run.parent.name] = round(sum(meta["lane_seconds"].values()), 1)

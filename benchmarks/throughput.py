@@ -10,7 +10,10 @@ TERL learning on task C (the default `similar` test's first task):
 * ``E*_all_cores``: one lane per core, all cores at once (sum of lanes);
 
 and ``default_job_s``, the wall time of the README's default job
-(`terl run similar`, 10 seeds x 4 models, including start-up).
+(`terl run similar`, 10 seeds x 4 models, including start-up); with ``--reproduce`` also
+``reproduce_2d_s``, the wall time of `terl reproduce --only
+same,similar,different,six-tasks,interleaved` (10 seeds, report and figures included,
+into a fresh directory).
 """
 
 from __future__ import annotations
@@ -55,10 +58,23 @@ def default_job_seconds() -> float:
         return time.perf_counter() - start
 
 
+TWO_D = "same,similar,different,six-tasks,interleaved"
+
+
+def reproduce_2d_seconds() -> float:
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "terl.cli", "reproduce", "--only", TWO_D,
+                        "--no-progress", "--out", out], check=True, capture_output=True)
+        return time.perf_counter() - start
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--repeats", type=int, default=3, help="best of N for the lane rates")
+    parser.add_argument("--reproduce", action="store_true",
+                        help="also time the 2D reproduction (reproduce_2d_s, ~2 min)")
     args = parser.parse_args()
     from terl.experiments.runner import default_workers
 
@@ -69,6 +85,8 @@ def main():
         result[f"E{E}_one_lane"] = max(lane_steps_per_second(E) for _ in range(args.repeats))
         result[f"E{E}_all_cores"] = max(all_cores(E, workers) for _ in range(args.repeats))
     result["default_job_s"] = default_job_seconds()
+    if args.reproduce:
+        result["reproduce_2d_s"] = reproduce_2d_seconds()
     if args.json:
         print(json.dumps(result))
         return

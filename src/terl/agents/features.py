@@ -69,7 +69,7 @@ def make_grid(low, high, n_per_dim, units, sigma2, squared, tolerance) -> Featur
                        log_inv_tol)
 
 
-@jit
+@jit(inline=True)
 def _exponent(squared, sigma2, sum_sq):
     """The exponent of eq. 1 for a squared Euclidean distance ``sum_sq``."""
     if squared:
@@ -77,7 +77,7 @@ def _exponent(squared, sigma2, sum_sq):
     return math.sqrt(sum_sq) / sigma2
 
 
-@jit
+@jit(inline=True)
 def features(grid, theta, s, window, offsets, index, value):
     """Eq. 1: f_d = exp(-||s - s_d|| / sigma_f^2) / sum_d' exp(-||s - s_d'|| / sigma_f^2).
 

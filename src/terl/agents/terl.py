@@ -482,45 +482,48 @@ def task_priors(agent, hp, task, g_A, g_C):
 def forward(agent, hp, grid, task, buf, cur):
     """Functioning at step t (row ``cur``): eq. 1 (unless the caller wrote f_t), priors,
     eqs. 4-6 and 10-11."""
+    index, value, g_A, g_C = buf.index[cur], buf.value[cur], buf.g_A[cur], buf.g_C[cur]
+    a_E, v_E = buf.a_E[cur], buf.v_E[cur]  # each row view once per step
     if not hp.external_features:
-        buf.nnz[cur] = features(grid, buf.theta, buf.s, buf.window, buf.offsets,
-                                buf.index[cur], buf.value[cur])
+        buf.nnz[cur] = features(grid, buf.theta, buf.s, buf.window, buf.offsets, index, value)
     nnz = buf.nnz[cur]
-    current_priors(agent, hp, task, buf.g_A[cur], buf.g_C[cur])
-    expert_actions(agent.W_A, agent.b_A, buf.index[cur], buf.value[cur], nnz, buf.a_E[cur])
-    mix_actions(buf.g_A[cur], buf.a_E[cur], buf.a_A)
-    critic_values(agent.W_C, agent.b_C, buf.index[cur], buf.value[cur], nnz, buf.v_E[cur])
-    buf.v[cur] = mix_values(buf.g_C[cur], buf.v_E[cur])
+    current_priors(agent, hp, task, g_A, g_C)
+    expert_actions(agent.W_A, agent.b_A, index, value, nnz, a_E)
+    mix_actions(g_A, a_E, buf.a_A)
+    critic_values(agent.W_C, agent.b_C, index, value, nnz, v_E)
+    buf.v[cur] = mix_values(g_C, v_E)
 
 
 @jit(inline=True)
 def learn(agent, hp, task, buf, prev, cur, delta):
     """All step-t updates from delta_t, delta^C_t (``buf.td_E``) and the t-1 quantities."""
+    g_A, g_C, a_prev, a_E = buf.g_A[prev], buf.g_C[prev], buf.a[prev], buf.a_E[prev]
     if hp.gating_learned:
-        actor_likelihood(buf.a[prev], buf.a_E[prev], hp.sigma2_actor_gating, buf.likelihood)
-        posterior(buf.likelihood, buf.g_A[prev], buf.h_A[cur])  # eq. 15
+        actor_likelihood(a_prev, a_E, hp.sigma2_actor_gating, buf.likelihood)
+        posterior(buf.likelihood, g_A, buf.h_A[cur])  # eq. 15
         h = buf.h_A[cur] if hp.eq16_current_posterior else buf.h_A[prev]
-        gating_update(agent.W_AG[task], hp.eta_actor_gating * delta, h, buf.g_A[prev])  # eq. 16
+        gating_update(agent.W_AG[task], hp.eta_actor_gating * delta, h, g_A)  # eq. 16
         critic_likelihood(buf.td_E, hp.sigma2_critic_gating, buf.likelihood)
-        posterior(buf.likelihood, buf.g_C[prev], buf.h_C)  # eq. 20
-        gating_update(agent.W_CG[task], hp.eta_critic_gating, buf.h_C, buf.g_C[prev])  # eq. 21
+        posterior(buf.likelihood, g_C, buf.h_C)  # eq. 20
+        gating_update(agent.W_CG[task], hp.eta_critic_gating, buf.h_C, g_C)  # eq. 21
         if hp.freezing and not hp.freeze_other_tasks:
-            frozen_by_current_task(buf.g_A[prev], hp.freeze_threshold, buf.frozen_A)
-            frozen_by_current_task(buf.g_C[prev], hp.freeze_threshold, buf.frozen_C)
+            frozen_by_current_task(g_A, hp.freeze_threshold, buf.frozen_A)
+            frozen_by_current_task(g_C, hp.freeze_threshold, buf.frozen_C)
         exclude = hp.freeze_other_tasks
-        learning_responsibility(buf.g_A[prev], buf.frozen_A, agent.tie_rank[task], hp.zeta,
-                                hp.learning_ranks, exclude, buf.g_LA)
-        learning_responsibility(buf.g_C[prev], buf.frozen_C, agent.tie_rank[task], hp.zeta,
-                                hp.learning_ranks, exclude, buf.g_LC)
+        tie_rank = agent.tie_rank[task]
+        learning_responsibility(g_A, buf.frozen_A, tie_rank, hp.zeta, hp.learning_ranks,
+                                exclude, buf.g_LA)
+        learning_responsibility(g_C, buf.frozen_C, tie_rank, hp.zeta, hp.learning_ranks,
+                                exclude, buf.g_LC)
     else:  # SIM/EXP: their one expert per task, at g^L = hp.baseline_share (decision 38)
         for e in range(buf.g_LA.shape[0]):
-            buf.g_LA[e] = hp.baseline_share * buf.g_A[prev, e]
-            buf.g_LC[e] = hp.baseline_share * buf.g_C[prev, e]
-    nnz = buf.nnz[prev]
-    actor_expert_update(agent.W_A, agent.b_A, hp.eta_actor * delta, buf.g_LA, buf.a[prev],
-                        buf.a_E[prev], buf.index[prev], buf.value[prev], nnz, hp.learn_actor_bias)
-    critic_expert_update(agent.W_C, agent.b_C, hp.eta_critic, buf.td_E, buf.g_LC,
-                         buf.index[prev], buf.value[prev], nnz, hp.learn_critic_bias)
+            buf.g_LA[e] = hp.baseline_share * g_A[e]
+            buf.g_LC[e] = hp.baseline_share * g_C[e]
+    nnz, index, value = buf.nnz[prev], buf.index[prev], buf.value[prev]
+    actor_expert_update(agent.W_A, agent.b_A, hp.eta_actor * delta, buf.g_LA, a_prev, a_E,
+                        index, value, nnz, hp.learn_actor_bias)
+    critic_expert_update(agent.W_C, agent.b_C, hp.eta_critic, buf.td_E, buf.g_LC, index, value,
+                         nnz, hp.learn_critic_bias)
 
 
 @jit(inline=True)

@@ -64,7 +64,7 @@ def trace_width(n_joints: int, n_experts: int) -> int:
     return 3 * n_joints + n_experts * n_joints
 
 
-@jit
+@jit(inline=True)
 def record_step(trace, t, buf, cur):
     """Row t of a trial trace: posture (J), executed action (J), a^A (J), a^A_e (E J)."""
     if t < trace.shape[0]:
