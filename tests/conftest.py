@@ -40,3 +40,13 @@ def synthetic_table(experiment: str, blocks: dict):
                              "actor_learning": [1.0], "critic_learning": [1.0],
                              "copied": [-1, -1, -1, -1]})
     return pa.Table.from_pylist(rows, schema=SCHEMA)
+
+
+def paper_layout(agent, name: str):
+    """An AgentState field in the paper's indexing: the feature-major expert weights as
+    W^A (expert, joint, feature) and W^C (expert, feature); other fields as stored."""
+    from terl.agents.terl import expert_weights
+
+    W_A, W_C = expert_weights(agent)
+    return {"W_A": W_A, "W_C": W_C}.get(name, getattr(agent, name))
+

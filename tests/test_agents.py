@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from terl import make_config
+from terl.agents.terl import expert_weights
 from terl.experiments.lane import Lane
 
 
@@ -13,7 +14,8 @@ def short(models, preset="reproduce", **extra):
 
 
 def snapshot(agent, e):
-    return agent.W_A[e].copy(), agent.b_A[e].copy(), agent.W_C[e].copy(), agent.b_C[e].copy()
+    W_A, W_C = expert_weights(agent)  # (E, J, D), (E, D)
+    return W_A[e].copy(), agent.b_A[e].copy(), W_C[e].copy(), agent.b_C[e].copy()
 
 
 def test_frozen_expert_weights_do_not_change():  # SPEC §3.4
@@ -47,7 +49,7 @@ def test_exp_task_copies_do_not_interfere():  # SPEC §4
     lane.trials(np.full(10, 1), learning=True)
     for old, new in zip(copy_c, snapshot(lane.agent, 0)):
         np.testing.assert_array_equal(old, new)
-    assert not np.array_equal(copy_d[0], lane.agent.W_A[1])
+    assert not np.array_equal(copy_d[0], expert_weights(lane.agent)[0][1])
 
 
 def test_frozen_trials_change_nothing():  # forgetting test: all learning rates 0
@@ -125,7 +127,7 @@ def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(crit
 
     E, J, D = 6, 2, 5
     rng = np.random.default_rng(0)
-    W = rng.normal(size=(E, D) if critic else (E, J, D))
+    W = rng.normal(size=(D, E) if critic else (D, E, J))  # feature-major, as stored
     b = rng.normal(size=E if critic else (E, J))
     gating = _settled(1, E)
     gating[0, 3] = 0.07  # task 0 also uses expert 3 a little (prior 0.05)
@@ -137,9 +139,9 @@ def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(crit
     source, copy = recruit_copy(W, b, gating, trained, 1, 0.01, 0.9, frozen, g, usage, tmp)
     # the free expert least used by task 0: not 1 (frozen), not 3 (used a little), lowest index
     assert (source, copy) == (1, 0)
-    np.testing.assert_array_equal(W[0], before_W[1])
+    np.testing.assert_array_equal(W[:, 0], before_W[:, 1])
     np.testing.assert_array_equal(b[0], before_b[1])
-    np.testing.assert_array_equal(W[1:], before_W[1:])  # the frozen expert is untouched
+    np.testing.assert_array_equal(W[:, 1:], before_W[:, 1:])  # the frozen expert is untouched
     assert gating[1, 0] == before_gating[1, 1] and gating[1, 1] == before_gating[1, 0]
     np.testing.assert_array_equal(gating[0], before_gating[0])  # other tasks' gating untouched
 
@@ -148,7 +150,7 @@ def test_recruit_copy_needs_a_frozen_settled_expert():  # decision 37
     from terl.agents.terl import recruit_copy
 
     E = 6
-    W, b = np.ones((E, 3)), np.ones(E)
+    W, b = np.ones((3, E)), np.ones(E)  # feature-major critic weights
     trained = np.array([True, True])
     g, usage, tmp = np.zeros(E), np.zeros(E), np.zeros(E)
     not_frozen = np.zeros(E, bool)

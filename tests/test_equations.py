@@ -112,31 +112,39 @@ def test_expert_forward_and_mixture(rng):  # eqs. 4-6, 10-11
     f = np.array([0.1, 0.0, 0.6, 0.3, 0.0])
     index, value = np.array([0, 2, 3]), f[[0, 2, 3]]
     a_E = np.zeros((3, 2))
-    T.expert_actions(W, b, index, value, 3, a_E)
+    T.expert_actions(feature_major(W), b, index, value, 3, a_E)  # stored as [d, e, j]
     np.testing.assert_allclose(a_E, 1 / (1 + np.exp(-(W @ f + b))))
     g = np.array([0.2, 0.5, 0.3])
     a = np.zeros(2)
     T.mix_actions(g, a_E, a)
     np.testing.assert_allclose(a, g @ a_E)
     Wc, bc, v_E = rng.normal(size=(3, 5)), rng.normal(size=3), np.zeros(3)
-    T.critic_values(Wc, bc, index, value, 3, v_E)
+    T.critic_values(feature_major(Wc), bc, index, value, 3, v_E)
     np.testing.assert_allclose(v_E, Wc @ f + bc)
     assert T.mix_values(g, v_E) == pytest.approx(g @ v_E)
 
 
+def feature_major(W):
+    """The stored layout (terl.agents.terl.AgentState) of paper-indexed expert weights."""
+    return np.ascontiguousarray(np.moveaxis(W, -1, 0))
+
+
 def test_expert_updates():  # eqs. 18 and 22
-    W, b = np.zeros((2, 2, 4)), np.zeros((2, 2))
+    stored, b = np.zeros((4, 2, 2)), np.zeros((2, 2))
+    W = stored.transpose(1, 2, 0)  # the paper's w^A_ejd, a view of the stored weights
     a_E = np.array([[0.5, 0.5], [0.3, 0.7]])
     a = np.array([0.6, 0.4])
     index, value = np.array([1, 3]), np.array([0.25, 0.75])
     g_L = np.array([0.8, 0.0])
-    T.actor_expert_update(W, b, 1.2 * 0.5, g_L, a, a_E, index, value, 2, True)
+    T.actor_expert_update(stored, b, 1.2 * 0.5, g_L, a, a_E, index, value, 2, True)
     m = (a - a_E[0]) * a_E[0] * (1 - a_E[0])
     np.testing.assert_allclose(W[0][:, [1, 3]], 0.6 * 0.8 * np.outer(m, value))
     np.testing.assert_allclose(b[0], 0.6 * 0.8 * m)
     assert not W[1].any() and not b[1].any()  # g^L = 0: no change
-    Wc, bc = np.zeros((2, 4)), np.zeros(2)
-    T.critic_expert_update(Wc, bc, 0.012, np.array([0.5, 2.0]), g_L, index, value, 2, False)
+    stored_c, bc = np.zeros((4, 2)), np.zeros(2)
+    Wc = stored_c.T
+    T.critic_expert_update(stored_c, bc, 0.012, np.array([0.5, 2.0]), g_L, index, value, 2,
+                           False)
     np.testing.assert_allclose(Wc[0, [1, 3]], 0.012 * 0.5 * 0.8 * value)
     assert not bc.any() and not Wc[1].any()
 

@@ -16,6 +16,8 @@ import pytest
 from terl import make_config
 from terl.experiments.lane import Lane
 
+from conftest import paper_layout
+
 GOLDEN = Path(__file__).parent / "data" / "paper_preset_golden.json"
 SCHEDULE = [(0, True)] * 3 + [(1, True)] * 3 + [(0, False)]
 WEIGHTS = ("W_A", "b_A", "W_C", "W_AG", "W_CG")
@@ -27,7 +29,7 @@ def record(model: str) -> dict:
     lane = Lane(config, model, 4)
     steps = [int(lane.trials(np.array([task]), learning)["steps"][0])
              for task, learning in SCHEDULE]
-    return {"steps": steps, **{k: np.asarray(getattr(lane.agent, k)).ravel()[::97].tolist()
+    return {"steps": steps, **{k: np.asarray(paper_layout(lane.agent, k)).ravel()[::97].tolist()
                                for k in WEIGHTS}}
 
 

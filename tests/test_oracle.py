@@ -31,6 +31,8 @@ from terl.engine.steps import start as compiled_start, step as compiled_step
 from terl.envs.planar_arm import arm_step, sample_start_posture, target_reached
 from terl.experiments.lane import Lane
 
+from conftest import paper_layout
+
 MODELS = ("SIM", "EXP", "TERL", "TERLs")
 #: (preset, overrides): both presets, then each documented switch flipped from `reproduce`
 VARIANTS = [
@@ -100,7 +102,7 @@ def setup(model, variant, seed=0, settled=False):
         W[:] = rng.normal(0.0, 0.01, W.shape)
         W[:, min(2, W.shape[1] - 1)] += (0.05, 0.06 if settled else 0.03)
     arm, grid, agent = oracle_inputs(config)
-    params = {k: getattr(lane.agent, k).copy() for k in (*WEIGHTS, "tie_rank")}
+    params = {k: paper_layout(lane.agent, k).copy() for k in (*WEIGHTS, "tie_rank")}
     oracle = O.OracleAgent(model, agent, len(config.tasks), grid, params,
                            np.random.default_rng(seed))
     return config, lane, oracle, arm
@@ -141,7 +143,7 @@ def compare_step(lane, oracle, t, row, ended, learning, gated):
         close(buf.g_LA, rec["g_LA"], "actor learning responsibility (eq. 17)", t)
         close(buf.g_LC, rec["g_LC"], "critic learning responsibility (eq. 17)", t)
     for name in WEIGHTS:
-        close(getattr(lane.agent, name), getattr(oracle, name), name, t)
+        close(paper_layout(lane.agent, name), getattr(oracle, name), name, t)
 
 
 def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent):
@@ -243,6 +245,6 @@ def test_trial_loop_matches_the_oracle_with_its_own_arm(model, variant):
         np.testing.assert_allclose(out["critic_prior"][0], g_C, rtol=0, atol=TOL)
         outcomes.append(outcome)
     for name in WEIGHTS:
-        np.testing.assert_allclose(getattr(lane.agent, name), getattr(oracle, name), rtol=0,
+        np.testing.assert_allclose(paper_layout(lane.agent, name), getattr(oracle, name), rtol=0,
                                    atol=TOL, err_msg=name)
     assert {"target", "timeout"} <= set(outcomes), outcomes

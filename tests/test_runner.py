@@ -80,7 +80,7 @@ def test_non_finite_values_name_the_lane_block_trial_step_and_quantity():
                                              r"block 0 \(learning C\) \(task C, learning\)"):
         run_lane(cfg, "SIM", 0)
     lane = Lane(cfg, "SIM", 0)
-    lane.agent.W_A[0, 1, :] = np.nan  # a broken weight: a_0 is NaN, so is the posture at t = 1
+    lane.agent.W_A[:, 0, 1] = np.nan  # a broken weight (feature-major: [d, e, j]): a_0 is NaN, so is the posture at t = 1
     with pytest.raises(NumericalError, match=r"the posture s_t \(after the executed action "
                                              r"a_\{t-1\}\) became NaN or inf at step 1 of trial 7 "
                                              r"of my block \(task D, frozen\)"):
@@ -131,3 +131,21 @@ def test_resuming_a_run_started_by_other_code_is_refused(tiny_config, tmp_path):
         run_experiment(small, tmp_path, workers=1, progress=False, allow_code_change=True)
     assert json.loads(meta_path.read_text())["source_hashes"] == ["0123456789abcdef",
                                                                  source_hash()]
+
+
+def test_agent_files_of_the_expert_major_layout_still_load(tiny_config, tmp_path):
+    """Lane agent files written before the feature-major weights (decision 60) hold W_A as
+    (E, J, D) and W_C as (E, D); Lane.trained transposes them."""
+    small = apply_overrides(tiny_config, ["experiment.seeds=[0]", "experiment.models=['TERL']"])
+    run_experiment(small, tmp_path, workers=1, progress=False)
+    saved = load_agent(tmp_path, "TERL", 0)
+    legacy = {**saved, "W_A": saved["W_A"].transpose(1, 2, 0), "W_C": saved["W_C"].T}
+    assert legacy["W_A"].shape != saved["W_A"].shape
+    np.savez(tmp_path / "lanes" / "TERL__seed0.agent.npz", **legacy)
+    lane = Lane.trained(small, tmp_path, "TERL", 0)
+    for name, value in saved.items():
+        np.testing.assert_array_equal(getattr(lane.agent, name), value, err_msg=name)
+    legacy["W_A"] = legacy["W_A"][:, :1]  # a shape no layout explains is refused
+    np.savez(tmp_path / "lanes" / "TERL__seed0.agent.npz", **legacy)
+    with pytest.raises(ValueError, match="the saved W_A of TERL seed 0 has shape"):
+        Lane.trained(small, tmp_path, "TERL", 0)

@@ -98,3 +98,16 @@ def test_bad_score_matrices_are_refused():
         S.probability_of_improvement(np.ones((3, 2)), np.ones((3, 1)))
     with pytest.raises(ValueError, match="runs, tasks"):
         S.iqm(np.ones((2, 2, 2)))
+
+
+def test_performance_profile_by_hand():
+    # 6 scores (3 runs x 2 tasks); lower is better: the fraction below each tau
+    scores = np.array([[100.0, 300.0], [200.0, 400.0], [50.0, 500.0]])
+    fraction, low, high = S.performance_profile(scores, [60, 250, 450, 600])
+    np.testing.assert_allclose(fraction, [1 / 6, 3 / 6, 5 / 6, 1.0])
+    assert np.all(low <= fraction) and np.all(fraction <= high)
+    higher, _, _ = S.performance_profile(scores, [60, 250], lower_is_better=False)
+    np.testing.assert_allclose(higher, [5 / 6, 3 / 6])
+    again = S.performance_profile(scores, [60, 250, 450, 600])
+    assert all(np.array_equal(a, b) for a, b in zip(again, (fraction, low, high)))
+

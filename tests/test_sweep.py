@@ -93,7 +93,7 @@ def test_a_grid_file_gives_named_variants(tmp_path):
         make_sweep("similar", grid=GRID, grid_file=path)
 
 
-def test_sweep_local_and_ray_give_identical_lanes(tmp_path):
+def test_sweep_local_and_ray_give_identical_lanes(tmp_path, monkeypatch):
     sweep = small_sweep()  # Ray is in the test extra: this test always runs
     run_sweeps([(sweep, tmp_path / "local")], workers=2, progress=False)
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
@@ -111,6 +111,9 @@ def test_sweep_local_and_ray_give_identical_lanes(tmp_path):
     assert table.num_rows == sum(t.num_rows for t in local.values())
     zeta = dict(zip(table.column("variant").to_pylist(), table.column("agent.zeta").to_pylist()))
     assert zeta["zeta=6_n_experts=5"] == 6 and zeta["zeta=3_n_experts=10"] == 3
+    # a sweep finished by Ray resumes under the local executor with nothing left to run
+    monkeypatch.setattr(runner, "_run_and_store", lambda *a, **k: pytest.fail("a lane ran"))
+    run_sweeps([(sweep, tmp_path / "ray")], workers=1, progress=False, summary=False)
     # different variants really ran different configs
     assert not tables_equal(local[("zeta=3_n_experts=5", "TERL", 0)].drop_columns(["actor_prior"]),
                             local[("zeta=3_n_experts=10", "TERL", 0)].drop_columns(["actor_prior"]))
@@ -198,6 +201,7 @@ def test_the_summary_is_the_statistics_of_the_lanes(tmp_path):
     text = (tmp_path / "summary.md").read_text()
     assert "| zeta=6 | TERL | 3 x 1 |" in text and "P(better than zeta=3)" in text
     assert (tmp_path / "summary.png").stat().st_size > 0
+    assert (tmp_path / "profile.png").stat().st_size > 0
     assert not (tmp_path / "heatmap.png").exists()  # one axis: no heat map
 
 

@@ -37,7 +37,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .agents.features import FeatureGrid, make_grid
-from .agents.models import agent_params, initial_state
+from .agents.models import adopt_saved, agent_params, initial_state
 from .agents.terl import NONFINITE_QUANTITY, STATUS_OK, AgentState, NumericalError, Scratch, \
     make_scratch
 from .config import MODELS, PRESETS, AgentConfig, Config, ConfigError, FeatureConfig
@@ -199,7 +199,7 @@ class TERL:
         self.hp = agent_params(model, self.agent_config, external_features=feature_map is not None)
         n_actions = len(self.action_low)
         self.state = initial_state(model, self.agent_config, self.n_tasks, n_actions, D, self.rng)
-        self.buf = make_scratch(self.state.W_A.shape[0], self.grid, n_actions)
+        self.buf = make_scratch(self.state.b_A.shape[0], self.grid, n_actions)
         self.learning = True
         self.task, self.t, self.cur, self.u = None, 0, 0, 0.0
         self._trace = np.zeros((0, 0))
@@ -271,7 +271,7 @@ class TERL:
 
         if not 0 <= int(task) < self.n_tasks:
             raise ValueError(f"task {task!r} is not allowed: use 0 .. {self.n_tasks - 1}")
-        g_A, g_C = np.zeros(self.state.W_A.shape[0]), np.zeros(self.state.W_A.shape[0])
+        g_A, g_C = np.zeros(self.state.b_A.shape[0]), np.zeros(self.state.b_A.shape[0])
         task_priors(self.state, self.hp, int(task), g_A, g_C)
         return g_A, g_C
 
@@ -355,7 +355,11 @@ class TERL:
                                  float(g["log_inv_tolerance"]))
         agent.hp = agent_params(agent.model, agent.agent_config,
                                 external_features=meta["inputs"] == "feature_map")
-        agent.state = AgentState(**{k: arrays[f"state.{k}"] for k in AgentState._fields})
+        E, J = arrays["state.b_A"].shape
+        D = agent.grid.n_features
+        shapes = {"W_A": (D, E, J), "W_C": (D, E)}
+        agent.state = AgentState(**{k: adopt_saved(k, arrays[f"state.{k}"], shapes.get(k, ()))
+                                    for k in AgentState._fields})
         agent.buf = Scratch(**{k: arrays[f"buf.{k}"] for k in Scratch._fields})
         agent.rng = np.random.default_rng()
         agent.rng.bit_generator.state = meta["rng"]

@@ -331,10 +331,10 @@ def sweep(experiment, config_file, grid, grid_file, seeds, models, preset, overr
 
     Writes OUT/sweep.toml, OUT/variants/NAME/ (one run directory per variant),
     OUT/sweep.parquet (every lane, a column per swept field) and OUT/summary.md,
-    summary.json, summary.png (heatmap.png when two fields are swept): per variant and
-    model, the second-task first-50 reaching time, forgetting and overall reaching time
-    as IQM with 95% stratified-bootstrap intervals, and the probability of improvement
-    over the baseline variant (rliable).  A lane that fails is reported with its variant
+    summary.json, summary.png, profile.png (heatmap.png when two fields are swept): per
+    variant and model, the second-task first-50 reaching time, forgetting and overall
+    reaching time as IQM with 95% stratified-bootstrap intervals, the probability of
+    improvement over the baseline variant and performance profiles (rliable).  A lane that fails is reported with its variant
     and seed; the others go on, and the exit status is 1.
     """
     from .experiments.runner import LaneErrors, check_executor
@@ -370,7 +370,8 @@ def _print_sweep_summary(console, out: Path) -> None:
     summary = out / "summary.md"
     if summary.exists():
         console.print(summary.read_text(), markup=False)
-    console.print(f"written: {out / 'sweep.parquet'}, {summary}, {out / 'summary.png'}"
+    console.print(f"written: {out / 'sweep.parquet'}, {summary}, {out / 'summary.png'}, "
+                  f"{out / 'profile.png'}"
                   + (f", {out / 'heatmap.png'}" if (out / "heatmap.png").exists() else ""))
 
 

@@ -62,7 +62,7 @@ def _callbacks(callback) -> list[Callback]:
 def agent_record(agent, task_index: int) -> dict:
     """The agent's part of a trial's row (priors, frozen masks, learning shares, copies), by
     the lanes' own :func:`terl.engine.planar.record_trial`."""
-    out = trial_records(1, agent.state.W_A.shape[0])
+    out = trial_records(1, agent.state.b_A.shape[0])
     record_trial(agent.state, agent.hp, task_index, agent.buf, out, 0, 0, 0.0, 0)
     return {key: getattr(out, key)[0].tolist() for key in (*PER_EXPERT, "copied")}
 

@@ -69,10 +69,28 @@ def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_f
     else:
         W_A = rng.uniform(-cfg.actor_weight_init, cfg.actor_weight_init, (E, n_joints, n_features))
         b_A = rng.uniform(-cfg.actor_bias_init, cfg.actor_bias_init, (E, n_joints))
+    W_A = np.ascontiguousarray(W_A.transpose(2, 0, 1))  # stored feature-major (AgentState)
     # SPEC §3: ties of eq. 17 are broken by a fixed random permutation per task.
     tie_rank = np.stack([rng.permutation(E) for _ in range(n_tasks)]).astype(np.int64)
     expert_of_task = (np.arange(n_tasks) if model == "EXP" else np.zeros(n_tasks)).astype(np.int64)
-    return AgentState(W_A=W_A, b_A=b_A, W_C=np.zeros((E, n_features)), b_C=np.zeros(E),
+    return AgentState(W_A=W_A, b_A=b_A, W_C=np.zeros((n_features, E)), b_C=np.zeros(E),
                       W_AG=np.zeros((n_tasks, E)), W_CG=np.zeros((n_tasks, E)),
                       tie_rank=tie_rank, expert_of_task=expert_of_task,
                       trained=np.zeros(n_tasks, dtype=np.bool_), failure_rate=np.zeros(n_tasks))
+
+
+#: the axis order that turns a field saved expert-major (before decision 60) feature-major
+_LEGACY_ORDER = {"W_A": (2, 0, 1), "W_C": (1, 0)}
+
+
+def adopt_saved(name: str, value: np.ndarray, shape: tuple) -> np.ndarray:
+    """A saved :class:`AgentState` field in the current layout.  Agent files written before
+    the expert weights became feature-major (decision 60) hold ``W_A`` as (E, J, D) and
+    ``W_C`` as (E, D): those are transposed; any other shape is returned as it is (the
+    caller's shape check names the mismatch)."""
+    order = _LEGACY_ORDER.get(name)
+    if value.shape != tuple(shape) and order is not None \
+            and value.transpose(order).shape == tuple(shape):
+        return np.ascontiguousarray(value.transpose(order))
+    return value
+

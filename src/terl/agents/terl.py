@@ -64,11 +64,17 @@ class AgentParams(NamedTuple):
 
 
 class AgentState(NamedTuple):
-    """All learned parameters of one agent (mutated in place by :func:`learn`)."""
+    """All learned parameters of one agent (mutated in place by :func:`learn`).
 
-    W_A: np.ndarray  #: (E, J, D) actor expert weights, eq. 4
+    The expert weights are stored feature-major, ``W_A[d, e, j]`` = w^A_ejd and
+    ``W_C[d, e]`` = w^C_ed, so that eqs. 4 and 10 add one feature's term to every
+    expert's sum from contiguous memory (:func:`expert_actions`);
+    :func:`expert_weights` gives the paper's (E, J, D) and (E, D) views.
+    """
+
+    W_A: np.ndarray  #: (D, E, J) actor expert weights w^A_ejd, eq. 4 (feature-major)
     b_A: np.ndarray  #: (E, J) actor expert biases, eq. 4
-    W_C: np.ndarray  #: (E, D) critic expert weights, eq. 10
+    W_C: np.ndarray  #: (D, E) critic expert weights w^C_ed, eq. 10 (feature-major)
     b_C: np.ndarray  #: (E,) critic expert biases, eq. 10
     W_AG: np.ndarray  #: (K, E) actor gating weights (row k = column k of W^AG), eq. 2
     W_CG: np.ndarray  #: (K, E) critic gating weights, eq. 8
@@ -108,6 +114,12 @@ class Scratch(NamedTuple):
     tmp: np.ndarray  #: (E,)
     usage: np.ndarray  #: (E,) highest prior of each expert over the other trained tasks
     copied: np.ndarray  #: (4,) int: actor (from, to), critic (from, to) of this trial's copy, or -1
+
+
+def expert_weights(state: AgentState) -> tuple[np.ndarray, np.ndarray]:
+    """(W^A as (E, J, D), W^C as (E, D)): views of the stored feature-major weights in
+    the paper's indexing (expert, joint, feature)."""
+    return state.W_A.transpose(1, 2, 0), state.W_C.T
 
 
 def make_scratch(n_experts: int, grid, n_actions: int | None = None) -> Scratch:
@@ -168,57 +180,36 @@ def logistic(p):
 def expert_actions(W_A, b_A, index, value, nnz, out):
     """Eqs. 4-5: a^A_e = logistic(W^A_e f + b^A_e) for every expert e.
 
-    Each sum p_ej = b_ej + sum_k w_ej,d_k f_k is accumulated in the order of k; four
-    sums advance together (independent additions instead of one chain of dependent
-    ones): the same operations in the same order per sum, hence the same result bit for
-    bit, in less time.
+    ``W_A`` is feature-major (D, E, J).  Each sum p_ej = b_ej + sum_k w_ej,d_k f_k is
+    accumulated in the order of k, and every (e, j) sum advances by the term of feature
+    d_k together, from the contiguous row ``W_A[d_k]``: the same operations in the same
+    order per sum, hence the same result bit for bit, over E J independent sums at once.
     """
-    n_experts, n_joints, _ = W_A.shape
-    W = W_A.reshape(n_experts * n_joints, W_A.shape[2])
-    b = b_A.reshape(n_experts * n_joints)
-    a = out.reshape(n_experts * n_joints)
-    rows = W.shape[0]
-    r = 0
-    while r + 4 <= rows:
-        p0, p1, p2, p3 = b[r], b[r + 1], b[r + 2], b[r + 3]
-        for k in range(nnz):
-            d, f = index[k], value[k]
-            p0 += W[r, d] * f
-            p1 += W[r + 1, d] * f
-            p2 += W[r + 2, d] * f
-            p3 += W[r + 3, d] * f
-        a[r], a[r + 1], a[r + 2], a[r + 3] = logistic(p0), logistic(p1), logistic(p2), logistic(p3)
-        r += 4
-    while r < rows:
-        p = b[r]
-        for k in range(nnz):
-            p += W[r, index[k]] * value[k]
-        a[r] = logistic(p)
-        r += 1
+    n_experts, n_joints = b_A.shape
+    rows = n_experts * n_joints
+    W = W_A.reshape(W_A.shape[0], rows)
+    b = b_A.reshape(rows)
+    p = out.reshape(rows)
+    for r in range(rows):
+        p[r] = b[r]
+    for k in range(nnz):
+        d, f = index[k], value[k]
+        for r in range(rows):
+            p[r] += W[d, r] * f
+    for r in range(rows):
+        p[r] = logistic(p[r])
 
 
 @jit(inline=True)
 def critic_values(W_C, b_C, index, value, nnz, out):
-    """Eq. 10: v^C_e = w^C_e . f + b^C_e for every expert e (summed in the order of k, four
-    experts together, as in :func:`expert_actions`)."""
-    rows = W_C.shape[0]
-    r = 0
-    while r + 4 <= rows:
-        v0, v1, v2, v3 = b_C[r], b_C[r + 1], b_C[r + 2], b_C[r + 3]
-        for k in range(nnz):
-            d, f = index[k], value[k]
-            v0 += W_C[r, d] * f
-            v1 += W_C[r + 1, d] * f
-            v2 += W_C[r + 2, d] * f
-            v3 += W_C[r + 3, d] * f
-        out[r], out[r + 1], out[r + 2], out[r + 3] = v0, v1, v2, v3
-        r += 4
-    while r < rows:
-        v = b_C[r]
-        for k in range(nnz):
-            v += W_C[r, index[k]] * value[k]
-        out[r] = v
-        r += 1
+    """Eq. 10: v^C_e = w^C_e . f + b^C_e for every expert e (``W_C`` feature-major (D, E);
+    summed in the order of k, every expert together, as in :func:`expert_actions`)."""
+    for e in range(b_C.shape[0]):
+        out[e] = b_C[e]
+    for k in range(nnz):
+        d, f = index[k], value[k]
+        for e in range(b_C.shape[0]):
+            out[e] += W_C[d, e] * f
 
 
 @jit(inline=True)
@@ -418,7 +409,7 @@ def recruit_copy(W, b, gating, trained, task, kappa, threshold, frozen, g, usage
             free = e
     if free < 0:  # every expert is frozen: nothing can learn a copy
         return -1, -1
-    W[free] = W[best]
+    W[:, free] = W[:, best]  # feature-major weights: the expert is the second axis
     b[free] = b[best]
     weight = gating[task, best]
     gating[task, best] = gating[task, free]
@@ -435,13 +426,13 @@ def actor_expert_update(W_A, b_A, rate, g_L, a, a_E, index, value, nnz, learn_bi
     ``rate`` is eta^A delta_t; all quantities but delta_t are those of t - 1.
     With ``learn_bias`` the bias learns by the same rule with f = 1 (SPEC §3.1).
     """
-    for e in range(W_A.shape[0]):
+    for e in range(b_A.shape[0]):
         if g_L[e] == 0.0:
             continue
-        for j in range(W_A.shape[1]):
+        for j in range(b_A.shape[1]):
             c = rate * g_L[e] * (a[j] - a_E[e, j]) * a_E[e, j] * (1.0 - a_E[e, j])
             for k in range(nnz):
-                W_A[e, j, index[k]] += c * value[k]
+                W_A[index[k], e, j] += c * value[k]
             if learn_bias:
                 b_A[e, j] += c
 
@@ -449,12 +440,12 @@ def actor_expert_update(W_A, b_A, rate, g_L, a, a_E, index, value, nnz, learn_bi
 @jit(inline=True)
 def critic_expert_update(W_C, b_C, eta, td_E, g_L, index, value, nnz, learn_bias):
     """Eq. 22: w^C_ed += eta^C delta^C_e g^LCG_e f_d (f of t - 1); bias with f = 1 if asked."""
-    for e in range(W_C.shape[0]):
+    for e in range(b_C.shape[0]):
         if g_L[e] == 0.0:
             continue
         c = eta * td_E[e] * g_L[e]
         for k in range(nnz):
-            W_C[e, index[k]] += c * value[k]
+            W_C[index[k], e] += c * value[k]
         if learn_bias:
             b_C[e] += c
 

@@ -10,7 +10,8 @@
 * **Aggregates across tasks and variants** (``terl sweep``): the interquartile mean with
   a stratified-bootstrap 95% interval (:func:`iqm_interval`) and the probability of
   improvement (:func:`probability_of_improvement`), from ``rliable`` (Agarwal et al.,
-  NeurIPS 2021).  Score matrices are (runs, tasks): runs are seeds, tasks the strata.
+  NeurIPS 2021), and performance profiles (:func:`performance_profile`).  Score
+  matrices are (runs, tasks): runs are seeds, tasks the strata.
 
 Every bootstrap uses a fixed seed (:data:`BOOTSTRAP_SEED`), so a report is the same
 each time it is drawn.  Reaching times and forgetting are lower-is-better; the
@@ -19,6 +20,7 @@ probability of improvement is oriented accordingly (``lower_is_better``).
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import numpy as np
@@ -27,6 +29,7 @@ from scipy import stats as _scipy
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 0
+PROFILE_RESAMPLES = 1000  #: per threshold of a performance profile (each resample scores all)
 
 
 def t_interval(values, level: float = CONFIDENCE) -> tuple[float, float]:
@@ -93,8 +96,9 @@ def _rliable():
     return library, metrics
 
 
-def _stratified_bootstrap(score_dict, func, level, resamples):
-    """rliable's ``get_interval_estimates``, reproducibly.
+@contextlib.contextmanager
+def _reproducible_rliable():
+    """rliable, reproducibly.
 
     rliable 1.2 draws its stratified resamples from NumPy's *global* generator
     (``np.random.choice`` in ``StratifiedBootstrap.update_indices``) whatever
@@ -102,17 +106,23 @@ def _stratified_bootstrap(score_dict, func, level, resamples):
     :data:`BOOTSTRAP_SEED` for the call and its previous state restored after.  The
     ``random_state`` it hands arch is deprecated there (arch 7); that warning is not the
     user's."""
-    library, _ = _rliable()
     saved = np.random.get_state()
     try:
         np.random.seed(BOOTSTRAP_SEED)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-            return library.get_interval_estimates(
-                score_dict, func, reps=resamples, confidence_interval_size=level,
-                random_state=np.random.RandomState(BOOTSTRAP_SEED))
+            yield
     finally:
         np.random.set_state(saved)
+
+
+def _stratified_bootstrap(score_dict, func, level, resamples):
+    """rliable's ``get_interval_estimates`` with the fixed seed."""
+    library, _ = _rliable()
+    with _reproducible_rliable():
+        return library.get_interval_estimates(
+            score_dict, func, reps=resamples, confidence_interval_size=level,
+            random_state=np.random.RandomState(BOOTSTRAP_SEED))
 
 
 def iqm(scores) -> float:
@@ -157,3 +167,20 @@ def probability_of_improvement(x, y, lower_is_better: bool = True, level: float 
     _, interval = _stratified_bootstrap({"xy": (x, y)}, _improvement, level, resamples)
     low, high = np.ravel(interval["xy"])
     return point, float(low), float(high)
+
+
+def performance_profile(scores, taus, lower_is_better: bool = True, level: float = CONFIDENCE,
+                        resamples: int = PROFILE_RESAMPLES):
+    """rliable's performance profile (score distribution) of a (runs, tasks) score matrix:
+    per threshold tau, the fraction of (run, task) scores better than tau (lower is
+    better: below tau), with its stratified-bootstrap interval.  Returns (fraction, low,
+    high), arrays over ``taus``."""
+    scores, taus = _score_matrix(scores), np.asarray(taus, dtype=float)
+    if lower_is_better:
+        scores, taus = -scores, -taus
+    library, _ = _rliable()
+    with _reproducible_rliable():
+        profiles, intervals = library.create_performance_profile(
+            {"x": scores}, taus, reps=resamples, confidence_interval_size=level)
+    return profiles["x"], intervals["x"][0], intervals["x"][1]
+

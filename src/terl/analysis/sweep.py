@@ -11,7 +11,8 @@ whose tasks are the strata of the bootstrap (:mod:`terl.analysis.stats`):
 
 A measure an experiment does not define (one task; no forgetting test) is left out.
 Written: ``summary.json`` (every number), ``summary.md``, ``summary.png`` (IQM and
-interval per variant) and, when two fields were swept as a product, ``heatmap.png``.
+interval per variant), ``profile.png`` (rliable performance profiles of the overall
+reaching time) and, when two fields were swept as a product, ``heatmap.png``.
 """
 
 from __future__ import annotations
@@ -55,10 +56,10 @@ def score_matrices(table: pa.Table) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
-def summary_rows(sweep, tables: dict[str, pa.Table]) -> list[dict]:
-    """One row per variant, model and measure: IQM [low, high] and the probability of
-    improvement over the baseline variant's same model and measure."""
-    matrices = {name: score_matrices(table) for name, table in tables.items()}
+def summary_rows(sweep, matrices: dict[str, dict]) -> list[dict]:
+    """One row per variant, model and measure (``matrices``: {variant:
+    :func:`score_matrices`}): IQM [low, high] and the probability of improvement over the
+    baseline variant's same model and measure."""
     base = matrices.get(sweep.baseline_name, {})
     fields = {v.name: dict(v.fields) for v in sweep.variants}
     rows = []
@@ -137,6 +138,40 @@ def plot_summary(sweep, rows: list[dict], path: Path) -> Path:
     return save(fig, path)
 
 
+PROFILE_POINTS = 30  #: thresholds of a performance profile
+
+
+def plot_profiles(sweep, matrices: dict[str, dict], path: Path, measure: str = "overall"):
+    """rliable performance profiles of ``measure``: per model, for each variant, the fraction
+    of (seed, task) scores below a reaching time tau, with its 95% band."""
+    from .figures import plt, save
+    from .stats import performance_profile
+
+    models = model_order({m for per_model in matrices.values() for m in per_model})
+    found = [(name, model, matrices[name][model][measure]) for name in matrices
+             for model in models if measure in matrices[name].get(model, {})]
+    if not found:
+        return None
+    values = np.concatenate([m.ravel() for _, _, m in found])
+    taus = np.linspace(values.min(), values.max(), PROFILE_POINTS)
+    fig, axes = plt.subplots(1, len(models), figsize=(4.0 * len(models), 3.2), squeeze=False,
+                             sharey=True)
+    colours = plt.cm.viridis(np.linspace(0, 0.9, max(len(matrices), 1)))
+    for ax, model in zip(axes[0], models):
+        for i, name in enumerate(matrices):
+            if measure not in matrices[name].get(model, {}):
+                continue
+            fraction, low, high = performance_profile(matrices[name][model][measure], taus)
+            ax.plot(taus, fraction, color=colours[i], lw=1.4, label=name)
+            ax.fill_between(taus, low, high, color=colours[i], alpha=0.15, lw=0)
+        ax.set_title(model, fontsize=9)
+        ax.set_xlabel(f"tau: {MEASURES[measure]}", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("fraction of seeds x tasks below tau")
+    axes[0, -1].legend(fontsize=6)
+    return save(fig, path)
+
+
 def plot_heatmap(sweep, rows: list[dict], path: Path) -> Path | None:
     """With two swept axes: the IQM of the first measure present over the grid, one panel
     per model."""
@@ -181,11 +216,15 @@ def write_summary(out: Path, sweep, tables: dict[str, pa.Table]) -> dict:
     out = Path(out)
     if not tables:
         return {}
-    rows = summary_rows(sweep, tables)
+    matrices = {name: score_matrices(table) for name, table in tables.items()}
+    rows = summary_rows(sweep, matrices)
     paths = {"json": out / "summary.json", "markdown": out / "summary.md"}
     _atomic_write(paths["json"], json.dumps(rows, indent=2, default=_plain))
     _atomic_write(paths["markdown"], summary_markdown(sweep, rows))
     paths["plot"] = plot_summary(sweep, rows, out / "summary.png")
+    profile = plot_profiles(sweep, matrices, out / "profile.png")
+    if profile is not None:
+        paths["profile"] = profile
     heatmap = plot_heatmap(sweep, rows, out / "heatmap.png")
     if heatmap is not None:
         paths["heatmap"] = heatmap

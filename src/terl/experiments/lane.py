@@ -57,7 +57,7 @@ class Lane:
         self.hp = agent_params(model, config.agent)
         self.agent = initial_state(model, config.agent, len(self.task_names),
                                    self.plant.n_joints, self.grid.n_features, self.rng_agent)
-        self.n_experts = self.agent.W_A.shape[0]
+        self.n_experts = self.agent.b_A.shape[0]
         self.buf = make_scratch(self.n_experts, self.grid, self.plant.n_joints)
 
     @classmethod

@@ -109,8 +109,11 @@ def load_agent(run_dir: Path, model: str, seed: int) -> dict:
 def load_agent_into(state, run_dir: Path, model: str, seed: int) -> None:
     """Overwrite ``state`` (an :class:`terl.agents.terl.AgentState`) with a lane's saved final
     parameters; a shape that the config does not give is refused."""
+    from ..agents.models import adopt_saved
+
     for name, value in load_agent(run_dir, model, seed).items():
         target = getattr(state, name)
+        value = adopt_saved(name, value, target.shape)
         if target.shape != value.shape:
             raise ValueError(f"{run_dir}: the saved {name} of {model} seed {seed} has shape "
                              f"{value.shape}, the run's config gives {target.shape}")

@@ -20,7 +20,7 @@ Layout of a sweep directory::
                             `terl run`: config.toml, run.json, lanes/)
     sweep.parquet           every finished lane, with columns ``variant`` and one per
                             swept field (the variant's value)
-    summary.md, summary.json, summary.png (and heatmap.png with two axes)
+    summary.md, summary.json, summary.png, profile.png (and heatmap.png with two axes)
                             written by :mod:`terl.analysis.sweep`
 
 Rerunning the same sweep into its directory resumes it (finished lanes are skipped,
