@@ -203,28 +203,34 @@ class TERL:
         self.learning = True
         self.task, self.t, self.cur, self.u = None, 0, 0, 0.0
         self._trace = np.zeros((0, 0))
+        self._entries = None  # the compiled start/step, resolved at the first trial
 
     # --- one trial ---------------------------------------------------------------------
 
     def start(self, obs, task: int) -> np.ndarray:
         """Begin a trial of ``task`` (0-based) at observation ``obs``; returns the first
         action (eq. 7 / SPEC §3.2 with u_0 = v). No learning happens at t = 0."""
-        from .engine.steps import start
-
         if not (isinstance(task, (int, np.integer)) and 0 <= task < self.n_tasks):
             raise ValueError(f"task {task!r} is not allowed: use 0 .. {self.n_tasks - 1}")
         self.task, self.t, self.cur = int(task), 0, 0
         self._observe(obs, 0)
-        self.u = start(self.state, self.hp, self.grid, self.task, self.learning, self.buf,
+        start, _ = self._compiled()
+        self.u = start(self.state, self.hp, self.grid, self.task, bool(self.learning), self.buf,
                        self.rng)
         return self._action(0)
+
+    def _compiled(self):
+        """The compiled (start, step) for this agent's arrays (:func:`trial_entries`)."""
+        if self._entries is None:
+            from .engine.steps import trial_entries
+            self._entries = trial_entries(self.state, self.hp, self.grid, True, self.buf,
+                                          self.rng, self._trace)
+        return self._entries
 
     def step(self, obs, reward: float, terminated: bool, truncated: bool):
         """The transition to ``obs`` with ``reward``: TD error (eqs. 12-13) and, if
         ``learning``, every update (eqs. 14-22, Sec. 2.3.7, decision 37). Returns the next
         action, or None once ``terminated`` or ``truncated`` ended the trial."""
-        from .engine.steps import step
-
         if self.task is None:
             raise RuntimeError("step() before start(): begin each trial with agent.start(obs, task)")
         self.t += 1
@@ -232,9 +238,10 @@ class TERL:
         ended, timed_out = bool(terminated), bool(truncated)
         if not ended:
             self._observe(obs, self.cur)
-        status, self.u = step(self.state, self.hp, self.grid, self.task, self.learning, self.buf,
-                              self.rng, self.t, self.cur, float(reward), ended, timed_out, self.u,
-                              self._trace)
+        _, step = self._compiled()
+        status, self.u = step(self.state, self.hp, self.grid, self.task, bool(self.learning),
+                              self.buf, self.rng, self.t, self.cur, float(reward), ended,
+                              timed_out, float(self.u), self._trace)
         if status != STATUS_OK:
             raise NumericalError(f"the {NONFINITE_QUANTITY[status]} became NaN or inf at step "
                                  f"{self.t} of a trial of task {self.task}")
@@ -366,6 +373,7 @@ class TERL:
         agent.learning, agent.task = meta["learning"], meta["task"]
         agent.t, agent.cur, agent.u = meta["t"], meta["cur"], meta["u"]
         agent._trace = np.zeros((0, 0))
+        agent._entries = None
         return agent
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from ..agents.terl import STATUS_OK
 from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step, record_trial
-from .steps import start, step
+from .steps import trial_entries
 
 #: reset seeds are drawn below this bound (Gymnasium accepts any int >= 0)
 SEED_BOUND = 2**31 - 1
@@ -27,10 +27,12 @@ def outcome_code(info, terminated: bool, truncated: bool) -> int:
     return OUTCOME_TIMEOUT if truncated and not terminated else OUTCOMES.index("other")
 
 
-def run_trial(lane, task: int, learning: bool, rng_env, rng_agent, trace):
-    """One trial of ``task``; returns (steps, reward, outcome, status)."""
+def run_trial(lane, task: int, learning: bool, rng_env, rng_agent, trace, entries):
+    """One trial of ``task`` with the compiled (start, step) ``entries``
+    (:func:`terl.engine.steps.trial_entries`); returns (steps, reward, outcome, status)."""
     plant, buf = lane.plant, lane.buf
-    args = (lane.agent, lane.hp, lane.grid, task, learning, buf, rng_agent)
+    start, step = entries
+    args = (lane.agent, lane.hp, lane.grid, int(task), bool(learning), buf, rng_agent)
     obs, _ = plant.env.reset(seed=int(rng_env.integers(SEED_BOUND)),
                              options={plant.task_option: plant.task_names[task]})
     buf.theta[:] = plant.inputs(obs)
@@ -46,7 +48,7 @@ def run_trial(lane, task: int, learning: bool, rng_env, rng_agent, trace):
         ended, timed_out = bool(terminated), bool(truncated) or t >= plant.timeout
         if not ended:
             buf.theta[:] = plant.inputs(obs)
-        status, u = step(*args, t, cur, float(reward), ended, timed_out, u, trace)
+        status, u = step(*args, t, cur, float(reward), ended, timed_out, float(u), trace)
         if status != STATUS_OK:
             return t, total, OUTCOME_TIMEOUT, status
         if ended or timed_out:
@@ -55,8 +57,11 @@ def run_trial(lane, task: int, learning: bool, rng_env, rng_agent, trace):
 
 def run_trials(lane, tasks, learning, rng_env, rng_agent, out, trace):
     """The Gymnasium counterpart of :func:`terl.engine.planar.run_trials` (same records)."""
+    entries = trial_entries(lane.agent, lane.hp, lane.grid, learning, lane.buf, rng_agent,
+                            trace)
     for i, k in enumerate(tasks):
-        n, r, outcome, status = run_trial(lane, int(k), learning, rng_env, rng_agent, trace)
+        n, r, outcome, status = run_trial(lane, int(k), learning, rng_env, rng_agent, trace,
+                                          entries)
         if status != STATUS_OK:
             return i, status, n
         record_trial(lane.agent, lane.hp, int(k), lane.buf, out, i, n, r, outcome)

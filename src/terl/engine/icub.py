@@ -11,16 +11,20 @@ from ..agents.terl import STATUS_OK
 from ..envs.icub import touch_outcome, touch_reward
 from ..envs.icub_env import TASKS
 from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step, record_trial
-from .steps import start, step
+from .steps import trial_entries
 
 
-def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):
+def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None, entries=None):
     """One trial from the start posture; returns (steps, reward, outcome, status).
 
-    ``hand`` (rows, 3), if given, receives the hand position [m] per step.
+    ``hand`` (rows, 3), if given, receives the hand position [m] per step; ``entries``:
+    the compiled (start, step) of :func:`terl.engine.steps.trial_entries`.
     """
     scene, buf, icub = lane.plant.scene, lane.buf, lane.config.icub
-    args = (lane.agent, lane.hp, lane.grid, task, learning, buf, rng_agent)
+    learning = bool(learning)
+    start, step = entries or trial_entries(lane.agent, lane.hp, lane.grid, learning, buf,
+                                           rng_agent, trace)
+    args = (lane.agent, lane.hp, lane.grid, int(task), learning, buf, rng_agent)
     buf.theta[:] = scene.reset()
     if hand is not None:
         hand[0] = scene.hand()
@@ -37,7 +41,8 @@ def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):
         buf.theta[:] = angles
         if hand is not None and t < len(hand):
             hand[t] = scene.hand()
-        status, u = step(*args, t, cur, r, touched is not None, t == icub.timeout, u, trace)
+        status, u = step(*args, t, cur, float(r), touched is not None, t == icub.timeout,
+                         float(u), trace)
         if status != STATUS_OK:
             return t, reward, OUTCOME_TIMEOUT, status
         if touched is not None:
@@ -47,8 +52,11 @@ def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None):
 
 def run_trials(lane, tasks, learning, rng_agent, out, trace, hand=None):
     """The iCub counterpart of :func:`terl.engine.planar.run_trials` (same records)."""
+    entries = trial_entries(lane.agent, lane.hp, lane.grid, learning, lane.buf, rng_agent,
+                            trace)
     for i, k in enumerate(tasks):
-        n, r, outcome, status = run_trial(lane, int(k), learning, rng_agent, trace, hand)
+        n, r, outcome, status = run_trial(lane, int(k), learning, rng_agent, trace, hand,
+                                          entries)
         if status != STATUS_OK:
             return i, status, n
         record_trial(lane.agent, lane.hp, int(k), lane.buf, out, i, n, r, outcome)

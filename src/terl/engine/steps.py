@@ -5,7 +5,7 @@ from Python (the iCub's MuJoCo scene, any Gymnasium environment) and for the pub
 
 from __future__ import annotations
 
-from .._jit import jit
+from .._jit import REFERENCE, jit
 from ..agents.terl import agent_start, agent_step
 from .planar import record_step
 
@@ -24,3 +24,31 @@ def step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, time
     if not (ended or timed_out):
         record_step(trace, t, buf, cur)
     return status, u
+
+
+def compiled_entry(function, args):
+    """The compiled code of ``function`` (:func:`start` or :func:`step`) for the types of
+    ``args``, callable from Python without Numba's per-call dispatch.
+
+    A loop that steps its plant from Python calls one of these per step with arguments of
+    unchanging types; resolving the overload once per block of trials (a few hundred µs)
+    and calling its entry point saves about half of the ~25 µs a dispatched call costs
+    here (the rest is unboxing the agent's tuples of arrays).  Same machine code, same
+    results.  In reference mode: ``function`` itself.
+    """
+    if REFERENCE:
+        return function
+    types = tuple(function.typeof_pyval(a) for a in args)
+    if types not in function.overloads:
+        function.compile(types)  # loads the cached machine code (or compiles it once)
+    return function.overloads[types].entry_point
+
+
+def trial_entries(agent, hp, grid, learning: bool, buf, rng_agent, trace):
+    """(start, step) of :func:`compiled_entry` for the trials of one agent; call them with
+    ``task``, ``t``, ``cur`` as int, ``learning``, ``ended``, ``timed_out`` as bool and
+    ``r``, ``u`` as float."""
+    head = (agent, hp, grid, 0, bool(learning), buf, rng_agent)
+    return (compiled_entry(start, head),
+            compiled_entry(step, (*head, 1, 1, 0.0, False, False, 0.0, trace)))
+
