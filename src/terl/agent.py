@@ -114,6 +114,12 @@ def action_bounds(space) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
+def to_action_space(a, low, high, shape) -> np.ndarray:
+    """TERL's [0, 1] action ``a`` mapped affinely onto the Box [low, high] of ``shape``, in
+    float64 (the precision the agent learns with; the environment casts it as it needs)."""
+    return (low + a * (high - low)).reshape(shape)
+
+
 def generic_feature_defaults(grid_size: int) -> dict:
     """Eq. 1 for inputs that are not joint angles: each input range mapped onto [0, 1], the
     squared distance, sigma_f = the grid spacing (neighbouring Gaussians overlap)."""
@@ -265,10 +271,9 @@ class TERL:
         self.buf.nnz[row] = nz.size
 
     def _action(self, row: int) -> np.ndarray:
-        """TERL's executed action (row ``row``) mapped onto the action space, in float64 (the
-        precision the agent learns with; the environment casts it as it needs)."""
-        a = self.action_low + self.buf.a[row] * (self.action_high - self.action_low)
-        return a.reshape(self.action_space.shape)
+        """TERL's executed action (row ``row``) mapped onto the action space."""
+        return to_action_space(self.buf.a[row], self.action_low, self.action_high,
+                               self.action_space.shape)
 
     # --- inspection ----------------------------------------------------------------------
 

@@ -334,8 +334,9 @@ def sweep(experiment, config_file, grid, grid_file, seeds, models, preset, overr
     summary.json, summary.png, profile.png (heatmap.png when two fields are swept): per
     variant and model, the second-task first-50 reaching time, forgetting and overall
     reaching time as IQM with 95% stratified-bootstrap intervals, the probability of
-    improvement over the baseline variant and performance profiles (rliable).  A lane that fails is reported with its variant
-    and seed; the others go on, and the exit status is 1.
+    improvement over the baseline variant and performance profiles (rliable).  A lane
+    that fails is reported with its variant and seed; the others go on, and the exit
+    status is 1.
     """
     from .experiments.runner import LaneErrors, check_executor
     from .experiments.sweep import make_sweep, run_sweeps

@@ -11,8 +11,8 @@ start states depend on its seed alone.
 from __future__ import annotations
 
 from ..agents.terl import STATUS_OK
-from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step, record_trial
-from .steps import trial_entries
+from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step
+from .steps import run_python_trials
 
 #: reset seeds are drawn below this bound (Gymnasium accepts any int >= 0)
 SEED_BOUND = 2**31 - 1
@@ -57,12 +57,6 @@ def run_trial(lane, task: int, learning: bool, rng_env, rng_agent, trace, entrie
 
 def run_trials(lane, tasks, learning, rng_env, rng_agent, out, trace):
     """The Gymnasium counterpart of :func:`terl.engine.planar.run_trials` (same records)."""
-    entries = trial_entries(lane.agent, lane.hp, lane.grid, learning, lane.buf, rng_agent,
-                            trace)
-    for i, k in enumerate(tasks):
-        n, r, outcome, status = run_trial(lane, int(k), learning, rng_env, rng_agent, trace,
-                                          entries)
-        if status != STATUS_OK:
-            return i, status, n
-        record_trial(lane.agent, lane.hp, int(k), lane.buf, out, i, n, r, outcome)
-    return len(tasks), STATUS_OK, 0
+    return run_python_trials(lane, tasks, learning, rng_agent, out, trace,
+                             lambda k, entries: run_trial(lane, k, learning, rng_env, rng_agent,
+                                                          trace, entries))

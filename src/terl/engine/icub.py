@@ -10,21 +10,19 @@ from __future__ import annotations
 from ..agents.terl import STATUS_OK
 from ..envs.icub import touch_outcome, touch_reward
 from ..envs.icub_env import TASKS
-from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step, record_trial
-from .steps import trial_entries
+from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step
+from .steps import run_python_trials
 
 
-def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None, entries=None):
-    """One trial from the start posture; returns (steps, reward, outcome, status).
+def run_trial(lane, task: int, learning: bool, rng_agent, trace, entries, hand=None):
+    """One trial from the start posture with the compiled (start, step) ``entries``
+    (:func:`terl.engine.steps.trial_entries`); returns (steps, reward, outcome, status).
 
-    ``hand`` (rows, 3), if given, receives the hand position [m] per step; ``entries``:
-    the compiled (start, step) of :func:`terl.engine.steps.trial_entries`.
+    ``hand`` (rows, 3), if given, receives the hand position [m] per step.
     """
     scene, buf, icub = lane.plant.scene, lane.buf, lane.config.icub
-    learning = bool(learning)
-    start, step = entries or trial_entries(lane.agent, lane.hp, lane.grid, learning, buf,
-                                           rng_agent, trace)
-    args = (lane.agent, lane.hp, lane.grid, int(task), learning, buf, rng_agent)
+    start, step = entries
+    args = (lane.agent, lane.hp, lane.grid, int(task), bool(learning), buf, rng_agent)
     buf.theta[:] = scene.reset()
     if hand is not None:
         hand[0] = scene.hand()
@@ -52,12 +50,6 @@ def run_trial(lane, task: int, learning: bool, rng_agent, trace, hand=None, entr
 
 def run_trials(lane, tasks, learning, rng_agent, out, trace, hand=None):
     """The iCub counterpart of :func:`terl.engine.planar.run_trials` (same records)."""
-    entries = trial_entries(lane.agent, lane.hp, lane.grid, learning, lane.buf, rng_agent,
-                            trace)
-    for i, k in enumerate(tasks):
-        n, r, outcome, status = run_trial(lane, int(k), learning, rng_agent, trace, hand,
-                                          entries)
-        if status != STATUS_OK:
-            return i, status, n
-        record_trial(lane.agent, lane.hp, int(k), lane.buf, out, i, n, r, outcome)
-    return len(tasks), STATUS_OK, 0
+    return run_python_trials(lane, tasks, learning, rng_agent, out, trace,
+                             lambda k, entries: run_trial(lane, k, learning, rng_agent, trace,
+                                                          entries, hand))

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..agent import MAX_FEATURES, _inputs_from_spec, action_bounds, observation_inputs, \
+    to_action_space
 from ..config import Config, ConfigError
 from ..envs.planar_arm import arm_params
 from .planar import run_trials
@@ -71,8 +73,6 @@ class GymPlant:
     loop of :mod:`terl.engine.gym_loop`, with the public agent's inputs and action map."""
 
     def __init__(self, config: Config, task_names):
-        from ..agent import _inputs_from_spec, action_bounds
-
         g = config.gym
         self.env, spec, self.low, self.high = make_gym_env(config)
         self.inputs = _inputs_from_spec(spec, None)
@@ -83,14 +83,11 @@ class GymPlant:
 
     def action(self, a):
         """TERL's [0, 1] action mapped onto the env's Box (as :class:`terl.TERL` does)."""
-        return (self.action_low + a * (self.action_high - self.action_low)).reshape(
-            self.action_shape)
+        return to_action_space(a, self.action_low, self.action_high, self.action_shape)
 
     @staticmethod
     def validate(config: Config) -> None:
         """Make the env once: its id, spaces, feature box and feature count."""
-        from ..agent import MAX_FEATURES, action_bounds
-
         env, _, low, _ = make_gym_env(config)
         try:
             action_bounds(env.action_space)
@@ -114,8 +111,6 @@ def make_gym_env(config: Config):
     and eq. 1's box over its observation (``gym.feature_low/high`` or the space's bounds),
     with the public agent's checks and messages."""
     import gymnasium as gym
-
-    from ..agent import observation_inputs
 
     g = config.gym
     try:

@@ -6,8 +6,8 @@ from Python (the iCub's MuJoCo scene, any Gymnasium environment) and for the pub
 from __future__ import annotations
 
 from .._jit import REFERENCE, jit
-from ..agents.terl import agent_start, agent_step
-from .planar import record_step
+from ..agents.terl import STATUS_OK, agent_start, agent_step
+from .planar import record_step, record_trial
 
 
 @jit
@@ -51,4 +51,19 @@ def trial_entries(agent, hp, grid, learning: bool, buf, rng_agent, trace):
     head = (agent, hp, grid, 0, bool(learning), buf, rng_agent)
     return (compiled_entry(start, head),
             compiled_entry(step, (*head, 1, 1, 0.0, False, False, 0.0, trace)))
+
+
+def run_python_trials(lane, tasks, learning, rng_agent, out, trace, trial):
+    """The block loop of the plants stepped from Python (iCub, Gymnasium), the counterpart
+    of :func:`terl.engine.planar.run_trials` (same records, same return value):
+    ``trial(task, entries)`` runs one trial with the compiled (start, step) ``entries`` of
+    :func:`trial_entries` and returns (steps, reward, outcome, status)."""
+    entries = trial_entries(lane.agent, lane.hp, lane.grid, learning, lane.buf, rng_agent,
+                            trace)
+    for i, k in enumerate(tasks):
+        n, r, outcome, status = trial(int(k), entries)
+        if status != STATUS_OK:
+            return i, status, n
+        record_trial(lane.agent, lane.hp, int(k), lane.buf, out, i, n, r, outcome)
+    return len(tasks), STATUS_OK, 0
 

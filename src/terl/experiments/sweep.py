@@ -342,9 +342,9 @@ def prepare_sweep_dir(out: Path, sweep: Sweep) -> None:
     path = out / SWEEP_FILE
     if path.exists():
         previous = Sweep.from_toml(path)
-        changed = [f"{key}: {previous.settings().get(key)!r} -> {sweep.settings().get(key)!r}"
-                   for key in sorted(set(previous.settings()) | set(sweep.settings()))
-                   if previous.settings().get(key) != sweep.settings().get(key)]
+        old, new = previous.settings(), sweep.settings()
+        changed = [f"{key}: {old.get(key)!r} -> {new.get(key)!r}"
+                   for key in sorted(set(old) | set(new)) if old.get(key) != new.get(key)]
         mine = {v.name: v for v in sweep.variants}
         changed += [f"variant {v.name!r} " + ("is missing" if v.name not in mine else
                                               "has other fields")
@@ -389,10 +389,9 @@ def run_sweeps(sweeps, workers=None, progress=True, executor="local", address=No
     return results
 
 
-def sweep_tables(out: Path, sweep: Sweep | None = None) -> dict[str, pa.Table]:
+def sweep_tables(out: Path, sweep: Sweep) -> dict[str, pa.Table]:
     """{variant: its finished lanes} of a sweep directory (variants without any are left
     out)."""
-    sweep = sweep or Sweep.from_toml(Path(out) / SWEEP_FILE)
     tables = {}
     for variant in sweep.variants:
         try:
