@@ -273,7 +273,10 @@ class OracleAgent:
                 self._recruit(self.W_C, self.b_C, self.W_CG, self.frozen_C)
         a = None
         if not (ended or timed_out):
-            self.u = c["v"] if self.t <= c["exploitation_steps"] else self.u * (1 - c["beta"])  # Sec. 2.3.8
+            M = c["exploitation_steps"]
+            if c.get("failure_exploration"):
+                M = M * (1 - self.failure_rate[self.task])                # decision 62: M (1 - phi_k)
+            self.u = c["v"] if self.t <= M else self.u * (1 - c["beta"])  # Sec. 2.3.8
             a = self._act(fw["a_A"])
         self.record = dict(fw, a=None if a is None else a.copy(), delta=float(delta),
                            td_E=np.array(td_E, float), h_A=hA, h_C=hC, g_LA=gLA, g_LC=gLC, u=self.u)

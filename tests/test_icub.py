@@ -29,7 +29,8 @@ def test_model_builds_from_the_installed_packages_with_four_joints(scene):
     np.testing.assert_allclose(ranges["r_elbow"], [5.5, 106.0])
     ctrl = np.degrees(model.actuator_ctrlrange)
     np.testing.assert_allclose(ctrl, [[-80, -15], [10, 110], [-10, 75], [20, 85]], atol=1e-9)
-    assert model.opt.timestep == 0.002 and (model.actuator_gainprm[:, 0] == [20, 20, 10, 8]).all()
+    assert model.opt.timestep == 0.002  # decision 67: SPEC §7's gains / 16
+    np.testing.assert_array_equal(model.actuator_gainprm[:, 0], [1.25, 1.25, 0.625, 0.5])
 
 
 def test_start_posture_is_the_papers(scene):
@@ -97,7 +98,7 @@ def test_default_spheres_are_reachable(scene):
 
 
 RENDER = ("from terl import Config; from terl.envs.icub import ICubScene; "
-          "s = ICubScene(Config().icub); s.reset(); f = s.render(160, 120); "
+          "s = ICubScene(Config().icub, visual=True); s.reset(); f = s.render(160, 120); "
           "print(f.shape, f.std() > 0)")
 
 
@@ -140,6 +141,19 @@ def test_a_short_icub_run_executes_end_to_end(tmp_path):
     paths = report(tmp_path)
     for name in ("fig12", "fig13", "fig14"):
         assert paths[name].stat().st_size > 10_000
+    from terl.analysis.reproduction import icub_scene_markdown
+    scene = icub_scene_markdown(table, config)
+    for row in ("1. obstacle in the way (B)", "1. obstacle in the way (C)", "2. distinct targets",
+                "3. difficulty (EXP, B)", "3. difficulty (TERL, C)", "4. dynamics",
+                "TERL vs EXP, mean reward over the first 500 trials of C", "| 0 |"):
+        assert row in scene, row
+
+
+def test_solved_at_is_the_first_window_above_the_level():
+    from terl.analysis.reproduction import solved_at
+    rewards = np.zeros((2, 400))
+    rewards[0, 150:] = 1.0  # the first window above 0.8: trials 131-230 (81 ones), ending at 231
+    assert solved_at(rewards) == [231, None]
 
 
 def test_an_icub_run_of_one_model_and_other_seeds_is_reported(tmp_path):
@@ -179,3 +193,78 @@ def test_the_config_timeout_truncates_the_icub_env():
     env.reset()
     ends = [env.step(np.full(4, 0.5, np.float32))[2:4] for _ in range(5)]
     assert ends[-1] == (False, True) and not any(any(e) for e in ends[:-1])
+
+
+def test_the_lean_learning_model_moves_as_the_full_model():  # decision 64
+    import mujoco
+    icub = Config().icub
+    lean, full = build_model(icub, cache=False), build_model(icub, cache=False, visual=True)
+    assert lean.ngeom < full.ngeom and lean.nmesh < full.nmesh
+    paths = []
+    for model in (lean, full):
+        scene = ICubScene(icub, model=model)
+        scene.reset()
+        paths.append([scene.step(np.array([0.2, 0.7, 0.4, 0.9]))[0] for _ in range(60)])
+        assert isinstance(scene.data, mujoco.MjData)
+    np.testing.assert_array_equal(paths[0], paths[1])
+
+
+def test_the_compiled_loop_steps_the_plant_as_the_env_does():
+    """The compiled iCub loop executes a_{t-1} to reach s_t: replaying a trial's executed
+    actions through the Gymnasium env gives the trial's postures, step for step."""
+    from terl import make_config
+    from terl.experiments.lane import Lane
+    from terl.engine.planar import trace_width
+
+    config = make_config("icub", seeds=[0], models=["EXP"], overrides=["icub.timeout=60"])
+    lane = Lane(config, "EXP", 0)
+    trace = np.full((61, trace_width(4, lane.n_experts)), np.nan)
+    out = lane.trials(np.array([1]), True, trace=trace)
+    steps = int(out["steps"][0])
+    env = gym.make("terl/ICubReach-v0", config=config, task="C")
+    obs, _ = env.reset()
+    np.testing.assert_array_equal(obs["angles"], np.clip(trace[0, :4], env.observation_space[
+        "angles"].low, env.observation_space["angles"].high))
+    for t in range(1, steps):
+        obs, *_ = env.step(trace[t - 1, 4:8])
+        np.testing.assert_array_equal(env.unwrapped.scene.plant.qpos[env.unwrapped.scene.qadr],
+                                      trace[t, :4])
+
+
+def test_the_default_scene_puts_the_obstacle_in_the_way_of_two_distinct_targets():
+    """Issue 9's properties 1-2, geometrically: the straight PD move to each target's touch
+    posture hits A; no posture touches both targets; the shortest A-free path to either
+    target keeps 2 cm from the other's touch zone."""
+    from terl.analysis.icub_scene import scene_geometry
+
+    g = scene_geometry(Config())
+    assert g["direct_B"] == "A" and g["direct_C"] == "A"
+    assert not g["touch_both_possible"]
+    assert min(g["detour_B_clearance_m"], g["detour_C_clearance_m"]) >= 0.02
+    assert 0 < g["joint_distance_deg"] < 180
+
+
+def test_the_default_gains_move_the_hand_at_a_plausible_speed():  # decision 67
+    from terl.analysis.icub_scene import move_dynamics
+
+    d = move_dynamics(Config())
+    assert 0.2 < d["peak_hand_speed_m_s"] < 1.0 and 0.5 < d["settle_1cm_s"] < 2.0
+
+
+def test_a_trace_of_the_wrong_width_is_refused():
+    from terl import make_config
+    from terl.experiments.lane import Lane
+
+    lane = Lane(make_config("icub", seeds=[0], models=["EXP"]), "EXP", 0)
+    with pytest.raises(ValueError, match=r"trace of shape \(5, 16\) is not allowed: it needs "
+                                         r"trace_width\(4, 2\) = 20 columns"):
+        lane.trials(np.array([0]), True, trace=np.zeros((5, 16)))
+
+
+def test_the_3d_protocol_keeps_its_preset_label_with_its_agent_fields():  # decision 66
+    from terl import make_config
+    assert make_config("icub").agent.learn_actor_bias is False
+    assert make_config("icub").preset == "reproduce"
+    assert make_config("icub", preset="paper").preset == "paper"
+    assert make_config("icub", overrides=["agent.learn_actor_bias=true"]).preset == "custom"
+    assert make_config("similar").agent.learn_actor_bias is True

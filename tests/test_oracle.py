@@ -44,6 +44,7 @@ VARIANTS = [
     ("reproduce", ("agent.freeze_scope='current_task'", "agent.recruit_copy=false")),
     ("reproduce", ("agent.bootstrap_timeout=true",)), ("reproduce", ("agent.noise_reset=false",)),
     ("reproduce", ("agent.recruit_copy=false",)), ("reproduce", ("agent.baseline_rate='one'",)),
+    ("reproduce", ("agent.failure_exploration=true",)),
     # non-default values of fields whose default (1.0, 0.0) would hide a misplaced one
     ("reproduce", ("features.sigma2=2.0", "arm.B_s=0.3")),
 ]
@@ -80,10 +81,12 @@ def oracle_inputs(config):
 #: freezes, so that a failed trial of task 1 makes a copy (with recruit_copy on)
 #: (decision 39b: a failure rate with memory 0.4 passes 0.5 at the second failure, 0.7 at
 #: the third)
+#: (the last one adds decision 62, whose M shrinks with the same failure rate)
 SETTLED_VARIANTS = [("reproduce", ("agent.failure_memory=1.0",)),
                     ("reproduce", ("agent.failure_memory=0.4",)),
                     ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.7")),
-                    ("reproduce", ("agent.recruit_copy=false",))]
+                    ("reproduce", ("agent.recruit_copy=false",)),
+                    ("reproduce", ("agent.recruit_copy=false", "agent.failure_exploration=true"))]
 
 
 def setup(model, variant, seed=0, settled=False):

@@ -119,10 +119,11 @@ def test_ablate_smoke(tmp_path):
                     "no actor-bias learning", "eq. 16 with h_{t-1}",
                     "freezing on current task (no copies)", "no recruited copies (decision 37)",
                     "copies after any failed trial (decision 39b off)",
-                    "baselines at g^L = 1 (decision 38)"):
+                    "baselines at g^L = 1 (decision 38)",
+                    "exploitation phase M (1 - phi) (decision 62 on)"):
         assert f"| {variant} | similar |" in text and f"| {variant} | interleaved |" in text
     rows = json.loads((tmp_path / "ablation.json").read_text())
-    assert len(rows) == 20
+    assert len(rows) == 22  # 11 variants x 2 tests
     assert all("TERL_first50" in r and "SIM_forgetting" in r for r in rows if r["test"] == "similar")
     assert all("TERL_overall" in r and r["TERL_lock_ins"] >= 0 for r in rows
                if r["test"] == "interleaved")

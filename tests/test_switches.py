@@ -24,7 +24,7 @@ CHANGES = {
     "actor_weight_init": (0.1, "EXP"), "actor_bias_init": (0.3, "EXP"),
     "scattered_bias_init": (0.5, "TERLs"), "recruit_copy": (False, "TERL"),
     "baseline_rate": ("one", "EXP"), "failure_memory": (0.4, "TERL"),
-    "recruit_failure_rate": (0.0, "TERL"),
+    "recruit_failure_rate": (0.0, "TERL"), "failure_exploration": (True, "SIM"),
 }
 #: overrides that a change needs (a config that is refused otherwise)
 NEEDS = {"freeze_scope": ["agent.recruit_copy=false"]}

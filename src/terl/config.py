@@ -210,6 +210,11 @@ class AgentConfig(_Section):
                                   "learning trials, phi <- phi + lambda (failed - phi) "
                                   "(decision 39b; 1 = the last trial only)", "in (0, 1]",
                                   lambda x: 0 < x <= 1)
+    failure_exploration: bool = param(False, "each task's exploitation phase shrinks with its "
+                                      "failure rate phi: u_t = v only for t <= M (1 - phi), so "
+                                      "the exploration phase of Sec. 2.3.8 starts early in the "
+                                      "trials of a task that keeps failing, short trials "
+                                      "included (decision 62)")
     recruit_failure_rate: float = param(0.5, "recruit_copy acts only while the task's failure "
                                         "rate phi exceeds this (decision 39b)", "in [0, 1)",
                                         lambda x: 0 <= x < 1)
@@ -253,14 +258,18 @@ class ICubConfig(_Section):
                                    "4 numbers", _four)
     start_posture_deg: tuple = param((-90.0, 100.0, 90.0, 6.0), "J0-J3 at every trial start "
                                      "(Sec. 3.5)", "4 numbers", _four)
-    kp: tuple = param((20.0, 20.0, 10.0, 8.0), "PD position gains of J0-J3 [N m/rad] "
-                      "(critically damped)", "4 numbers > 0", lambda x: _four(x) and min(x) > 0)
+    kp: tuple = param((1.25, 1.25, 0.625, 0.5), "PD position gains of J0-J3 [N m/rad] "
+                      "(critically damped; decision 67)", "4 numbers > 0",
+                      lambda x: _four(x) and min(x) > 0)
     timestep: float = param(0.002, "MuJoCo time step [s]", "in (0, 0.01]", lambda x: 0 < x <= 0.01)
     substeps: int = param(5, "MuJoCo steps per control step (5 x 2 ms = the paper's 10 ms)",
                           ">= 1", lambda x: x >= 1)
-    sphere_A: tuple = param((-0.33, 0.25, 0.20), "obstacle sphere A centre [m]", "3 numbers", _three)
-    sphere_B: tuple = param((-0.36, 0.14, 0.21), "target sphere B centre [m]", "3 numbers", _three)
-    sphere_C: tuple = param((-0.37, 0.07, 0.22), "target sphere C centre [m]", "3 numbers", _three)
+    sphere_A: tuple = param((-0.390, 0.167, 0.239), "obstacle sphere A centre [m] (decision 63)",
+                            "3 numbers", _three)
+    sphere_B: tuple = param((-0.362, 0.102, 0.196), "target sphere B centre [m] (decision 63)",
+                            "3 numbers", _three)
+    sphere_C: tuple = param((-0.417, 0.070, 0.259), "target sphere C centre [m] (decision 63)",
+                            "3 numbers", _three)
     sphere_radius: float = param(0.0175, "sphere radius [m] (diameter 3.5 cm)", "> 0", _positive)
     touch: str = param("palm", "what touches a sphere: 'palm' (a sphere of palm_radius at the "
                        "hand frame) or 'hand_mesh' (the hand and wrist collision hulls, which "
@@ -314,11 +323,18 @@ PRESETS: dict[str, dict[str, Any]] = {
 CUSTOM = "custom"
 
 
-def preset_label(agent: AgentConfig, declared: str) -> str:
-    """``declared`` if ``agent`` has its defining values, else the preset it matches, else
-    ``custom``."""
+#: Agent fields an experiment's protocol sets for every preset, like Table 2's 3D column
+#: (decision 66); a config of that experiment with them keeps its preset's label.
+PROTOCOL_AGENT_FIELDS: dict[str, dict[str, Any]] = {"icub": {"learn_actor_bias": False}}
+
+
+def preset_label(agent: AgentConfig, declared: str, experiment: str = "") -> str:
+    """``declared`` if ``agent`` has its defining values (with ``experiment``'s protocol
+    fields, :data:`PROTOCOL_AGENT_FIELDS`), else the preset it matches, else ``custom``."""
+    protocol = PROTOCOL_AGENT_FIELDS.get(experiment, {})
+
     def matches(name):
-        return all(getattr(agent, k) == v for k, v in PRESETS[name].items())
+        return all(getattr(agent, k) == v for k, v in {**PRESETS[name], **protocol}.items())
     if declared in PRESETS and matches(declared):
         return declared
     return next((name for name in PRESETS if matches(name)), CUSTOM)
@@ -389,7 +405,8 @@ class Config:
             raise ConfigError(f"preset = {self.preset!r} is not allowed: choose one of "
                               f"{', '.join(map(repr, PRESETS))} (or {CUSTOM!r})")
         # the label always tells the truth about the defining fields (e.g. after a --set)
-        object.__setattr__(self, "preset", preset_label(self.agent, self.preset))
+        object.__setattr__(self, "preset", preset_label(self.agent, self.preset,
+                                                        self.experiment.name))
         targets = {}
         for name, xy in self.targets.items():
             if isinstance(xy, (str, bytes)) or len(xy) != 2 or not all(map(_is_number, xy)):

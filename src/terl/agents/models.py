@@ -43,7 +43,8 @@ def agent_params(model: str, cfg: AgentConfig, external_features: bool = False) 
         freezing=gated, freeze_other_tasks=cfg.freeze_scope == "other_tasks",
         gating_learned=gated, bootstrap_timeout=cfg.bootstrap_timeout,
         noise_reset=cfg.noise_reset, recruit_copy=cfg.recruit_copy,
-        failure_memory=cfg.failure_memory, recruit_failure_rate=cfg.recruit_failure_rate,
+        failure_memory=cfg.failure_memory,
+        failure_exploration=cfg.failure_exploration, recruit_failure_rate=cfg.recruit_failure_rate,
         baseline_share=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
         external_features=external_features)
 

@@ -58,6 +58,7 @@ class AgentParams(NamedTuple):
     noise_reset: bool  #: a^N = 0 at each trial start
     recruit_copy: bool  #: a task settled on a frozen expert learns on a copy of it (decision 37)
     failure_memory: float  #: lambda of each task's running failure rate (decision 39b)
+    failure_exploration: bool  #: M shrinks to M (1 - phi_k) for task k (decision 62)
     recruit_failure_rate: float  #: a copy needs the task's failure rate above this
     baseline_share: float  #: SIM/EXP g^L of their one expert: 1, or eq. 17's rank-0 share
     external_features: bool  #: the caller writes f_t into the buffers (a user feature map)
@@ -247,6 +248,15 @@ def exploitation_level(t, u_prev, v, beta, M):
     if t <= M:
         return v
     return u_prev - beta * u_prev
+
+
+@jit(inline=True)
+def exploitation_steps(hp, agent, task):
+    """M of Sec. 2.3.8 for ``task``: hp.exploitation_steps, or with the failure_exploration
+    switch M (1 - phi_k), phi_k the task's running failure rate (decision 62)."""
+    if hp.failure_exploration:
+        return hp.exploitation_steps * (1.0 - agent.failure_rate[task])
+    return float(hp.exploitation_steps)
 
 
 @jit(inline=True)
@@ -624,7 +634,7 @@ def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended
                     agent.failure_rate[task] > hp.recruit_failure_rate:
                 recruit_after_failure(agent, hp, task, buf)
     if not (ended or timed_out):
-        u = exploitation_level(t, u, hp.v, hp.beta, hp.exploitation_steps)
+        u = exploitation_level(t, u, hp.v, hp.beta, exploitation_steps(hp, agent, task))
         noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)
         executed_action(buf.a_A, buf.a_N, u, hp.centred_noise, buf.a[cur])
     return STATUS_OK, u

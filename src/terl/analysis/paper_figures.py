@@ -301,7 +301,7 @@ def fig11(config: Config, path) -> Path | None:
     """Fig. 11: the rendered scene at the start posture (None if no GL backend works)."""
     from ..envs.icub import ICubScene
 
-    scene = ICubScene(config.icub)
+    scene = ICubScene(config.icub, visual=True)
     scene.reset()
     try:
         frame = scene.render(800, 600)

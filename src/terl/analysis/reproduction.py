@@ -104,6 +104,81 @@ def icub_markdown(table: pa.Table) -> str:
     return "\n".join(lines) + "\n"
 
 
+def solved_at(rewards, window: int = 100, level: float = 0.8):
+    """Per seed: the trial at which the ``window``-trial mean reward first exceeds ``level``
+    (None if never)."""
+    out = []
+    for row in rewards:
+        mean = np.convolve(row, np.ones(window) / window, mode="valid")
+        above = np.flatnonzero(mean > level)
+        out.append(int(above[0]) + window if len(above) else None)
+    return out
+
+
+def icub_scene_markdown(table: pa.Table, config: Config) -> str:
+    """The scene's properties 1-4 (issue 9), measured on the scene of ``config`` and on
+    EXP's lanes of ``table``, and the per-seed outcomes of the transfer claim."""
+    from .icub_scene import move_dynamics, scene_geometry
+    from .stats import welch
+    g, d = scene_geometry(config), move_dynamics(config)
+    rewards = curves(table, value="reward")
+    outcomes = curves(table, value="outcome")
+    lines = ["| property | measurement |", "|---|---|"]
+    for (model, block, task), values in rewards.items():
+        if model != "EXP":
+            continue
+        first = outcomes[(model, block, task)][:, :100]
+        lines.append(f"| 1. obstacle in the way ({task}) | EXP's first 100 trials: mean reward "
+                     f"{values[:, :100].mean():+.2f} (per seed {values[:, :100].mean(axis=1).min():+.2f}"
+                     f" to {values[:, :100].mean(axis=1).max():+.2f}); "
+                     f"{(first == 'obstacle').mean():.0%} end on A, {(first == 'target').mean():.0%} "
+                     f"on {task}; the PD move straight to {task}'s touch posture "
+                     f"{np.round(g[f'posture_{task}'], 1).tolist()} deg touches "
+                     f"{g[f'direct_{task}'] or 'nothing'} first |")
+    lines += [f"| 2. distinct targets | \|B − C\| = {100 * g['bc_distance_m']:.1f} cm "
+              f"({'a posture can touch both' if g['touch_both_possible'] else 'no posture touches both'}); "
+              f"the shortest A-free path to B keeps {100 * g['detour_B_clearance_m']:.1f} cm from "
+              f"C's touch zone, to C {100 * g['detour_C_clearance_m']:.1f} cm from B's |",
+              f"| 2. similar mapping | joint distance from B's touch posture to the nearest touch "
+              f"posture of C: {g['joint_distance_deg']:.0f} deg |"]
+    for (model, block, task), values in rewards.items():
+        at = solved_at(values)
+        solved = [a for a in at if a is not None]
+        lines.append(f"| 3. difficulty ({model}, {task}) | 100-trial mean reward first > 0.8 at "
+                     f"trial {', '.join('never' if a is None else str(a) for a in at)} "
+                     f"(median {np.median(solved) if solved else float('nan'):.0f}; "
+                     f"{len(solved)} of {len(at)} seeds) |")
+    lines.append(f"| 4. dynamics | move from the start posture to the action box centre: peak hand "
+                 f"speed {d['peak_hand_speed_m_s']:.2f} m/s, within 1 cm of its end after "
+                 f"{d['settle_1cm_s']:.2f} s (gains {list(config.icub.kp)} N m/rad, critically "
+                 f"damped) |")
+    parts = ["### Scene properties", "", "\n".join(lines), ""]
+    c_first = {m: v[:, :500].mean(axis=1) for (m, b, t), v in rewards.items() if t == "C"}
+    if {"TERL", "EXP"} <= set(c_first):
+        t, p_value = welch(c_first["TERL"], c_first["EXP"])
+        parts += [f"TERL vs EXP, mean reward over the first 500 trials of C: "
+                  f"{c_first['TERL'].mean():.3f} vs {c_first['EXP'].mean():.3f}, Welch t = "
+                  f"{t:.2f}, p = {p_value:.3g}.", ""]
+    before, after = curves(table, "before", "reward"), curves(table, "after", "reward")
+    seeds = sorted(set(np.asarray(table.column("seed")).tolist()))
+    head = ["seed"]
+    cols = []
+    for (m, b, t), v in rewards.items():
+        head += [f"{m} {t} first 500", f"{m} {t} last 500"]
+        cols += [v[:, :500].mean(axis=1), v[:, -500:].mean(axis=1)]
+    for (m, b, t), v in after.items():
+        ref = before.get((m, 0, t))
+        if ref is not None:
+            head += [f"{m} {t} frozen before → after"]
+            cols.append([f"{x:.2f} → {y:.2f}" for x, y in zip(ref.mean(axis=1), v.mean(axis=1))])
+    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, seed in enumerate(seeds):
+        rows.append("| " + " | ".join([str(seed)] + [c[i] if isinstance(c[i], str) else
+                                                    f"{c[i]:.3f}" for c in cols]) + " |")
+    parts += ["### Per seed", "", "\n".join(rows), ""]
+    return "\n".join(parts)
+
+
 def draw_figures(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
                  run_dirs: dict[str, Path]) -> dict:
     """Write every figure that the present experiments allow; return {name: path}."""
@@ -178,7 +253,8 @@ def build_markdown(tables, configs, cells, paths, command, title_note="", claims
                   overall_markdown(tables["six-tasks"]), ""]
     if "icub" in tables:
         parts += ["## iCub — reward over the first 500 trials of each task", "",
-                  icub_markdown(tables["icub"]), ""]
+                  icub_markdown(tables["icub"]), "",
+                  icub_scene_markdown(tables["icub"], configs["icub"]), ""]
     parts += ["## Figures", ""]
     for name, caption in FIGURES.items():
         if name in paths:

@@ -1,55 +1,76 @@
-"""The iCub trial loop: MuJoCo plant (:class:`terl.envs.icub.ICubScene`) + one agent.
+"""The compiled iCub trial loop: MuJoCo plant + one agent, no Python between steps.
 
-MuJoCo steps from Python, so this loop is Python; each step calls the same
-compiled agent functions as the planar loop, through the entry points of
-:mod:`terl.engine.steps`.
+:func:`run_trials` is the counterpart of :func:`terl.engine.planar.run_trials`: the
+plant is the scene's compiled control step (:func:`terl.envs.icub.scene_step`, which
+calls MuJoCo's C library), the agent the same per-step functions the planar loop
+inlines (:func:`terl.agents.terl.agent_start`, :func:`terl.agents.terl.agent_step`).
 """
 
 from __future__ import annotations
 
-from ..agents.terl import STATUS_OK
-from ..envs.icub import touch_outcome, touch_reward
-from ..envs.icub_env import TASKS
-from .planar import OUTCOME_TIMEOUT, OUTCOMES, record_step
-from .steps import run_python_trials
+from .._jit import jit
+from ..agents.terl import STATUS_OK, agent_start, agent_step
+from ..envs.icub import NO_TOUCH, OBSTACLE, scene_reset, scene_step, touch_reward
+from .planar import OUTCOME_TARGET, OUTCOME_TIMEOUT, record_step, record_trial
+
+OUTCOME_OBSTACLE = 2  #: OUTCOMES[2]
+OUTCOME_OTHER = 3  #: OUTCOMES[3], the other target
 
 
-def run_trial(lane, task: int, learning: bool, rng_agent, trace, entries, hand=None):
-    """One trial from the start posture with the compiled (start, step) ``entries``
-    (:func:`terl.engine.steps.trial_entries`); returns (steps, reward, outcome, status).
+@jit(inline=True)
+def touch_code(touched, target):
+    """The trial outcome of a touch (OUTCOMES index)."""
+    if touched == target:
+        return OUTCOME_TARGET
+    return OUTCOME_OBSTACLE if touched == OBSTACLE else OUTCOME_OTHER
 
-    ``hand`` (rows, 3), if given, receives the hand position [m] per step.
+
+@jit
+def run_trial(api, plant, agent, hp, grid, task, target, timeout, obstacle_reward, learning,
+              rng_agent, buf, trace, hand):
+    """One trial of ``task`` (target sphere index ``target``) from the start posture;
+    returns (steps, reward, outcome, status).
+
+    ``trace`` as in :func:`terl.engine.planar.run_trial`; ``hand`` (rows, 3) receives
+    the hand position [m] per step up to its number of rows.
     """
-    scene, buf, icub = lane.plant.scene, lane.buf, lane.config.icub
-    start, step = entries
-    args = (lane.agent, lane.hp, lane.grid, int(task), bool(learning), buf, rng_agent)
-    buf.theta[:] = scene.reset()
-    if hand is not None:
-        hand[0] = scene.hand()
-    u = start(*args)
-    if trace.shape[0]:
-        record_step(trace, 0, buf, 0)
-    reward, cur = 0.0, 0
-    for t in range(1, icub.timeout + 1):
-        prev, cur = cur, 1 - cur
-        angles, _, touched = scene.step(buf.a[prev])
-        outcome = touch_outcome(touched, TASKS[task])
-        r = touch_reward(outcome, icub)
+    scene_reset(api, plant, plant.start, buf.theta)
+    if hand.shape[0]:
+        hand[0] = plant.hand
+    u = agent_start(agent, hp, grid, task, learning, buf, rng_agent)
+    record_step(trace, 0, buf, 0)
+    reward = 0.0
+    cur = 0
+    for t in range(1, timeout + 1):
+        prev = cur
+        cur = 1 - cur
+        touched = scene_step(api, plant, buf.a[prev], buf.theta)
+        r = touch_reward(touched, target, obstacle_reward)
         reward += r
-        buf.theta[:] = angles
-        if hand is not None and t < len(hand):
-            hand[t] = scene.hand()
-        status, u = step(*args, t, cur, float(r), touched is not None, t == icub.timeout,
-                         float(u), trace)
+        if t < hand.shape[0]:
+            hand[t] = plant.hand
+        ended = touched != NO_TOUCH
+        status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r,
+                               ended, t == timeout, u)
         if status != STATUS_OK:
             return t, reward, OUTCOME_TIMEOUT, status
-        if touched is not None:
-            return t, reward, OUTCOMES.index(outcome), STATUS_OK
-    return icub.timeout, reward, OUTCOME_TIMEOUT, STATUS_OK
+        if ended:
+            return t, reward, touch_code(touched, target), STATUS_OK
+        record_step(trace, t, buf, cur)
+    return timeout, reward, OUTCOME_TIMEOUT, STATUS_OK
 
 
-def run_trials(lane, tasks, learning, rng_agent, out, trace, hand=None):
-    """The iCub counterpart of :func:`terl.engine.planar.run_trials` (same records)."""
-    return run_python_trials(lane, tasks, learning, rng_agent, out, trace,
-                             lambda k, entries: run_trial(lane, k, learning, rng_agent, trace,
-                                                          entries, hand))
+@jit
+def run_trials(api, plant, agent, hp, grid, targets, timeout, obstacle_reward, tasks, learning,
+               rng_agent, buf, out, trace, hand):
+    """One trial per entry of ``tasks`` (task k reaches sphere ``targets[k]``), records into
+    ``out``; ``trace`` and ``hand`` record the last trial.  Returns ``(n_done, status,
+    step)`` as :func:`terl.engine.planar.run_trials`."""
+    for i in range(tasks.shape[0]):
+        k = tasks[i]
+        n, r, outcome, status = run_trial(api, plant, agent, hp, grid, k, targets[k], timeout,
+                                          obstacle_reward, learning, rng_agent, buf, trace, hand)
+        if status != STATUS_OK:
+            return i, status, n
+        record_trial(agent, hp, k, buf, out, i, n, r, outcome)
+    return tasks.shape[0], STATUS_OK, 0

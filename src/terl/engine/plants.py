@@ -46,15 +46,17 @@ class PlanarPlant:
 
 
 class ICubPlant:
-    """The iCub arm in MuJoCo behind the plant interface (Python loop, compiled agent)."""
+    """The iCub arm in MuJoCo behind the plant interface; its trials run in the compiled
+    loop of :mod:`terl.engine.icub` (MuJoCo's C library called from compiled code)."""
 
     n_joints = 4
 
     def __init__(self, config: Config, task_names):
-        from ..envs.icub import ICubScene
+        from ..envs.icub import SPHERES, ICubScene
 
         self.scene = ICubScene(config.icub)
-        self.timeout = config.icub.timeout
+        self.timeout, self.obstacle_reward = config.icub.timeout, config.icub.obstacle_reward
+        self.targets = np.array([SPHERES.index(name) for name in task_names], np.int64)
         self.low, self.high = self.scene.low, self.scene.high  # features span the action box
 
     @staticmethod
@@ -64,8 +66,11 @@ class ICubPlant:
         check_spheres_reachable(ICubScene(config.icub))
 
     def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
-        from ..engine import icub
-        return icub.run_trials(lane, tasks, learning, rng_agent, out, trace, hand)
+        from .icub import run_trials as run_icub_trials
+        return run_icub_trials(self.scene.api, self.scene.plant, lane.agent, lane.hp, lane.grid,
+                               self.targets, self.timeout, self.obstacle_reward, tasks,
+                               learning, rng_agent, lane.buf, out, trace,
+                               np.zeros((0, 3)) if hand is None else hand)
 
 
 class GymPlant:

@@ -18,21 +18,37 @@ pinned ``mujoco`` package — no copy of the robot is kept in this project:
    compensation on every body; integrator ``implicitfast``;
 5. three fixed spheres (A obstacle, B and C targets) that collide with
    nothing: touches are detected geometrically after each control step, so the
-   spheres never push the arm.
+   spheres never push the arm;
+6. for learning, a *lean* model: only the geoms the task needs (the three
+   spheres and the hand's two collision hulls) and no meshes but theirs; the
+   inertias come from the URDF's ``<inertial>`` tags, so its dynamics are the full
+   model's, bit for bit (tested). Rendering uses the full model (``visual=True``).
 
-The built model is cached per (versions, config) in ``~/.cache/terl``.
+The built model is cached per (versions, config, lean or full) in ``~/.cache/terl``.
+
+The plant's control step, reset and touch check are compiled functions
+(:func:`scene_step`, :func:`scene_reset`, :func:`touched_sphere`) that call
+MuJoCo's C library through ``ctypes`` (:func:`c_api`) on the raw ``mjModel`` /
+``mjData`` of the Python bindings: the compiled iCub trial loop
+(:mod:`terl.engine.icub`) steps the physics with no Python between sub-steps or
+control steps, and :class:`ICubScene` (the Gymnasium env's plant) calls the same
+functions.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import hashlib
 import math
 import os
 import re
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
+from .._jit import jit
 from .._source import cache_root
 
 ARM_JOINTS = ("r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
@@ -45,7 +61,7 @@ HAND_MESH_BODIES = ("r_wrist_1", "r_hand")
 SPHERES = ("A", "B", "C")
 SPHERE_RGBA = {"A": (0.9, 0.1, 0.1, 1), "B": (0.1, 0.8, 0.1, 1), "C": (0.1, 0.3, 0.9, 1)}
 #: bump when build_spec changes: part of the model cache key
-BUILDER_VERSION = 2
+BUILDER_VERSION = 3
 GL_HELP = ("offscreen rendering needs an OpenGL backend: set MUJOCO_GL=egl (Debian packages "
            "libegl1 libegl-mesa0) or MUJOCO_GL=osmesa (libosmesa6); learning runs do not need it")
 
@@ -102,19 +118,35 @@ def _freeze_joint(mujoco, spec, joint, angle: float) -> None:
     spec.delete(joint)
 
 
-def build_spec(icub):
-    """The MjSpec of the scene for an :class:`terl.config.ICubConfig` (kv still 0)."""
+def _strip_to_task_geoms(spec) -> None:
+    """Item 6 of the module docstring: drop every geom but the spheres and the hand's
+    collision hulls, and every mesh no kept geom uses."""
+    keep = {f"{body}_collision" for body in HAND_MESH_BODIES}
+    for geom in list(spec.geoms):
+        if geom.name not in keep:
+            spec.delete(geom)
+    used = {geom.meshname for geom in spec.geoms}
+    for mesh in list(spec.meshes):
+        if mesh.name not in used:
+            spec.delete(mesh)
+
+
+def build_spec(icub, visual: bool = True):
+    """The MjSpec of the scene for an :class:`terl.config.ICubConfig` (kv still 0);
+    ``visual=False``: the lean model (item 6 of the module docstring)."""
     mujoco = _mujoco()
     spec = mujoco.MjSpec.from_string(urdf_text(icub.variant))
     spec.modelname = f"terl_icub_reach_{icub.variant}"
     counts: dict = {}
     for geom in spec.geoms:  # URDF geoms are unnamed; no geom takes part in contacts
-        visual = geom.contype == 0 and geom.conaffinity == 0
-        kind = "visual" if visual else "collision"
+        is_visual = geom.contype == 0 and geom.conaffinity == 0
+        kind = "visual" if is_visual else "collision"
         k = counts[(geom.parent.name, kind)] = counts.get((geom.parent.name, kind), -1) + 1
         geom.name = f"{geom.parent.name}_{kind}{k or ''}"
-        geom.group = 1 if visual else 3
+        geom.group = 1 if is_visual else 3
         geom.contype = geom.conaffinity = 0
+    if not visual:
+        _strip_to_task_geoms(spec)
     for joint in list(spec.joints):
         if joint.name not in ARM_JOINTS:
             _freeze_joint(mujoco, spec, joint, math.radians(FIXED_JOINTS_DEG.get(joint.name, 0.0)))
@@ -168,23 +200,24 @@ def _critical_damping(mujoco, model, icub) -> np.ndarray:
     return 2.0 * np.sqrt(np.array(icub.kp) * np.diag(mass)[dadr])
 
 
-def _cache_path(icub) -> Path:
+def _cache_path(icub, visual: bool) -> Path:
     import icub_models
     import mujoco
 
     from ..config import _plain
     key = repr((BUILDER_VERSION, mujoco.__version__, getattr(icub_models, "__version__", ""),
-                sorted((k, _plain(v)) for k, v in vars(icub).items())))
+                sorted((k, _plain(v)) for k, v in vars(icub).items()), visual))
     return cache_root() / f"icub-{hashlib.sha256(key.encode()).hexdigest()[:16]}.mjb"
 
 
-def build_model(icub, cache: bool = True):
-    """The compiled MjModel of the scene (from the cache when built before)."""
+def build_model(icub, cache: bool = True, visual: bool = False):
+    """The compiled MjModel of the scene (from the cache when built before): the lean
+    learning model, or with ``visual=True`` the full one with every mesh (rendering)."""
     mujoco = _mujoco()
-    path = _cache_path(icub)
+    path = _cache_path(icub, visual)
     if cache and path.exists():
         return mujoco.MjModel.from_binary_path(str(path))
-    spec = build_spec(icub)
+    spec = build_spec(icub, visual)
     model = spec.compile()
     for name, kp, kv in zip(ARM_JOINTS, icub.kp, _critical_damping(mujoco, model, icub)):
         spec.actuator(name).set_to_position(kp=kp, kv=float(kv))
@@ -248,6 +281,11 @@ def check_spheres_reachable(scene) -> None:
                 f"{reach * 100:.2f} cm)")
 
 
+#: touch codes of :func:`touched_sphere`: the index into SPHERES, or NO_TOUCH
+NO_TOUCH = -1
+OBSTACLE = 0  #: SPHERES[0] = A
+
+
 def touch_outcome(touched: str | None, target: str) -> str | None:
     """'target', 'obstacle' (A), 'other' (the other target) or None (no touch)."""
     if touched is None:
@@ -255,67 +293,195 @@ def touch_outcome(touched: str | None, target: str) -> str | None:
     return "obstacle" if touched == "A" else "target" if touched == target else "other"
 
 
-def touch_reward(outcome: str | None, icub) -> float:
-    """Sec. 3.5: +1 for the target, ``icub.obstacle_reward`` for A, 0 otherwise."""
-    return {"target": 1.0, "obstacle": icub.obstacle_reward}.get(outcome, 0.0)
+@jit
+def touch_reward(touched, target, obstacle_reward):
+    """Sec. 3.5: +1 for the target, ``obstacle_reward`` for A, 0 otherwise (sphere codes:
+    :data:`NO_TOUCH` or an index into :data:`SPHERES`)."""
+    if touched == target:
+        return 1.0
+    if touched == OBSTACLE:
+        return obstacle_reward
+    return 0.0
+
+
+class CApi(NamedTuple):
+    """The functions of MuJoCo's C library the compiled plant calls (ctypes; ``mjModel*``
+    and ``mjData*`` passed as integer addresses, ``MjModel._address``)."""
+
+    step: object  #: mj_step(m, d)
+    kinematics: object  #: mj_kinematics(m, d)
+    forward: object  #: mj_forward(m, d)
+    reset_data: object  #: mj_resetData(m, d)
+    geom_distance: object  #: mj_geomDistance(m, d, geom1, geom2, distmax, fromto=NULL)
+
+
+@functools.lru_cache(maxsize=1)
+def c_api() -> CApi:
+    """:class:`CApi` from the ``libmujoco`` shipped with the ``mujoco`` package."""
+    mujoco = _mujoco()
+    folder = Path(mujoco.__file__).parent
+    library = next(iter(sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob(
+        "libmujoco*.dylib")) + sorted(folder.glob("mujoco*.dll"))), None)
+    if library is None:
+        raise RuntimeError(f"the mujoco package in {folder} ships no libmujoco shared library")
+    lib = ctypes.CDLL(str(library))
+    pointer = ctypes.c_size_t
+
+    def function(name, restype, *argtypes):
+        f = getattr(lib, name)
+        f.argtypes, f.restype = [pointer, pointer, *argtypes], restype
+        return f
+
+    return CApi(function("mj_step", None), function("mj_kinematics", None),
+                function("mj_forward", None), function("mj_resetData", None),
+                function("mj_geomDistance", ctypes.c_double, ctypes.c_int, ctypes.c_int,
+                         ctypes.c_double, pointer))
+
+
+class ScenePlant(NamedTuple):
+    """What the compiled plant functions read and write: the raw model and data, views of
+    the data's arrays and the scene's constants."""
+
+    model: int  #: mjModel* address
+    data: int  #: mjData* address
+    ctrl: np.ndarray  #: data.ctrl (the 4 PD targets [rad])
+    qpos: np.ndarray  #: data.qpos
+    qvel: np.ndarray  #: data.qvel
+    hand: np.ndarray  #: data.site_xpos[HAND_SITE] (3,) [m]
+    qadr: np.ndarray  #: qpos address of J0-J3
+    dadr: np.ndarray  #: qvel address of J0-J3
+    low: np.ndarray  #: action 0 [rad]
+    high: np.ndarray  #: action 1 [rad]
+    start: np.ndarray  #: start posture [rad]
+    centres: np.ndarray  #: (3, 3) sphere centres A, B, C [m]
+    reach: float  #: sphere radius + palm radius [m]
+    sphere_radius: float
+    palm: bool  #: touch = "palm" (else the hand meshes)
+    hand_geoms: np.ndarray  #: geom ids of the hand's collision hulls
+    sphere_geoms: np.ndarray  #: geom ids of A, B, C
+    substeps: int
+
+
+@jit
+def desired_angles(plant, action, out):
+    """Action in [0, 1]^4 (clipped) mapped linearly onto the action ranges [rad]."""
+    for j in range(out.shape[0]):
+        a = min(max(action[j], 0.0), 1.0)
+        out[j] = plant.low[j] + a * (plant.high[j] - plant.low[j])
+
+
+@jit
+def touched_sphere(api, plant):
+    """The sphere touched now (the nearest if several): its index in SPHERES, or NO_TOUCH.
+
+    Palm: the palm sphere's gap to each sphere; hand_mesh: MuJoCo's distance between
+    the hand's collision hulls and each sphere (within 5 cm)."""
+    best, best_gap = NO_TOUCH, 0.0
+    for k in range(plant.centres.shape[0]):
+        if plant.palm:
+            dx = plant.centres[k, 0] - plant.hand[0]
+            dy = plant.centres[k, 1] - plant.hand[1]
+            dz = plant.centres[k, 2] - plant.hand[2]
+            gap = math.sqrt(dx * dx + dy * dy + dz * dz) - plant.reach
+        else:
+            gap = 0.05
+            for h in plant.hand_geoms:
+                gap = min(gap, api.geom_distance(plant.model, plant.data, h,
+                                                 plant.sphere_geoms[k], 0.05, 0))
+        if gap <= 0.0 and (best == NO_TOUCH or gap < best_gap):
+            best, best_gap = k, gap
+    return best
+
+
+@jit
+def scene_reset(api, plant, posture, theta):
+    """Zero velocity at ``posture`` [rad], the actuators holding it (clipped into the
+    action ranges); J0-J3 into ``theta``."""
+    api.reset_data(plant.model, plant.data)
+    for j in range(posture.shape[0]):
+        plant.qpos[plant.qadr[j]] = posture[j]
+        plant.ctrl[j] = min(max(posture[j], plant.low[j]), plant.high[j])
+    api.forward(plant.model, plant.data)
+    for j in range(theta.shape[0]):
+        theta[j] = plant.qpos[plant.qadr[j]]
+
+
+@jit
+def scene_step(api, plant, action, theta):
+    """One 10 ms control step under ``action`` (``plant.substeps`` MuJoCo steps, then the
+    kinematics for the hand); J0-J3 into ``theta``; returns :func:`touched_sphere`."""
+    desired_angles(plant, action, plant.ctrl)
+    for _ in range(plant.substeps):
+        api.step(plant.model, plant.data)
+    api.kinematics(plant.model, plant.data)
+    for j in range(theta.shape[0]):
+        theta[j] = plant.qpos[plant.qadr[j]]
+    return touched_sphere(api, plant)
+
+
+def scene_plant(model, data, icub) -> ScenePlant:
+    """The :class:`ScenePlant` of a built model and its data."""
+    qadr, dadr = arm_addresses(model)
+    f = np.float64
+    return ScenePlant(
+        model._address, data._address, data.ctrl, data.qpos, data.qvel,
+        data.site_xpos[model.site(HAND_SITE).id], qadr.astype(np.int64), dadr.astype(np.int64),
+        np.radians(icub.action_low_deg), np.radians(icub.action_high_deg),
+        np.radians(icub.start_posture_deg),
+        np.array([getattr(icub, f"sphere_{n}") for n in SPHERES], f),
+        f(icub.sphere_radius + icub.palm_radius), f(icub.sphere_radius), icub.touch == "palm",
+        np.array([model.geom(f"{b}_collision").id for b in HAND_MESH_BODIES], np.int64),
+        np.array([model.geom(f"sphere_{n}").id for n in SPHERES], np.int64), int(icub.substeps))
 
 
 class ICubScene:
-    """The arm plant: reset to a posture, one 10 ms control step, touch outcome."""
+    """The arm plant: reset to a posture, one 10 ms control step, touch outcome (the
+    compiled functions above; ``visual=True`` builds the full model for rendering)."""
 
-    def __init__(self, icub, model=None):
+    def __init__(self, icub, model=None, visual: bool = False):
         mujoco = _mujoco()
-        self.mujoco, self.icub = mujoco, icub
-        self.model = model if model is not None else build_model(icub)
+        self.mujoco, self.icub, self.api = mujoco, icub, c_api()
+        self.model = model if model is not None else build_model(icub, visual=visual)
         self.data = mujoco.MjData(self.model)
-        self.qadr, self.dadr = arm_addresses(self.model)
-        self.low = np.radians(icub.action_low_deg)
-        self.high = np.radians(icub.action_high_deg)
+        self.plant = scene_plant(self.model, self.data, icub)
+        self.qadr, self.dadr = self.plant.qadr, self.plant.dadr
+        self.low, self.high = self.plant.low, self.plant.high
         self.site = self.model.site(HAND_SITE).id
-        self.centres = np.array([getattr(icub, f"sphere_{n}") for n in SPHERES])
-        self.sphere_geoms = [self.model.geom(f"sphere_{n}").id for n in SPHERES]
-        self.hand_geoms = [self.model.geom(f"{b}_collision").id for b in HAND_MESH_BODIES]
+        self.centres = self.plant.centres
 
     def reset(self, posture_deg=None) -> np.ndarray:
         """Zero velocity at ``posture_deg`` (default: the start posture); returns angles [rad]."""
-        mujoco = self.mujoco
-        mujoco.mj_resetData(self.model, self.data)
-        q = np.radians(self.icub.start_posture_deg if posture_deg is None else posture_deg)
-        self.data.qpos[self.qadr] = q
-        self.data.ctrl[:] = np.clip(q, self.low, self.high)
-        mujoco.mj_forward(self.model, self.data)
-        return self.data.qpos[self.qadr].copy()
+        q = self.plant.start if posture_deg is None else np.radians(np.asarray(posture_deg, float))
+        theta = np.zeros(4)
+        scene_reset(self.api, self.plant, q, theta)
+        return theta
 
     def desired_angles(self, action) -> np.ndarray:
         """Action in [0, 1]^4 (clipped) mapped linearly onto the action ranges [rad]."""
-        return self.low + np.minimum(np.maximum(action, 0.0), 1.0) * (self.high - self.low)
+        out = np.zeros(4)
+        desired_angles(self.plant, np.asarray(action, np.float64), out)
+        return out
 
     def step(self, action):
         """One control step; returns (angles [rad], velocities [rad/s], touched sphere or None)."""
-        mujoco = self.mujoco
-        self.data.ctrl[:] = self.desired_angles(action)
-        mujoco.mj_step(self.model, self.data, self.icub.substeps)
-        mujoco.mj_kinematics(self.model, self.data)
-        return self.data.qpos[self.qadr].copy(), self.data.qvel[self.dadr].copy(), self.touched()
+        theta = np.zeros(4)
+        k = scene_step(self.api, self.plant, np.asarray(action, np.float64), theta)
+        return theta, self.data.qvel[self.dadr].copy(), self.touched_name(k)
+
+    @staticmethod
+    def touched_name(k: int) -> str | None:
+        return None if k == NO_TOUCH else SPHERES[k]
 
     def hand(self) -> np.ndarray:
         return self.data.site_xpos[self.site].copy()
 
     def touched(self) -> str | None:
         """The sphere touched now (the nearest if several), or None."""
-        if self.icub.touch == "palm":
-            offset = self.centres - self.data.site_xpos[self.site]
-            gaps = np.sqrt((offset * offset).sum(axis=1)) - self.icub.sphere_radius \
-                - self.icub.palm_radius
-        else:
-            gaps = np.array([min(self.mujoco.mj_geomDistance(self.model, self.data, h, s, 0.05,
-                                                             None) for h in self.hand_geoms)
-                             for s in self.sphere_geoms])
-        k = int(np.argmin(gaps))
-        return SPHERES[k] if gaps[k] <= 0.0 else None
+        return self.touched_name(touched_sphere(self.api, self.plant))
 
     def render(self, width: int = 640, height: int = 480, camera: str = "front") -> np.ndarray:
-        """An rgb_array frame; fails with a message naming the fix when no GL backend works."""
+        """An rgb_array frame (needs a scene built with ``visual=True`` for the meshes);
+        fails with a message naming the fix when no GL backend works."""
         try:
             renderer = self.mujoco.Renderer(self.model, height, width)
         except Exception as err:  # the GL error types differ per backend

@@ -7,7 +7,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..config import Config
-from .icub import ICubScene, touch_outcome, touch_reward
+from .icub import SPHERES, ICubScene, touch_outcome, touch_reward
 
 TASKS = ("B", "C")  #: task k reaches sphere TASKS[k]
 
@@ -66,7 +66,7 @@ class ICubReachEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode = {render_mode!r} is not allowed: use 'rgb_array' or None")
         self.render_mode = render_mode
-        self.scene = ICubScene(self.config.icub)
+        self.scene = ICubScene(self.config.icub, visual=render_mode is not None)
         limits = self.scene.model.jnt_range[[self.scene.model.joint(j).id for j in
                                              ("r_shoulder_pitch", "r_shoulder_roll",
                                               "r_shoulder_yaw", "r_elbow")]]
@@ -120,7 +120,9 @@ class ICubReachEnv(gym.Env):
     def step(self, action):
         self._angles, self._velocities, touched = self.scene.step(np.asarray(action, np.float64))
         info = self._info(touched)
-        reward = touch_reward(info["outcome"], self.config.icub)
+        reward = float(touch_reward(-1 if touched is None else SPHERES.index(touched),
+                                    SPHERES.index(TASKS[self.task]),
+                                    self.config.icub.obstacle_reward))
         self._steps += 1
         truncated = touched is None and self._steps >= self.config.icub.timeout
         return self._observation(), reward, touched is not None, truncated, info

@@ -15,7 +15,7 @@ from ..agents.features import make_grid
 from ..agents.models import agent_params, initial_state
 from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK, NumericalError, make_scratch
 from ..config import Config
-from ..engine.planar import OUTCOMES, trial_records
+from ..engine.planar import OUTCOMES, trace_width, trial_records
 from ..engine.plants import PLANTS
 from ..seeding import agent_generator, env_generator, forgetting_test_generators, \
     schedule_generator
@@ -83,6 +83,11 @@ class Lane:
         receives the iCub hand position per step of the last trial.  ``block`` and
         ``first_trial`` (the index of ``tasks[0]`` in its block) only serve error messages.
         """
+        if trace is not None and (trace.ndim != 2 or trace.shape[1] != trace_width(
+                self.plant.n_joints, self.n_experts)):
+            raise ValueError(f"trace of shape {trace.shape} is not allowed: it needs "
+                             f"trace_width({self.plant.n_joints}, {self.n_experts}) = "
+                             f"{trace_width(self.plant.n_joints, self.n_experts)} columns")
         rng_env, rng_agent = generators or (self.rng_env, self.rng_agent)
         out = trial_records(len(tasks), self.n_experts)
         done, status, step = self.plant.run(self, tasks.astype(np.int64), learning, rng_env,

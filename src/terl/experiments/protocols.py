@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 
-from ..config import FOUR_TARGETS, MODELS, SIX_TARGETS, AgentConfig, Config, ConfigError, \
-    ExperimentConfig, apply_overrides, with_preset
+from ..config import FOUR_TARGETS, MODELS, PROTOCOL_AGENT_FIELDS, SIX_TARGETS, AgentConfig, \
+    Config, ConfigError, ExperimentConfig, apply_overrides, with_preset
 
 
 @dataclass(frozen=True)
@@ -44,9 +45,12 @@ PROTOCOLS = {
     "icub": Protocol("icub", ("B", "C"), (5000, 5000), "Fig. 11-14",
                      "iCub right arm: reach B then C around obstacle A, TERL vs EXP",
                      models=("TERL", "EXP"), plant="icub",
-                     overrides=("features.grid_size=8", "agent.sigma2_actor_gating=0.3",
-                                "agent.sigma2_critic_gating=0.3", "agent.eta_actor=2.0",
-                                "agent.eta_critic=0.2")),
+                     # Table 2's 3D column; decisions 65 (tolerance) and 66 (no actor bias)
+                     overrides=("features.grid_size=8", "features.tolerance=1e-8",
+                                "agent.sigma2_actor_gating=0.3", "agent.sigma2_critic_gating=0.3",
+                                "agent.eta_actor=2.0", "agent.eta_critic=0.2",
+                                *(f"agent.{k}={json.dumps(v)}" for k, v in
+                                  PROTOCOL_AGENT_FIELDS["icub"].items()))),
 }
 
 

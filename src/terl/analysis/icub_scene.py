@@ -1,0 +1,128 @@
+"""Measurements of an iCub scene (issue 9's scene properties 1, 2 and 4): geometry of the
+touch postures and of the paths to them, and the dynamics of a PD move; shared by
+``tools/icub_scene_search.py`` (the scene search, decision 63), the report of an iCub run
+and the tests.  Everything is in the robot root frame [m] and in degrees for postures."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import Config
+from ..envs.icub import HAND_SITE, SPHERES, ICubScene
+
+
+def action_of(scene, posture_deg):
+    return (np.radians(posture_deg) - scene.low) / (scene.high - scene.low)
+
+
+def pd_move(scene, posture_deg, steps: int = 400):
+    """(first sphere touched or None, hand path (n, 3)) of the PD move to ``posture_deg``."""
+    scene.reset()
+    action, path = action_of(scene, posture_deg), [scene.hand()]
+    for _ in range(steps):
+        _, _, touched = scene.step(action)
+        path.append(scene.hand())
+        if touched is not None:
+            return touched, np.array(path)
+    return None, np.array(path)
+
+
+def segment_gaps(scene, q0, q1, n: int = 24):
+    """Palm gaps (n, 3) to A, B, C along the straight joint-space segment q0 -> q1 [rad]."""
+    import mujoco
+    model, data = scene.model, scene.data
+    site = model.site(HAND_SITE).id
+    reach = scene.icub.sphere_radius + scene.icub.palm_radius
+    gaps = np.empty((n, 3))
+    for i, s in enumerate(np.linspace(0.0, 1.0, n)):
+        data.qpos[scene.qadr] = q0 + s * (q1 - q0)
+        mujoco.mj_kinematics(model, data)
+        gaps[i] = np.linalg.norm(scene.centres - data.site_xpos[site], axis=1) - reach
+    return gaps
+
+
+def detour_clearance(scene, q_target, target: int, other: int, grid: int = 6):
+    """Shortest A-free two-segment path start -> waypoint -> q_target [rad]: (length [deg],
+    its least gap to the other target [m]); (inf, nan) if none avoids A and the other."""
+    q_start = scene.plant.start
+    axes = [np.linspace(lo, hi, grid) for lo, hi in zip(scene.low, scene.high)]
+    best = (np.inf, np.nan)
+    for w in np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 4):
+        length = np.degrees(np.linalg.norm(w - q_start) + np.linalg.norm(q_target - w))
+        if length >= best[0]:
+            continue
+        gaps = np.vstack([segment_gaps(scene, q_start, w), segment_gaps(scene, w, q_target)])
+        hit = np.flatnonzero((gaps <= 0).any(axis=1))
+        end = hit[0] if len(hit) else len(gaps) - 1
+        if len(hit) and gaps[end, target] > 0:  # touched A or the other before the target
+            continue
+        if not len(hit) and gaps[-1, target] > 0:
+            continue
+        best = (length, float(gaps[:end + 1, other].min()))
+    return best
+
+
+def touch_posture(scene, point, anchor_deg, starts: int = 48):
+    """The posture [deg] within the action ranges that touches ``point`` (hand frame within
+    half a touch distance of the closest approach) and lies nearest ``anchor_deg`` in joint
+    space (the arm is redundant): L-BFGS-B on the hand distance from the ``starts`` grid
+    points nearest ``point``, then the solution nearest the anchor."""
+    import mujoco
+    from scipy.optimize import minimize
+    model, data, site = scene.model, scene.data, scene.model.site(HAND_SITE).id
+
+    def distance(q):
+        data.qpos[scene.qadr] = q
+        mujoco.mj_kinematics(model, data)
+        return float(np.linalg.norm(data.site_xpos[site] - point))
+
+    axes = [np.linspace(lo, hi, 9) for lo, hi in zip(scene.low, scene.high)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 4)
+    order = np.argsort([distance(q) for q in grid])[:starts]
+    bounds = list(zip(scene.low, scene.high))
+    reach = scene.icub.sphere_radius + scene.icub.palm_radius
+    results = [minimize(distance, grid[i], method="L-BFGS-B", bounds=bounds) for i in order]
+    best = min(r.fun for r in results)
+    found = [r.x for r in results if r.fun <= min(best + 0.5 * reach, reach)]
+    anchor = np.radians(anchor_deg)
+    return np.degrees(min(found, key=lambda q: np.linalg.norm(q - anchor)))
+
+
+def scene_geometry(config: Config) -> dict:
+    """Properties 1-2 of the scene of ``config``: the touch postures of B and C nearest the
+    start posture, the first sphere each straight PD move to them touches, |B - C|, the
+    joint distance from B's touch posture to the nearest touch posture of C, and the least
+    clearance of the shortest A-free path to each target from the other target."""
+    icub = config.icub
+    scene = ICubScene(icub)
+    centre = {name: np.array(getattr(icub, f"sphere_{name}")) for name in SPHERES}
+    start = np.array(icub.start_posture_deg)
+    posture = {k: touch_posture(scene, centre[k], start) for k in ("B", "C")}
+    nearest_c = touch_posture(scene, centre["C"], posture["B"])
+    detour = {k: detour_clearance(scene, np.radians(posture[k]), SPHERES.index(k),
+                                  SPHERES.index(o)) for k, o in (("B", "C"), ("C", "B"))}
+    return {"posture_B": posture["B"].round(1).tolist(),
+            "posture_C": posture["C"].round(1).tolist(),
+            "direct_B": pd_move(scene, posture["B"])[0], "direct_C": pd_move(scene, posture["C"])[0],
+            "bc_distance_m": float(np.linalg.norm(centre["B"] - centre["C"])),
+            "touch_both_possible": bool(np.linalg.norm(centre["B"] - centre["C"]) <=
+                                        2 * (icub.sphere_radius + icub.palm_radius)),
+            "joint_distance_deg": float(np.linalg.norm(posture["B"] - nearest_c)),
+            "detour_B_clearance_m": detour["B"][1], "detour_C_clearance_m": detour["C"][1]}
+
+
+def move_dynamics(config: Config, steps: int = 300) -> dict:
+    """Property 4: the move from the start posture to the centre of the action box: peak
+    hand speed [m/s] and the time [s] after which the hand stays within 1 cm of its end."""
+    scene = ICubScene(config.icub)
+    scene.reset()
+    path = [scene.hand()]
+    for _ in range(steps):
+        scene.step(np.full(4, 0.5))
+        path.append(scene.hand())
+    path = np.array(path)
+    dt = config.icub.timestep * config.icub.substeps
+    speed = np.linalg.norm(np.diff(path, axis=0), axis=1) / dt
+    off = np.flatnonzero(np.linalg.norm(path - path[-1], axis=1) > 0.01)
+    return {"peak_hand_speed_m_s": float(speed.max()),
+            "settle_1cm_s": float((off[-1] + 1) * dt if len(off) else 0.0)}
