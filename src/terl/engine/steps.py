@@ -1,5 +1,5 @@
 """The compiled entry points of one agent step, for the trial loops that step their plant
-from Python (the iCub's MuJoCo scene, any Gymnasium environment) and for the public agent
+from Python (any Gymnasium environment) and for the public agent
 :class:`terl.TERL`: thin wrappers of :func:`terl.agents.terl.agent_start` and
 :func:`terl.agents.terl.agent_step`, the functions the compiled planar loop inlines."""
 
@@ -54,7 +54,7 @@ def trial_entries(agent, hp, grid, learning: bool, buf, rng_agent, trace):
 
 
 def run_python_trials(lane, tasks, learning, rng_agent, out, trace, trial):
-    """The block loop of the plants stepped from Python (iCub, Gymnasium), the counterpart
+    """The block loop of the plants stepped from Python (Gymnasium), the counterpart
     of :func:`terl.engine.planar.run_trials` (same records, same return value):
     ``trial(task, entries)`` runs one trial with the compiled (start, step) ``entries`` of
     :func:`trial_entries` and returns (steps, reward, outcome, status)."""
