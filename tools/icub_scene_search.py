@@ -266,8 +266,9 @@ def solve_trial(spheres: dict, trials: int) -> dict:
     import multiprocessing as mp
 
     from terl.analysis.reproduction import solved_at
+    from terl.experiments.runner import default_workers
     jobs = [(spheres, seed, k, trials) for k in (0, 1) for seed in SEARCH_SEEDS]
-    with mp.get_context("spawn").Pool(min(len(jobs), mp.cpu_count())) as pool:
+    with mp.get_context("spawn").Pool(min(len(jobs), default_workers())) as pool:
         rewards = pool.starmap(exp_rewards, jobs)
     n = len(SEARCH_SEEDS)
     out = {"solved_B": solved_at(rewards[:n]), "solved_C": solved_at(rewards[n:])}

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import Config
-from ..envs.icub import HAND_SITE, SPHERES, ICubScene
+from ..envs.icub import HAND_SITE, SPHERES, ICubScene, posture_searches
 
 
 def action_of(scene, posture_deg):
@@ -65,23 +65,10 @@ def detour_clearance(scene, q_target, target: int, other: int, grid: int = 6):
 def touch_posture(scene, point, anchor_deg, starts: int = 48):
     """The posture [deg] within the action ranges that touches ``point`` (hand frame within
     half a touch distance of the closest approach) and lies nearest ``anchor_deg`` in joint
-    space (the arm is redundant): L-BFGS-B on the hand distance from the ``starts`` grid
-    points nearest ``point``, then the solution nearest the anchor."""
-    import mujoco
-    from scipy.optimize import minimize
-    model, data, site = scene.model, scene.data, scene.model.site(HAND_SITE).id
-
-    def distance(q):
-        data.qpos[scene.qadr] = q
-        mujoco.mj_kinematics(model, data)
-        return float(np.linalg.norm(data.site_xpos[site] - point))
-
-    axes = [np.linspace(lo, hi, 9) for lo, hi in zip(scene.low, scene.high)]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 4)
-    order = np.argsort([distance(q) for q in grid])[:starts]
-    bounds = list(zip(scene.low, scene.high))
+    space (the arm is redundant): of the :func:`terl.envs.icub.posture_searches` from
+    ``starts`` grid points, the solution nearest the anchor."""
     reach = scene.icub.sphere_radius + scene.icub.palm_radius
-    results = [minimize(distance, grid[i], method="L-BFGS-B", bounds=bounds) for i in order]
+    results = posture_searches(scene, point, starts)
     best = min(r.fun for r in results)
     found = [r.x for r in results if r.fun <= min(best + 0.5 * reach, reach)]
     anchor = np.radians(anchor_deg)

@@ -243,12 +243,10 @@ def _check_ranges(model, icub) -> None:
                                      f"is limited to [{lo:.1f}, {hi:.1f}] deg in the model")
 
 
-def closest_posture(scene, point, starts: int = 8, seed: int = 0):
-    """(posture [deg] within the action ranges, hand-frame distance [m]) nearest ``point``.
-
-    A coarse grid over the action ranges, then bounded L-BFGS-B from the best
-    ``starts`` grid points.
-    """
+def posture_searches(scene, point, starts: int):
+    """Bounded L-BFGS-B on the hand frame's distance to ``point`` from the ``starts`` points of
+    a 9^4 grid over the action ranges nearest it: the ``scipy.optimize`` results (``x`` in
+    rad, ``fun`` in m); the scene is reset afterwards."""
     from scipy.optimize import minimize
 
     mujoco, model, data = scene.mujoco, scene.model, scene.data
@@ -262,9 +260,16 @@ def closest_posture(scene, point, starts: int = 8, seed: int = 0):
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 4)
     order = np.argsort([distance(q) for q in grid])
     bounds = list(zip(scene.low, scene.high))
-    best = min((minimize(distance, grid[i], method="L-BFGS-B", bounds=bounds)
-                for i in order[:starts]), key=lambda r: r.fun)
+    results = [minimize(distance, grid[i], method="L-BFGS-B", bounds=bounds)
+               for i in order[:starts]]
     scene.reset()
+    return results
+
+
+def closest_posture(scene, point, starts: int = 8, seed: int = 0):
+    """(posture [deg] within the action ranges, hand-frame distance [m]) nearest ``point``:
+    the best of :func:`posture_searches`."""
+    best = min(posture_searches(scene, point, starts), key=lambda r: r.fun)
     return np.degrees(best.x), float(best.fun)
 
 
@@ -346,7 +351,6 @@ class ScenePlant(NamedTuple):
     data: int  #: mjData* address
     ctrl: np.ndarray  #: data.ctrl (the 4 PD targets [rad])
     qpos: np.ndarray  #: data.qpos
-    qvel: np.ndarray  #: data.qvel
     hand: np.ndarray  #: data.site_xpos[HAND_SITE] (3,) [m]
     qadr: np.ndarray  #: qpos address of J0-J3
     dadr: np.ndarray  #: qvel address of J0-J3
@@ -355,7 +359,6 @@ class ScenePlant(NamedTuple):
     start: np.ndarray  #: start posture [rad]
     centres: np.ndarray  #: (3, 3) sphere centres A, B, C [m]
     reach: float  #: sphere radius + palm radius [m]
-    sphere_radius: float
     palm: bool  #: touch = "palm" (else the hand meshes)
     hand_geoms: np.ndarray  #: geom ids of the hand's collision hulls
     sphere_geoms: np.ndarray  #: geom ids of A, B, C
@@ -424,12 +427,12 @@ def scene_plant(model, data, icub) -> ScenePlant:
     qadr, dadr = arm_addresses(model)
     f = np.float64
     return ScenePlant(
-        model._address, data._address, data.ctrl, data.qpos, data.qvel,
+        model._address, data._address, data.ctrl, data.qpos,
         data.site_xpos[model.site(HAND_SITE).id], qadr.astype(np.int64), dadr.astype(np.int64),
         np.radians(icub.action_low_deg), np.radians(icub.action_high_deg),
         np.radians(icub.start_posture_deg),
         np.array([getattr(icub, f"sphere_{n}") for n in SPHERES], f),
-        f(icub.sphere_radius + icub.palm_radius), f(icub.sphere_radius), icub.touch == "palm",
+        f(icub.sphere_radius + icub.palm_radius), icub.touch == "palm",
         np.array([model.geom(f"{b}_collision").id for b in HAND_MESH_BODIES], np.int64),
         np.array([model.geom(f"sphere_{n}").id for n in SPHERES], np.int64), int(icub.substeps))
 

@@ -7,7 +7,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..config import Config
-from .icub import SPHERES, ICubScene, touch_outcome, touch_reward
+from .icub import NO_TOUCH, SPHERES, ICubScene, touch_outcome, touch_reward
 
 TASKS = ("B", "C")  #: task k reaches sphere TASKS[k]
 
@@ -120,7 +120,7 @@ class ICubReachEnv(gym.Env):
     def step(self, action):
         self._angles, self._velocities, touched = self.scene.step(np.asarray(action, np.float64))
         info = self._info(touched)
-        reward = float(touch_reward(-1 if touched is None else SPHERES.index(touched),
+        reward = float(touch_reward(NO_TOUCH if touched is None else SPHERES.index(touched),
                                     SPHERES.index(TASKS[self.task]),
                                     self.config.icub.obstacle_reward))
         self._steps += 1
