@@ -40,7 +40,7 @@ REPS = 20000
 TRIALS = 60
 
 
-@jit
+@jit(nrt=False)
 def _features(reps, grid, buf):
     n = 0
     for _ in range(reps):
@@ -49,7 +49,7 @@ def _features(reps, grid, buf):
     return n
 
 
-@jit
+@jit(nrt=False)
 def _forward(reps, agent, hp, task, buf):
     total = 0.0
     for _ in range(reps):
@@ -62,7 +62,7 @@ def _forward(reps, agent, hp, task, buf):
     return total
 
 
-@jit
+@jit(nrt=False)
 def _td(reps, hp, buf):
     total = 0.0
     for _ in range(reps):
@@ -72,7 +72,7 @@ def _td(reps, hp, buf):
     return total
 
 
-@jit
+@jit(nrt=False)
 def _gating(reps, agent, hp, task, buf):
     for _ in range(reps):
         actor_likelihood(buf.a[1], buf.a_E[1], hp.sigma2_actor_gating, buf.likelihood)
@@ -83,7 +83,7 @@ def _gating(reps, agent, hp, task, buf):
         gating_update(agent.W_CG[task], 0.0, buf.h_C, buf.g_C[1])
 
 
-@jit
+@jit(nrt=False)
 def _ranking(reps, agent, hp, task, buf):
     for _ in range(reps):
         learning_responsibility(buf.g_A[1], buf.frozen_A, agent.tie_rank[task], hp.zeta,
@@ -92,7 +92,7 @@ def _ranking(reps, agent, hp, task, buf):
                                 hp.learning_ranks, True, buf.g_LC)
 
 
-@jit
+@jit(nrt=False)
 def _updates(reps, agent, hp, buf):
     nnz = buf.nnz[1]
     for _ in range(reps):
@@ -102,7 +102,7 @@ def _updates(reps, agent, hp, buf):
                              buf.value[1], nnz, hp.learn_critic_bias)
 
 
-@jit
+@jit(nrt=False)
 def _arm(reps, arm, theta, target):
     s, e, ds, de = theta[0], theta[1], 0.0, 0.0
     hits = 0
@@ -112,7 +112,7 @@ def _arm(reps, arm, theta, target):
     return hits
 
 
-@jit
+@jit(nrt=False)
 def _noise(reps, hp, buf, rng):
     for _ in range(reps):
         noise_step(buf.a_N, hp.tau, hp.epsilon, rng)

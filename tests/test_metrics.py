@@ -85,3 +85,30 @@ def test_table1_from_synthetic_similar_test():
     assert cells[("SIM", "forgetting")]["ours"] == "B"
     assert cells[("TERL", "forgetting")]["ours"] == "G" and cells[("TERL", "forgetting")]["match"]
     assert all(cells[k]["match"] for k in cells if k != ("EXP", "learning speed"))
+
+
+def test_curves_group_rows_in_any_order():
+    """summary.curves: one (seeds, trials) array per (model, block, task), keys in MODELS
+    order, then block, then task; rows sorted by seed and trial whatever the table's row
+    order; seeds cut to the shortest; other phases and unknown models left out."""
+    from terl.analysis.summary import curves
+
+    rng = np.random.default_rng(0)
+    blocks = {("TERL", "learn", 1, "B"): rng.integers(1, 600, (3, 5)),
+              ("TERL", "learn", 0, "C"): rng.integers(1, 600, (3, 4)),
+              ("EXP", "learn", 0, "C"): rng.integers(1, 600, (2, 4)),
+              ("SIM", "before", 0, "C"): rng.integers(1, 600, (2, 4)),
+              ("OTHER", "learn", 0, "C"): rng.integers(1, 600, (2, 4))}
+    table = synthetic_table("similar", blocks)
+    table = table.take(rng.permutation(len(table)))
+    short = table.filter(~((np.asarray(table["model"]) == "TERL") & (np.asarray(table["block"]) == 1)
+                           & (np.asarray(table["seed"]) == 2) & (np.asarray(table["trial"]) == 4)))
+    got = curves(short)
+    assert list(got) == [("EXP", 0, "C"), ("TERL", 0, "C"), ("TERL", 1, "B")]
+    np.testing.assert_array_equal(got[("EXP", 0, "C")], blocks[("EXP", "learn", 0, "C")])
+    np.testing.assert_array_equal(got[("TERL", 0, "C")], blocks[("TERL", "learn", 0, "C")])
+    np.testing.assert_array_equal(got[("TERL", 1, "B")], blocks[("TERL", "learn", 1, "B")][:, :4])
+    assert list(curves(short, "before")) == [("SIM", 0, "C")]
+    rewards = curves(short, value="outcome")[("EXP", 0, "C")]
+    assert rewards.dtype == object and set(rewards.ravel()) <= {"target", "timeout"}
+    assert curves(short, "after") == {}

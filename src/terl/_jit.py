@@ -29,19 +29,26 @@ if not REFERENCE:
     CACHE_DIR = str(numba_cache_dir())
 
 
-def jit(function=None, *, inline=False):
+def jit(function=None, *, inline=False, nrt=True):
     """Compile ``function`` with Numba, or return it as is in reference mode.
 
     ``inline=True`` inlines it into its callers at Numba-IR level: used for the
     functions that take the agent's tuples of arrays, whose by-value passing
     (and reference counting of every array) would otherwise cost more than the
     arithmetic of a step.
+
+    ``nrt=False`` compiles without Numba's reference-counting runtime (decision 68): for
+    the compiled trial loops, which only read and write arrays their caller owns.  Inlined
+    code still binds every array of the agent's tuples to new variables, and each binding
+    was an atomic increment and decrement: ~40 % of a planar step.  Without the runtime
+    there is none; code that would allocate an array fails to compile ("NRT required but
+    not enabled") instead of leaking.
     """
     if function is None:
-        return lambda f: jit(f, inline=inline)
+        return lambda f: jit(f, inline=inline, nrt=nrt)
     if REFERENCE:
         return function
     numba.config.CACHE_DIR = CACHE_DIR  # read when the dispatcher picks its cache locator
     # fastmath stays off: IEEE semantics keep compiled and reference within 1e-10.
-    return numba.njit(cache=True, fastmath=False, nogil=True,
+    return numba.njit(cache=True, fastmath=False, nogil=True, _nrt=nrt,
                       inline="always" if inline else "never")(function)

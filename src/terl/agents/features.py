@@ -109,23 +109,29 @@ def features(grid, theta, s, window, offsets, index, value):
         window[2, i] = lo  # running multi-index
         for k in range(lo, hi + 1):
             offsets[i, k - lo] = (s[i] - grid.start[i] - k * grid.spacing[i]) ** 2
+    # the window row by row: the leading dimensions' share of the squared distance and of
+    # the flat index once per row, the last dimension's terms added in the inner loop (the
+    # same sums, in the same order, as term by term over all dimensions)
+    last = n_dims - 1
     nnz = 0
     total = 0.0
     while True:
-        sum_sq = 0.0
-        flat = 0
-        for i in range(n_dims):
-            sum_sq += offsets[i, window[2, i] - window[0, i]]
-            flat = flat * n + window[2, i]
-        expo = _exponent(grid.squared, grid.sigma2, sum_sq)
-        if expo <= limit:
-            f = math.exp(e_min - expo)  # shifted by the minimum: no underflow
-            index[nnz] = flat
-            value[nnz] = f
-            total += f
-            nnz += 1
-        # advance the multi-index, last dimension fastest
-        i = n_dims - 1
+        row_sq = 0.0
+        row_flat = 0
+        for i in range(last):
+            row_sq += offsets[i, window[2, i] - window[0, i]]
+            row_flat = row_flat * n + window[2, i]
+        row_flat *= n
+        for k in range(window[0, last], window[1, last] + 1):
+            expo = _exponent(grid.squared, grid.sigma2, row_sq + offsets[last, k - window[0, last]])
+            if expo <= limit:
+                f = math.exp(e_min - expo)  # shifted by the minimum: no underflow
+                index[nnz] = row_flat + k
+                value[nnz] = f
+                total += f
+                nnz += 1
+        # advance the multi-index of the leading dimensions, the last of them fastest
+        i = last - 1
         while i >= 0:
             window[2, i] += 1
             if window[2, i] <= window[1, i]:

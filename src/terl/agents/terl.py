@@ -590,7 +590,8 @@ def agent_start(agent, hp, grid, task, learning, buf, rng_agent):
     """
     begin_trial(agent, hp, task, learning, buf)
     forward(agent, hp, grid, task, buf, 0)
-    buf.h_A[0, :] = buf.g_A[0]  # h_0 = g_0: no evidence yet
+    for e in range(buf.g_A.shape[1]):  # h_0 = g_0: no evidence yet
+        buf.h_A[0, e] = buf.g_A[0, e]
     buf.delta[0] = 0.0  # eqs. 12-13: delta_0 = 0
     buf.td_E[:] = 0.0
     noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from ..config import MODELS
 from .stats import t_interval
@@ -15,32 +16,49 @@ from .stats import t_interval
 WINDOW = 50  #: trials averaged for "first" and "last" (SPEC §5)
 
 
-def _columns(table: pa.Table, value: str) -> dict:
-    return {name: table.column(name).to_numpy(zero_copy_only=False)
-            for name in ("experiment", "model", "seed", "phase", "block", "task", "trial", value)}
-
-
 def model_order(models) -> list[str]:
     present = set(models)
     return [m for m in MODELS if m in present]
 
 
+def _codes(column) -> tuple[np.ndarray, list]:
+    """Each row's index into the column's sorted distinct values, and those values."""
+    values = sorted(pc.unique(column).to_pylist())
+    return pc.index_in(column, value_set=pa.array(values, column.type)).to_numpy(), values
+
+
+def _starts(*keys) -> np.ndarray:
+    """Where a run of equal rows of the sorted ``keys`` begins (and the end, len)."""
+    change = np.zeros(len(keys[0]), bool)
+    change[0:1] = True
+    for k in keys:
+        change[1:] |= k[1:] != k[:-1]
+    return np.append(np.flatnonzero(change), len(keys[0]))
+
+
 def curves(table: pa.Table, phase: str = "learn", value: str = "steps") -> dict:
-    """{(model, block, task): array (seeds, trials) of ``value``}, seeds in ascending order."""
-    c = _columns(table, value)
-    out = {}
-    mask_phase = c["phase"] == phase
-    for model in model_order(np.unique(c["model"])):
-        m = mask_phase & (c["model"] == model)
-        for block in np.unique(c["block"][m]):
-            mb = m & (c["block"] == block)
-            for task in np.unique(c["task"][mb]):
-                mt = mb & (c["task"] == task)
-                rows = [c[value][mt & (c["seed"] == s)][np.argsort(c["trial"][mt & (c["seed"] == s)])]
-                        for s in np.unique(c["seed"][mt])]
-                n = min(len(r) for r in rows)
-                out[(model, int(block), str(task))] = np.stack([r[:n] for r in rows])
-    return out
+    """{(model, block, task): array (seeds, trials) of ``value``}, seeds in ascending order;
+    keys in the order of MODELS, then block, then task."""
+    t = table.filter(pc.equal(table.column("phase"), phase))
+    if len(t) == 0:
+        return {}
+    model, models = _codes(t.column("model"))
+    task, tasks = _codes(t.column("task"))
+    block, seed, trial = (t.column(n).to_numpy() for n in ("block", "seed", "trial"))
+    order = np.lexsort((trial, seed, task, block, model))
+    model, block, task, seed = model[order], block[order], task[order], seed[order]
+    values = t.column(value).to_numpy(zero_copy_only=False)[order]
+    groups = {}
+    starts = _starts(model, block, task)
+    for lo, hi in zip(starts[:-1], starts[1:]):
+        if models[model[lo]] not in MODELS:
+            continue
+        cut = _starts(seed[lo:hi]) + lo
+        rows = [values[a:b] for a, b in zip(cut[:-1], cut[1:])]
+        n = min(len(r) for r in rows)
+        groups[(models[model[lo]], int(block[lo]), str(tasks[task[lo]]))] = \
+            np.stack([r[:n] for r in rows])
+    return {k: groups[k] for k in sorted(groups, key=lambda k: (MODELS.index(k[0]), k[1], k[2]))}
 
 
 def summary_table(table: pa.Table) -> pa.Table:

@@ -25,7 +25,15 @@ def touch_code(touched, target):
     return OUTCOME_OBSTACLE if touched == OBSTACLE else OUTCOME_OTHER
 
 
-@jit
+@jit(inline=True)
+def record_hand(hand, t, plant):
+    """Row t of the hand trace: the hand position [m] (up to the trace's number of rows)."""
+    if t < hand.shape[0]:
+        for c in range(3):
+            hand[t, c] = plant.hand[c]
+
+
+@jit(nrt=False)
 def run_trial(api, plant, agent, hp, grid, task, target, timeout, obstacle_reward, learning,
               rng_agent, buf, trace, hand):
     """One trial of ``task`` (target sphere index ``target``) from the start posture;
@@ -35,8 +43,7 @@ def run_trial(api, plant, agent, hp, grid, task, target, timeout, obstacle_rewar
     the hand position [m] per step up to its number of rows.
     """
     scene_reset(api, plant, plant.start, buf.theta)
-    if hand.shape[0]:
-        hand[0] = plant.hand
+    record_hand(hand, 0, plant)
     u = agent_start(agent, hp, grid, task, learning, buf, rng_agent)
     record_step(trace, 0, buf, 0)
     reward = 0.0
@@ -47,8 +54,7 @@ def run_trial(api, plant, agent, hp, grid, task, target, timeout, obstacle_rewar
         touched = scene_step(api, plant, buf.a[prev], buf.theta)
         r = touch_reward(touched, target, obstacle_reward)
         reward += r
-        if t < hand.shape[0]:
-            hand[t] = plant.hand
+        record_hand(hand, t, plant)
         ended = touched != NO_TOUCH
         status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r,
                                ended, t == timeout, u)
@@ -60,7 +66,7 @@ def run_trial(api, plant, agent, hp, grid, task, target, timeout, obstacle_rewar
     return timeout, reward, OUTCOME_TIMEOUT, STATUS_OK
 
 
-@jit
+@jit(nrt=False)
 def run_trials(api, plant, agent, hp, grid, targets, timeout, obstacle_reward, tasks, learning,
                rng_agent, buf, out, trace, hand):
     """One trial per entry of ``tasks`` (task k reaches sphere ``targets[k]``), records into

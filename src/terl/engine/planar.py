@@ -77,7 +77,7 @@ def record_step(trace, t, buf, cur):
                 trace[t, 3 * J + e * J + j] = buf.a_E[cur, e, j]
 
 
-@jit
+@jit(nrt=False)
 def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, learning,
               rng_env, rng_agent, buf, trace):
     """One trial from a random start posture; returns (steps, reward, outcome, status).
@@ -114,7 +114,7 @@ def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, l
     return timeout, reward, OUTCOME_TIMEOUT, STATUS_OK
 
 
-@jit
+@jit(nrt=False)
 def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
                rng_env, rng_agent, buf, out, trace):
     """Run one trial per entry of ``tasks``; write per-trial records into ``out``

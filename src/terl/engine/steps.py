@@ -10,13 +10,13 @@ from ..agents.terl import STATUS_OK, agent_start, agent_step
 from .planar import record_step, record_trial
 
 
-@jit
+@jit(nrt=False)
 def start(agent, hp, grid, task, learning, buf, rng_agent):
     """Compiled entry point of :func:`terl.agents.terl.agent_start`."""
     return agent_start(agent, hp, grid, task, learning, buf, rng_agent)
 
 
-@jit
+@jit(nrt=False)
 def step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, timed_out, u, trace):
     """Compiled entry point of :func:`terl.agents.terl.agent_step` (and the trace row)."""
     status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended,
