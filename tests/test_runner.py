@@ -149,3 +149,19 @@ def test_agent_files_of_the_expert_major_layout_still_load(tiny_config, tmp_path
     np.savez(tmp_path / "lanes" / "TERL__seed0.agent.npz", **legacy)
     with pytest.raises(ValueError, match="the saved W_A of TERL seed 0 has shape"):
         Lane.trained(small, tmp_path, "TERL", 0)
+
+
+def test_lanes_longest_first_orders_by_trials_times_experts():
+    """The pool starts the costliest lanes first (trials x experts); equal costs keep the
+    runs' order; every lane to run appears once."""
+    from types import SimpleNamespace
+
+    from terl.experiments.runner import lanes_longest_first
+
+    small = make_config("same", seeds=[0, 1], models=["SIM", "TERL"])
+    big = make_config("six-tasks", seeds=[0], models=["EXP", "TERL"])
+    jobs = [SimpleNamespace(config=small, todo=[("SIM", 0), ("TERL", 0), ("SIM", 1), ("TERL", 1)]),
+            SimpleNamespace(config=big, todo=[("EXP", 0), ("TERL", 0)])]
+    order = lanes_longest_first(jobs)
+    assert order == [(1, "TERL", 0), (1, "EXP", 0), (0, "TERL", 0), (0, "TERL", 1),
+                     (0, "SIM", 0), (0, "SIM", 1)]

@@ -372,7 +372,9 @@ class TERL:
         shapes = {"W_A": (D, E, J), "W_C": (D, E)}
         agent.state = AgentState(**{k: adopt_saved(k, arrays[f"state.{k}"], shapes.get(k, ()))
                                     for k in AgentState._fields})
-        agent.buf = Scratch(**{k: arrays[f"buf.{k}"] for k in Scratch._fields})
+        agent.buf = make_scratch(E, agent.grid, J)
+        for k in Scratch._fields:  # the saved step state, in this version's dtypes
+            np.copyto(getattr(agent.buf, k), arrays[f"buf.{k}"], casting="unsafe")
         agent.rng = np.random.default_rng()
         agent.rng.bit_generator.state = meta["rng"]
         agent.learning, agent.task = meta["learning"], meta["task"]

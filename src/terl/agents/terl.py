@@ -129,7 +129,7 @@ def make_scratch(n_experts: int, grid, n_actions: int | None = None) -> Scratch:
     E, I, D = n_experts, grid.start.shape[0], grid.n_features
     J = I if n_actions is None else n_actions
     z = np.zeros
-    return Scratch(z(I), z(I), z((3, I), np.int64), z((I, grid.n_per_dim)), z((2, D), np.int64),
+    return Scratch(z(I), z(I), z((3, I), np.int64), z((I, grid.n_per_dim)), z((2, D), np.uint64),
                    z((2, D)),
                    z(2, np.int64), z((2, E)), z((2, E)), z((2, E)), z((2, E, J)), z((2, J)),
                    z((2, E)), z(2), z(J), z(J), z(1), z(E), z(E), z(E), z(E), z(E),

@@ -151,23 +151,38 @@ def _desired(arm, action):
     return desired_posture(arm, float(action[0]), float(action[1]))
 
 
-def draw_snapshot(ax, lane: Lane, row: np.ndarray, task: int, title: str) -> None:
-    """Current posture, each expert's suggested posture (numbered), MIX and GHOST (Fig. 7)."""
+def draw_snapshot(ax, lane: Lane, row: np.ndarray, task: int, title: str):
+    """Current posture, each expert's suggested posture (numbered), MIX and GHOST (Fig. 7).
+
+    Returns ``update(row, title)``, which moves the drawn arms to another row of the trace
+    (the animation's frames, without drawing the axes again).
+    """
     arm = lane.plant.arm
     for name, (x, y) in zip(lane.task_names, lane.plant.targets):
         ax.add_patch(Circle((x, y), lane.config.arm.reach_radius,
                             color="tab:red" if name == lane.task_names[task] else "0.8"))
-    for e in range(lane.n_experts):
-        theta = _desired(arm, row[6 + 2 * e: 8 + 2 * e])
-        _draw_arm(ax, arm, theta, color="0.6", lw=0.8)
-        ax.annotate(str(e), hand_position(arm, *theta), fontsize=7, color="0.3")
-    _draw_arm(ax, arm, _desired(arm, row[4:6]), color="tab:blue", lw=2, ls="--", label="MIX")
-    _draw_arm(ax, arm, _desired(arm, row[2:4]), color="tab:orange", lw=2, ls=":", label="GHOST")
-    _draw_arm(ax, arm, row[0:2], color="k", lw=3, marker="o", label="current")
+    experts = [(_draw_arm(ax, arm, (0.0, 0.0), color="0.6", lw=0.8),
+                ax.annotate(str(e), (0.0, 0.0), fontsize=7, color="0.3"))
+               for e in range(lane.n_experts)]
+    mix = _draw_arm(ax, arm, (0.0, 0.0), color="tab:blue", lw=2, ls="--", label="MIX")
+    ghost = _draw_arm(ax, arm, (0.0, 0.0), color="tab:orange", lw=2, ls=":", label="GHOST")
+    current = _draw_arm(ax, arm, (0.0, 0.0), color="k", lw=3, marker="o", label="current")
     ax.set_xlim(-0.45, 0.65)
     ax.set_ylim(-0.55, 0.6)
     ax.set_aspect("equal")
-    ax.set_title(title, fontsize=9)
+
+    def update(row: np.ndarray, title: str) -> None:
+        for e, (line, label) in enumerate(experts):
+            theta = _desired(arm, row[6 + 2 * e: 8 + 2 * e])
+            line.set_data(*_arm_points(arm, *theta))
+            label.xy = label.xyann = hand_position(arm, *theta)
+        mix.set_data(*_arm_points(arm, *_desired(arm, row[4:6])))
+        ghost.set_data(*_arm_points(arm, *_desired(arm, row[2:4])))
+        current.set_data(*_arm_points(arm, row[0], row[1]))
+        ax.set_title(title, fontsize=9)
+
+    update(row, title)
+    return update
 
 
 def _trace_lane(config: Config, model: str, seed: int, task: int, trained_trials: int,
@@ -199,9 +214,13 @@ def reaching_gif(config: Config, path, seed: int = 0, trained_trials: int = 150,
     fig, ax = plt.subplots(figsize=(4, 4), dpi=70)
     frames = range(0, len(trace), every)
 
+    def title(t):
+        return f"TERL after {trained_trials} trials: step {t}"
+
+    update = draw_snapshot(ax, lane, trace[0], 0, title(0))
+
     def draw(t):
-        ax.clear()
-        draw_snapshot(ax, lane, trace[t], 0, f"TERL after {trained_trials} trials: step {t}")
+        update(trace[t], title(t))
         return []
 
     animation = FuncAnimation(fig, draw, frames=frames, blit=False)

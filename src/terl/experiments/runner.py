@@ -29,6 +29,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
     TimeElapsedColumn, TimeRemainingColumn
 
 from ..config import Config, ConfigError
+from ..agents.models import n_experts
 from ..engine.plants import PLANTS
 from .lane import lane_trial_count, run_lane_with_agent
 from .store import agent_path, lane_path, load_results, now, prepare_run_dir, \
@@ -222,6 +223,19 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
             else pa.concat_tables([j.tables[lane] for lane in j.todo]) for j in jobs]
 
 
+def lanes_longest_first(jobs) -> list[tuple[int, str, int]]:
+    """(job index, model, seed) of every lane to run, the costliest first (trials x experts,
+    a proxy of its time), so that the last lanes to start are short ones and no worker
+    idles long at the end.  The order changes no result: each lane depends on its seed
+    alone."""
+    def cost(lane):
+        config = jobs[lane[0]].config
+        return lane_trial_count(config) * n_experts(lane[1], config.agent, len(config.tasks))
+
+    return sorted(((i, m, s) for i, job in enumerate(jobs) for m, s in job.todo), key=cost,
+                  reverse=True)
+
+
 def _run_pool(jobs, workers, bar, task, finished, failed):
     ctx = mp.get_context("spawn")
     progress_queue = ctx.Queue()
@@ -236,11 +250,11 @@ def _run_pool(jobs, workers, bar, task, finished, failed):
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(progress_queue,)) as pool:
         futures = {}
-        for job in jobs:
-            config_dict = job.config.to_dict()
+        config_dicts = [job.config.to_dict() for job in jobs]
+        for i, model, seed in lanes_longest_first(jobs):
+            job = jobs[i]
             out = str(job.run_dir) if job.run_dir is not None else None
-            for model, seed in job.todo:
-                futures[pool.submit(_lane_job, config_dict, model, seed, out)] = (job, model, seed)
+            futures[pool.submit(_lane_job, config_dicts[i], model, seed, out)] = (job, model, seed)
         pending = set(futures)
         try:
             while pending:
@@ -276,11 +290,11 @@ def _run_ray(jobs, workers, address, bar, task, finished, failed):
     lane = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES)(_lane_job)
     refs = {}
     try:
-        for job in jobs:
-            config_dict = job.config.to_dict()
+        config_dicts = [job.config.to_dict() for job in jobs]
+        for i, model, seed in lanes_longest_first(jobs):
+            job = jobs[i]
             out = str(job.run_dir.resolve()) if job.run_dir is not None else None
-            for model, seed in job.todo:
-                refs[lane.remote(config_dict, model, seed, out)] = (job, model, seed)
+            refs[lane.remote(config_dicts[i], model, seed, out)] = (job, model, seed)
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
