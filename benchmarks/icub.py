@@ -27,7 +27,7 @@ from terl._jit import jit
 from terl.envs.icub import ICubScene, scene_step
 
 
-@jit
+@jit(nrt=False)
 def physics_loop(api, plant, n, theta, action):
     """``n`` compiled control steps under smoothly varying actions; returns the touches."""
     touches = 0

@@ -268,3 +268,22 @@ def test_the_3d_protocol_keeps_its_preset_label_with_its_agent_fields():  # deci
     assert make_config("icub", preset="paper").preset == "paper"
     assert make_config("icub", overrides=["agent.learn_actor_bias=true"]).preset == "custom"
     assert make_config("similar").agent.learn_actor_bias is True
+
+
+def test_the_compiled_plant_turns_mujocos_profiling_clock_off():  # decision 69
+    """c_api() clears mjcb_time (the bindings' clock, read at every timer of mj_step); a
+    step then measures no duration (the dynamics are the other tests' business)."""
+    import ctypes
+
+    import mujoco
+
+    from terl.envs.icub import c_api, mujoco_library
+
+    c_api()
+    assert ctypes.c_void_p.in_dll(mujoco_library(), "mjcb_time").value is None
+    scene = ICubScene(Config().icub)
+    model, data = scene.model, scene.data
+    mujoco.mj_resetData(model, data)
+    data.ctrl[:] = 0.3
+    mujoco.mj_step(model, data)
+    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration == 0.0  # no clock was read

@@ -321,15 +321,27 @@ class CApi(NamedTuple):
 
 
 @functools.lru_cache(maxsize=1)
-def c_api() -> CApi:
-    """:class:`CApi` from the ``libmujoco`` shipped with the ``mujoco`` package."""
-    mujoco = _mujoco()
-    folder = Path(mujoco.__file__).parent
+def mujoco_library() -> ctypes.CDLL:
+    """The ``libmujoco`` shipped with the ``mujoco`` package (the one its bindings use)."""
+    folder = Path(_mujoco().__file__).parent
     library = next(iter(sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob(
         "libmujoco*.dylib")) + sorted(folder.glob("mujoco*.dll"))), None)
     if library is None:
         raise RuntimeError(f"the mujoco package in {folder} ships no libmujoco shared library")
-    lib = ctypes.CDLL(str(library))
+    return ctypes.CDLL(str(library))
+
+
+@functools.lru_cache(maxsize=1)
+def c_api() -> CApi:
+    """:class:`CApi` from :func:`mujoco_library`.
+
+    Also turns MuJoCo's profiling timers off in this process (decision 69): the Python
+    bindings set ``mjcb_time``, and reading the clock at every timer of ``mj_step`` was
+    ~15 % of an iCub control step.  The timers only fill ``MjData.timer``, which terl never
+    reads; the dynamics do not change.  ``mujoco.set_mjcb_time`` sets a clock again.
+    """
+    lib = mujoco_library()
+    ctypes.c_void_p.in_dll(lib, "mjcb_time").value = None
     pointer = ctypes.c_size_t
 
     def function(name, restype, *argtypes):
