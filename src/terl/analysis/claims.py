@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 from scipy import stats
 
 from .stats import t_interval, welch
@@ -71,19 +72,18 @@ def claim(key: str, section: str, quote: str, statistic: dict) -> dict:
 
 def _block_end(table: pa.Table, model: str, block: int) -> dict:
     """{seed: the last learning-trial row of ``block``} (priors, learning shares, copies)."""
-    c = {k: table.column(k).to_pylist() for k in
-         ("model", "seed", "phase", "block", "trial", "actor_prior", "actor_learning",
-          "copied")}
+    rows = table.filter(pc.and_(pc.and_(pc.equal(table.column("model"), model),
+                                        pc.equal(table.column("phase"), "learn")),
+                                pc.equal(table.column("block"), block)))
+    c = {k: rows.column(k).to_pylist() for k in
+         ("seed", "trial", "actor_prior", "actor_learning", "copied")}
     out = {}
-    for i in range(len(c["seed"])):
-        if c["model"][i] == model and c["phase"][i] == "learn" and c["block"][i] == block:
-            seed = c["seed"][i]
-            if seed not in out or c["trial"][i] > out[seed]["trial"]:
-                out[seed] = {k: c[k][i] for k in ("trial", "actor_prior", "actor_learning")}
-    for i in range(len(c["seed"])):  # every copy made during the block, in order
-        if c["model"][i] == model and c["phase"][i] == "learn" and c["block"][i] == block \
-                and c["copied"][i][0] >= 0 and c["seed"][i] in out:
-            out[c["seed"][i]].setdefault("copies", []).append(tuple(c["copied"][i][:2]))
+    for i, seed in enumerate(c["seed"]):
+        if seed not in out or c["trial"][i] > out[seed]["trial"]:
+            out[seed] = {k: c[k][i] for k in ("trial", "actor_prior", "actor_learning")}
+    for i, seed in enumerate(c["seed"]):  # every copy made during the block, in order
+        if c["copied"][i][0] >= 0 and seed in out:
+            out[seed].setdefault("copies", []).append(tuple(c["copied"][i][:2]))
     return out
 
 

@@ -4,9 +4,12 @@ claims.json, figures."""
 from __future__ import annotations
 
 import base64
+import contextlib
+import multiprocessing as mp
 import json
 import platform
 import re
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numba
@@ -179,22 +182,31 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
     return "\n".join(parts)
 
 
+def snapshot_config(configs: dict[str, Config]) -> Config | None:
+    """The config Fig. 7 and the reaching GIF train their lanes with (a planar test's)."""
+    planar = {name: c for name, c in configs.items() if c.experiment.plant == "planar"}
+    return planar.get("similar") or next(iter(planar.values()), None)
+
+
+def snapshot_figures(config_dict: dict, out: str) -> dict:
+    """Fig. 7 and the reaching GIF, which train lanes of their own from the config alone
+    (a worker's entry point: arguments and result pickle)."""
+    config, out = Config.from_dict(config_dict), Path(out)
+    return {"fig7": P.fig7(config, out / "fig7.png"),
+            "gif": P.reaching_gif(config, out / "reaching.gif")}
+
+
 def draw_figures(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
                  run_dirs: dict[str, Path]) -> dict:
-    """Write every figure that the present experiments allow; return {name: path}."""
+    """Write every figure of the tables that the present experiments allow (all but
+    :func:`snapshot_figures`); return {name: path}."""
     paths = {}
     if "icub" in tables:
         paths.update(icub_figures(out, tables["icub"], configs["icub"], run_dirs["icub"]))
-    planar = {name: c for name, c in configs.items() if c.experiment.plant == "planar"}
-    if not planar:
-        return paths
     if any(t in tables for t in P.SEQUENTIAL):
         paths["fig3"] = P.fig3(tables, out / "fig3.png")
         paths["fig4"] = P.fig4(tables, out / "fig4.png")
         paths["fig5"] = P.fig5(tables, out / "fig5.png")
-    snapshot_config = planar.get("similar") or next(iter(planar.values()))
-    paths["fig7"] = P.fig7(snapshot_config, out / "fig7.png")
-    paths["gif"] = P.reaching_gif(snapshot_config, out / "reaching.gif")
     if "six-tasks" in tables:
         paths["fig8"] = P.fig8(tables["six-tasks"], out / "fig8.png")
         paths["fig9"] = P.fig9(tables["six-tasks"], out / "fig9.png")
@@ -295,15 +307,34 @@ def to_html(markdown: str, folder: Path) -> str:
             f"<style>{style}</style></head><body>{body}</body></html>")
 
 
+@contextlib.contextmanager
+def _beside(function, config: Config | None, out: Path):
+    """Run ``function(config_dict, out)`` in a second process while the caller goes on, where
+    this machine has a second core (else in this process, when asked); yields a callable
+    that returns its result ({} without a config)."""
+    from ..experiments.runner import default_workers
+
+    if config is None:
+        yield dict
+    elif default_workers() < 2:
+        yield lambda: function(config.to_dict(), str(out))
+    else:
+        with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+            future = pool.submit(function, config.to_dict(), str(out))
+            yield future.result
+
+
 def write_reproduction_report(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
                               command: str, run_dirs: dict[str, Path],
                               holdout: dict | None = None) -> dict:
     """Write report.md, report.html, verdicts.json, claims.json and the figures into ``out``;
     with ``holdout`` ({"seeds", "tables"}) also verdicts_holdout.json and claims_holdout.json."""
     out.mkdir(parents=True, exist_ok=True)
-    cells = table1(tables)
-    claims = all_claims(tables)
-    paths = draw_figures(out, tables, configs, run_dirs)
+    with _beside(snapshot_figures, snapshot_config(configs), out) as snapshots:
+        cells = table1(tables)
+        claims = all_claims(tables)
+        paths = draw_figures(out, tables, configs, run_dirs)
+        paths.update(snapshots())
     (out / "verdicts.json").write_text(json.dumps(cells, indent=2))
     (out / "claims.json").write_text(json.dumps(claims, indent=2))
     if holdout:
