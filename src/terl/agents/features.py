@@ -122,14 +122,21 @@ def features(grid, theta, s, window, offsets, index, value):
             row_sq += offsets[i, window[2, i] - window[0, i]]
             row_flat = row_flat * n + window[2, i]
         row_flat *= n
-        for k in range(window[0, last], window[1, last] + 1):
-            expo = _exponent(grid.squared, grid.sigma2, row_sq + offsets[last, k - window[0, last]])
+        # the row's exponents first, into value[nnz:] (a loop without branches or calls),
+        # then the kept ones compacted in place (they are written at or before where read)
+        lo, width = window[0, last], window[1, last] - window[0, last] + 1
+        for k in range(width):
+            value[nnz + k] = _exponent(grid.squared, grid.sigma2, row_sq + offsets[last, k])
+        kept = nnz
+        for k in range(width):
+            expo = value[nnz + k]
             if expo <= limit:
                 f = math.exp(e_min - expo)  # shifted by the minimum: no underflow
-                index[nnz] = row_flat + k
-                value[nnz] = f
+                index[kept] = row_flat + lo + k
+                value[kept] = f
                 total += f
-                nnz += 1
+                kept += 1
+        nnz = kept
         # advance the multi-index of the leading dimensions, the last of them fastest
         i = last - 1
         while i >= 0:
