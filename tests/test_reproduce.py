@@ -148,3 +148,25 @@ def test_write_docs_targets_the_source_checkouts_docs():
     from terl._source import project_docs_dir
     assert project_docs_dir() == Path(__file__).resolve().parents[1] / "docs"
 
+
+
+def test_snapshot_figures_are_the_same_beside_or_in_process(tmp_path, monkeypatch):
+    """Fig. 7 and the GIF come out byte for byte the same whether a second process draws
+    them (2+ cores) or this one (1 core); no planar config, no snapshot figures."""
+    from terl import make_config
+    from terl.analysis import reproduction
+    from terl.experiments import runner
+
+    config = make_config("similar", seeds=[0])
+    drawn = {}
+    for cores in (2, 1):
+        out = tmp_path / str(cores)
+        out.mkdir()
+        monkeypatch.setattr(runner, "default_workers", lambda cores=cores: cores)
+        with reproduction._beside(reproduction.snapshot_figures, config, out) as result:
+            paths = result()
+        assert set(paths) == {"fig7", "gif"}
+        drawn[cores] = {k: p.read_bytes() for k, p in paths.items()}
+    assert drawn[1] == drawn[2]
+    with reproduction._beside(reproduction.snapshot_figures, None, tmp_path) as result:
+        assert result() == {}

@@ -138,7 +138,7 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
                      f"on {task}; the PD move straight to {task}'s touch posture "
                      f"{np.round(g[f'posture_{task}'], 1).tolist()} deg touches "
                      f"{g[f'direct_{task}'] or 'nothing'} first |")
-    lines += [f"| 2. distinct targets | \|B − C\| = {100 * g['bc_distance_m']:.1f} cm "
+    lines += [f"| 2. distinct targets | \\|B − C\\| = {100 * g['bc_distance_m']:.1f} cm "
               f"({'a posture can touch both' if g['touch_both_possible'] else 'no posture touches both'}); "
               f"the shortest A-free path to B keeps {100 * g['detour_B_clearance_m']:.1f} cm from "
               f"C's touch zone, to C {100 * g['detour_C_clearance_m']:.1f} cm from B's |",
