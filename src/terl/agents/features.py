@@ -124,7 +124,7 @@ def features(grid, theta, s, window, offsets, index, value):
         row_flat *= n
         # the row's exponents first, into value[nnz:] (a loop without branches or calls),
         # then the kept ones compacted in place (they are written at or before where read)
-        lo, width = window[0, last], window[1, last] - window[0, last] + 1
+        first, width = window[0, last], window[1, last] - window[0, last] + 1
         for k in range(width):
             value[nnz + k] = _exponent(grid.squared, grid.sigma2, row_sq + offsets[last, k])
         kept = nnz
@@ -132,7 +132,7 @@ def features(grid, theta, s, window, offsets, index, value):
             expo = value[nnz + k]
             if expo <= limit:
                 f = math.exp(e_min - expo)  # shifted by the minimum: no underflow
-                index[kept] = row_flat + lo + k
+                index[kept] = row_flat + first + k
                 value[kept] = f
                 total += f
                 kept += 1

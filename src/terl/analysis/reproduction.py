@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import base64
 import contextlib
-import multiprocessing as mp
 import json
+import multiprocessing as mp
 import platform
 import re
 from concurrent.futures import ProcessPoolExecutor

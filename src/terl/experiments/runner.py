@@ -28,8 +28,8 @@ import pyarrow as pa
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
     TimeElapsedColumn, TimeRemainingColumn
 
-from ..config import Config, ConfigError
 from ..agents.models import n_experts
+from ..config import Config, ConfigError
 from ..engine.plants import PLANTS
 from .lane import lane_trial_count, run_lane_with_agent
 from .store import agent_path, lane_path, load_results, now, prepare_run_dir, \
