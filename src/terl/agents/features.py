@@ -19,6 +19,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._exp import exp
 from .._jit import jit
 
 
@@ -131,7 +132,7 @@ def features(grid, theta, s, window, offsets, index, value):
         for k in range(width):
             expo = value[nnz + k]
             if expo <= limit:
-                f = math.exp(e_min - expo)  # shifted by the minimum: no underflow
+                f = exp(e_min - expo)  # shifted by the minimum: no underflow
                 index[kept] = row_flat + first + k
                 value[kept] = f
                 total += f

@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._exp import exp
 from .._jit import jit
 from .features import features
 
@@ -149,7 +150,7 @@ def prior(gating_row, kappa, out):
         top = max(top, gating_row[e])
     total = 0.0
     for e in range(gating_row.shape[0]):
-        out[e] = math.exp((gating_row[e] - top) / kappa)
+        out[e] = exp((gating_row[e] - top) / kappa)
         total += out[e]
     for e in range(gating_row.shape[0]):
         out[e] /= total
@@ -173,8 +174,8 @@ def logistic(p):
     form is kept, so results are bit-identical to it wherever it is finite.
     """
     if p < -700.0:
-        return math.exp(p)
-    return 1.0 / (1.0 + math.exp(-p))
+        return exp(p)
+    return 1.0 / (1.0 + exp(-p))
 
 
 @jit(inline=True)
@@ -295,14 +296,14 @@ def actor_likelihood(a, a_E, sigma2, out):
         sq = 0.0
         for j in range(a_E.shape[1]):
             sq += (a[j] - a_E[e, j]) ** 2
-        out[e] = math.exp(-sq / (2.0 * sigma2))
+        out[e] = exp(-sq / (2.0 * sigma2))
 
 
 @jit(inline=True)
 def critic_likelihood(td_E, sigma2, out):
     """Eq. 19: l^CG_e = exp(-(delta^C_e)^2 / (2 sigma_CG^2))."""
     for e in range(td_E.shape[0]):
-        out[e] = math.exp(-(td_E[e] ** 2) / (2.0 * sigma2))
+        out[e] = exp(-(td_E[e] ** 2) / (2.0 * sigma2))
 
 
 @jit(inline=True)
