@@ -148,6 +148,7 @@ class OracleAgent:
         self.E, self.J = self.W_A.shape[0], self.W_A.shape[1]
         self.trained = np.zeros(n_tasks, bool)
         self.failure_rate = np.zeros(n_tasks)                            # decision 39b: phi_k = 0
+        self.failure_run = np.zeros(n_tasks)                             # decision 71: no run yet
         self.aN = np.zeros(self.J)
         self.record = {}
 
@@ -268,6 +269,9 @@ class OracleAgent:
             phi = self.failure_rate[self.task]
             phi = phi + c["failure_memory"] * (float(failed) - phi)      # decision 39b
             self.failure_rate[self.task] = phi
+            if c.get("failure_clock"):                                   # decision 71
+                run = self.failure_run[self.task] + self.t if ended and r <= 0 else 0.0
+                self.failure_run[self.task] = min(run, c["exploitation_steps"])
             if self.gated and c["recruit_copy"] and failed and phi > c["recruit_failure_rate"]:
                 self._recruit(self.W_A, self.b_A, self.W_AG, self.frozen_A)
                 self._recruit(self.W_C, self.b_C, self.W_CG, self.frozen_C)
@@ -276,6 +280,8 @@ class OracleAgent:
             M = c["exploitation_steps"]
             if c.get("failure_exploration"):
                 M = M * (1 - self.failure_rate[self.task])                # decision 62: M (1 - phi_k)
+            if c.get("failure_clock") and self.learning:                 # decision 71: the run's
+                M = max(M - self.failure_run[self.task], 0)              # steps already spent
             self.u = c["v"] if self.t <= M else self.u * (1 - c["beta"])  # Sec. 2.3.8
             a = self._act(fw["a_A"])
         self.record = dict(fw, a=None if a is None else a.copy(), delta=float(delta),

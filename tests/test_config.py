@@ -12,7 +12,7 @@ def test_presets_differ_exactly_in_the_documented_switches():
     diff = {k for k, v in reproduce.agent.__dict__.items() if getattr(paper.agent, k) != v}
     assert diff == set(PRESETS["paper"]) == {"noise", "epsilon", "learn_actor_bias",
                                              "eq16_posterior", "freeze_scope", "recruit_copy",
-                                             "baseline_rate"}
+                                             "baseline_rate", "failure_clock"}
     assert reproduce.agent.learn_critic_bias is False and paper.agent.learn_critic_bias is False
 
 

@@ -45,6 +45,7 @@ VARIANTS = [
     ("reproduce", ("agent.bootstrap_timeout=true",)), ("reproduce", ("agent.noise_reset=false",)),
     ("reproduce", ("agent.recruit_copy=false",)), ("reproduce", ("agent.baseline_rate='one'",)),
     ("reproduce", ("agent.failure_exploration=true",)),
+    ("reproduce", ("agent.failure_clock=false",)),  # no event ends here: the same as reproduce
     # non-default values of fields whose default (1.0, 0.0) would hide a misplaced one
     ("reproduce", ("features.sigma2=2.0", "arm.B_s=0.3")),
 ]
@@ -149,8 +150,10 @@ def compare_step(lane, oracle, t, row, ended, learning, gated):
         close(paper_layout(lane.agent, name), getattr(oracle, name), name, t)
 
 
-def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent):
-    """One trial of the compiled agent and the oracle on the same (compiled) arm.
+def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent, obstacle_at=None):
+    """One trial of the compiled agent and the oracle on the same (compiled) arm; with
+    ``obstacle_at`` the trial ends at that step by an event without reward (r = -0.5, as
+    the iCub's obstacle), unless the target was reached first.
 
     Returns the outcome, whether any expert was frozen (Sec. 2.3.7) in the trial and
     whether a copy was made at its end (decision 37).
@@ -173,14 +176,16 @@ def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent):
         prev, cur = cur, 1 - cur
         state = arm_step(arm, *state, buf.a[prev, 0], buf.a[prev, 1])
         reached = target_reached(arm, state[0], state[1], tx, ty, radius)
-        r = 1.0 if reached else 0.0
+        hit = t == obstacle_at and not reached
+        r = 1.0 if reached else -0.5 if hit else 0.0
         buf.theta[:] = state[:2]
-        _, u = compiled_step(*args, t, cur, r, reached, t == timeout, u, np.zeros((0, 0)))
-        oracle.step(np.array(state[:2]), r, reached, t == timeout)
-        compare_step(lane, oracle, t, cur, reached, learning, gated)
+        _, u = compiled_step(*args, t, cur, r, reached or hit, t == timeout, u, np.zeros((0, 0)))
+        oracle.step(np.array(state[:2]), r, reached or hit, t == timeout)
+        compare_step(lane, oracle, t, cur, reached or hit, learning, gated)
+        close(u, oracle.u, "exploitation level u (Sec. 2.3.8)", t)
         froze = froze or buf.frozen_A.any()
-        if reached:
-            return "target", froze, same_copies(lane, oracle)
+        if reached or hit:
+            return "target" if reached else "obstacle", froze, same_copies(lane, oracle)
     return "timeout", froze, same_copies(lane, oracle)
 
 
@@ -189,6 +194,7 @@ def same_copies(lane, oracle) -> bool:
     was made."""
     buf = lane.buf
     close(lane.agent.failure_rate, oracle.failure_rate, "failure rates (decision 39b)", "end")
+    close(lane.agent.failure_steps, oracle.failure_run, "failure runs (decision 71)", "end")
     ours = [(int(buf.copied[i]), int(buf.copied[i + 1])) for i in (0, 2) if buf.copied[i] >= 0]
     assert sorted(ours) == sorted(oracle.copied), (ours, oracle.copied)
     return bool(ours)
@@ -215,6 +221,27 @@ def test_the_failure_rate_delays_the_copy():  # decision 39b
         _, _, copied = lockstep_schedule(config, lane, oracle)
         first_copy.append(copied.index(True))
     assert first_copy[0] < first_copy[1] < first_copy[2], first_copy
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_failure_clock_matches_the_oracle(model):  # decision 71
+    config, lane, oracle, _ = setup(model, ("reproduce", ()))
+    rng_env, rng_agent = np.random.default_rng(1), np.random.default_rng(0)
+    M = config.agent.exploitation_steps  # 20 in the harness
+    schedule = [(0, True, 8)] * 3 + [(1, True, None), (0, False, None), (0, True, 8),
+                                     (0, True, None)]
+    run, runs = 0.0, []
+    for task, learning, obstacle_at in schedule:
+        outcome, _, _ = lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent,
+                                       obstacle_at)
+        if task == 0 and learning:  # decision 71, written out: 8 steps more, at most M, or 0
+            run = min(run + 8, M) if outcome == "obstacle" else 0.0
+        runs.append((outcome, float(lane.agent.failure_steps[0])))
+        assert runs[-1][1] == run, runs
+    # task 0's run rose to M and stayed there over task 1 and a frozen trial; a trial that
+    # ended on the target or by timeout ended it
+    assert [r for _, r in runs[:5]] == [8.0, 16.0, M, M, M], runs
+    assert runs[-1][1] == 0.0 and runs[-1][0] in ("target", "timeout"), runs
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=variant_id)

@@ -5,7 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from terl import make_config
 from terl.config import AgentConfig
+from terl.engine.planar import OUTCOMES
+from terl.experiments.lane import Lane
 
 from test_oracle import SCHEDULE, WEIGHTS, setup
 
@@ -25,11 +28,14 @@ CHANGES = {
     "scattered_bias_init": (0.5, "TERLs"), "recruit_copy": (False, "TERL"),
     "baseline_rate": ("one", "EXP"), "failure_memory": (0.4, "TERL"),
     "recruit_failure_rate": (0.0, "TERL"), "failure_exploration": (True, "SIM"),
+    "failure_clock": (False, "EXP"),
 }
 #: overrides that a change needs (a config that is refused otherwise)
 NEEDS = {"freeze_scope": ["agent.recruit_copy=false"]}
 #: changes tested on test_oracle's settled harness, where they act
 SETTLED = {"recruit_copy", "failure_memory", "recruit_failure_rate"}
+#: changes that act only where trials end by an event without reward: tested on the iCub
+ICUB = {"failure_clock"}
 #: overrides of both runs (the base and the changed one) where the default would hide a change
 BOTH = {"recruit_copy": ["agent.failure_memory=1.0"]}  # a copy at the first failure
 
@@ -39,6 +45,17 @@ def short_run(model, overrides=(), settled=False):
     _, lane, _, _ = setup(model, ("reproduce", tuple(overrides)), settled=settled)
     steps = [lane.trials(np.array([task]), learning)["steps"] for task, learning in SCHEDULE]
     return np.concatenate(steps), [getattr(lane.agent, name) for name in WEIGHTS]
+
+
+def icub_run(model, overrides=()):
+    """Per-trial reaching times and final weights of 10 short iCub trials of task B, some of
+    which end on the obstacle."""
+    config = make_config("icub", seeds=[0], models=[model],
+                         overrides=["icub.timeout=200", *overrides])
+    lane = Lane(config, model, 0)
+    out = lane.trials(np.zeros(10, dtype=np.int64), True)
+    assert (out["outcome"] == OUTCOMES.index("obstacle")).any()
+    return out["steps"], [getattr(lane.agent, name) for name in WEIGHTS]
 
 
 def test_every_agent_field_is_listed():
@@ -51,9 +68,12 @@ def test_changing_an_agent_field_changes_the_results(field):
     assert value != getattr(AgentConfig(), field)
     text = repr(value).replace("'", '"') if isinstance(value, str) else str(value).lower()
     settled, both = field in SETTLED, BOTH.get(field, [])
-    base_steps, base_weights = short_run(model, both, settled=settled)
-    steps, weights = short_run(model, [*both, f"agent.{field}={text}", *NEEDS.get(field, [])],
-                               settled)
+    changed = [*both, f"agent.{field}={text}", *NEEDS.get(field, [])]
+    if field in ICUB:
+        (base_steps, base_weights), (steps, weights) = icub_run(model), icub_run(model, changed)
+    else:
+        base_steps, base_weights = short_run(model, both, settled=settled)
+        steps, weights = short_run(model, changed, settled)
     same_weights = all(a.shape == b.shape and np.array_equal(a, b)
                        for a, b in zip(base_weights, weights))
     assert not (np.array_equal(base_steps, steps) and same_weights), field

@@ -370,7 +370,9 @@ class TERL:
         E, J = arrays["state.b_A"].shape
         D = agent.grid.n_features
         shapes = {"W_A": (D, E, J), "W_C": (D, E)}
-        agent.state = AgentState(**{k: adopt_saved(k, arrays[f"state.{k}"], shapes.get(k, ()))
+        saved = {k: arrays[f"state.{k}"] for k in AgentState._fields if f"state.{k}" in arrays}
+        saved.setdefault("failure_steps", np.zeros(agent.n_tasks))  # saved before decision 71
+        agent.state = AgentState(**{k: adopt_saved(k, saved[k], shapes.get(k, ()))
                                     for k in AgentState._fields})
         agent.buf = make_scratch(E, agent.grid, J)
         for k in Scratch._fields:  # the saved step state, in this version's dtypes

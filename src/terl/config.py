@@ -215,6 +215,12 @@ class AgentConfig(_Section):
                                       "the exploration phase of Sec. 2.3.8 starts early in the "
                                       "trials of a task that keeps failing, short trials "
                                       "included (decision 62)")
+    failure_clock: bool = param(True, "the clock of Sec. 2.3.8's exploitation phase runs on "
+                                "across a task's learning trials that end by an event without "
+                                "reward (an obstacle, another target): the next trial starts "
+                                "as many steps into the schedule as that run of trials lasted, "
+                                "at most M (decision 71; no effect where trials end only on "
+                                "success or timeout, as in 2D)")
     recruit_failure_rate: float = param(0.5, "recruit_copy acts only while the task's failure "
                                         "rate phi exceeds this (decision 39b)", "in [0, 1)",
                                         lambda x: 0 <= x < 1)
@@ -314,7 +320,7 @@ class GymConfig(_Section):
 #: nothing else.  ``reproduce`` is also the agent defaults.
 _PAPER = {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
           "eq16_posterior": "h_t-1", "freeze_scope": "current_task", "recruit_copy": False,
-          "baseline_rate": "one"}
+          "baseline_rate": "one", "failure_clock": False}
 PRESETS: dict[str, dict[str, Any]] = {
     "reproduce": {key: AgentConfig.__dataclass_fields__[key].default for key in _PAPER},
     "paper": _PAPER,

@@ -44,7 +44,8 @@ def agent_params(model: str, cfg: AgentConfig, external_features: bool = False) 
         gating_learned=gated, bootstrap_timeout=cfg.bootstrap_timeout,
         noise_reset=cfg.noise_reset, recruit_copy=cfg.recruit_copy,
         failure_memory=cfg.failure_memory,
-        failure_exploration=cfg.failure_exploration, recruit_failure_rate=cfg.recruit_failure_rate,
+        failure_exploration=cfg.failure_exploration, failure_clock=cfg.failure_clock,
+        recruit_failure_rate=cfg.recruit_failure_rate,
         baseline_share=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
         external_features=external_features)
 
@@ -77,7 +78,8 @@ def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_f
     return AgentState(W_A=W_A, b_A=b_A, W_C=np.zeros((n_features, E)), b_C=np.zeros(E),
                       W_AG=np.zeros((n_tasks, E)), W_CG=np.zeros((n_tasks, E)),
                       tie_rank=tie_rank, expert_of_task=expert_of_task,
-                      trained=np.zeros(n_tasks, dtype=np.bool_), failure_rate=np.zeros(n_tasks))
+                      trained=np.zeros(n_tasks, dtype=np.bool_), failure_rate=np.zeros(n_tasks),
+                      failure_steps=np.zeros(n_tasks))
 
 
 #: the axis order that turns a field saved expert-major (before decision 60) feature-major

@@ -60,6 +60,7 @@ class AgentParams(NamedTuple):
     recruit_copy: bool  #: a task settled on a frozen expert learns on a copy of it (decision 37)
     failure_memory: float  #: lambda of each task's running failure rate (decision 39b)
     failure_exploration: bool  #: M shrinks to M (1 - phi_k) for task k (decision 62)
+    failure_clock: bool  #: M shrinks by the task's run of failure-ended trials (decision 71)
     recruit_failure_rate: float  #: a copy needs the task's failure rate above this
     baseline_share: float  #: SIM/EXP g^L of their one expert: 1, or eq. 17's rank-0 share
     external_features: bool  #: the caller writes f_t into the buffers (a user feature map)
@@ -84,6 +85,7 @@ class AgentState(NamedTuple):
     expert_of_task: np.ndarray  #: (K,) int, the fixed expert of each task (SIM/EXP)
     trained: np.ndarray  #: (K,) bool, tasks that have had learning trials
     failure_rate: np.ndarray  #: (K,) running failure rate of each task's learning trials
+    failure_steps: np.ndarray  #: (K,) steps of each task's run of failure-ended trials, <= M
 
 
 class Scratch(NamedTuple):
@@ -252,12 +254,27 @@ def exploitation_level(t, u_prev, v, beta, M):
 
 
 @jit(inline=True)
-def exploitation_steps(hp, agent, task):
-    """M of Sec. 2.3.8 for ``task``: hp.exploitation_steps, or with the failure_exploration
-    switch M (1 - phi_k), phi_k the task's running failure rate (decision 62)."""
+def exploitation_steps(hp, agent, task, learning):
+    """M of Sec. 2.3.8 for ``task``: hp.exploitation_steps; with the failure_exploration
+    switch M (1 - phi_k), phi_k the task's running failure rate (decision 62); with the
+    failure_clock switch, in learning trials, less the steps of the task's run of
+    failure-ended trials (decision 71)."""
+    M = float(hp.exploitation_steps)
     if hp.failure_exploration:
-        return hp.exploitation_steps * (1.0 - agent.failure_rate[task])
-    return float(hp.exploitation_steps)
+        M = hp.exploitation_steps * (1.0 - agent.failure_rate[task])
+    if hp.failure_clock and learning:
+        M = max(M - agent.failure_steps[task], 0.0)
+    return M
+
+
+@jit(inline=True)
+def update_failure_steps(steps, ended, r, t, M):
+    """Decision 71 at the end of a learning trial of t steps: a trial that ended by an event
+    without reward (r <= 0) adds t to its task's run (at most M); a success or a timeout
+    ends the run."""
+    if ended and r <= 0.0:
+        return min(steps + t, float(M))
+    return 0.0
 
 
 @jit(inline=True)
@@ -632,11 +649,14 @@ def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended
             failed = timed_out if not ended else r <= 0.0
             agent.failure_rate[task] = update_failure_rate(agent.failure_rate[task], failed,
                                                            hp.failure_memory)
+            if hp.failure_clock:
+                agent.failure_steps[task] = update_failure_steps(
+                    agent.failure_steps[task], ended, r, t, hp.exploitation_steps)
             if hp.recruit_copy and hp.freezing and failed and \
                     agent.failure_rate[task] > hp.recruit_failure_rate:
                 recruit_after_failure(agent, hp, task, buf)
     if not (ended or timed_out):
-        u = exploitation_level(t, u, hp.v, hp.beta, exploitation_steps(hp, agent, task))
+        u = exploitation_level(t, u, hp.v, hp.beta, exploitation_steps(hp, agent, task, learning))
         noise_step(buf.a_N, hp.tau, hp.epsilon, rng_agent)
         executed_action(buf.a_A, buf.a_N, u, hp.centred_noise, buf.a[cur])
     return STATUS_OK, u
