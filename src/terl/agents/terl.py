@@ -268,11 +268,11 @@ def exploitation_steps(hp, agent, task, learning):
 
 
 @jit(inline=True)
-def update_failure_steps(steps, ended, r, t, M):
-    """Decision 71 at the end of a learning trial of t steps: a trial that ended by an event
-    without reward (r <= 0) adds t to its task's run (at most M); a success or a timeout
-    ends the run."""
-    if ended and r <= 0.0:
+def update_failure_steps(steps, cut_short, t, M):
+    """Decision 71 at the end of a learning trial of t steps: a trial ``cut_short`` (failed
+    and ended by an event: the obstacle, the other target) adds t to its task's run (at
+    most M); a success or a timeout ends the run."""
+    if cut_short:
         return min(steps + t, float(M))
     return 0.0
 
@@ -651,7 +651,7 @@ def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended
                                                            hp.failure_memory)
             if hp.failure_clock:
                 agent.failure_steps[task] = update_failure_steps(
-                    agent.failure_steps[task], ended, r, t, hp.exploitation_steps)
+                    agent.failure_steps[task], ended and failed, t, hp.exploitation_steps)
             if hp.recruit_copy and hp.freezing and failed and \
                     agent.failure_rate[task] > hp.recruit_failure_rate:
                 recruit_after_failure(agent, hp, task, buf)

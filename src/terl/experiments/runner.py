@@ -236,6 +236,18 @@ def lanes_longest_first(jobs) -> list[tuple[int, str, int]]:
                   reverse=True)
 
 
+def _lane_submissions(jobs, absolute=False):
+    """((config dict, model, seed, run directory or None), (job, model, seed)) of every lane
+    to run, in :func:`lanes_longest_first` order: the arguments of :func:`_lane_job` and the
+    key its result is filed under; ``absolute``: the run directory resolved (Ray workers)."""
+    config_dicts = [job.config.to_dict() for job in jobs]
+    for i, model, seed in lanes_longest_first(jobs):
+        job = jobs[i]
+        out = None if job.run_dir is None else str(job.run_dir.resolve() if absolute
+                                                   else job.run_dir)
+        yield (config_dicts[i], model, seed, out), (job, model, seed)
+
+
 def _run_pool(jobs, workers, bar, task, finished, failed):
     ctx = mp.get_context("spawn")
     progress_queue = ctx.Queue()
@@ -249,12 +261,7 @@ def _run_pool(jobs, workers, bar, task, finished, failed):
 
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
                              initargs=(progress_queue,)) as pool:
-        futures = {}
-        config_dicts = [job.config.to_dict() for job in jobs]
-        for i, model, seed in lanes_longest_first(jobs):
-            job = jobs[i]
-            out = str(job.run_dir) if job.run_dir is not None else None
-            futures[pool.submit(_lane_job, config_dicts[i], model, seed, out)] = (job, model, seed)
+        futures = {pool.submit(_lane_job, *args): key for args, key in _lane_submissions(jobs)}
         pending = set(futures)
         try:
             while pending:
@@ -290,11 +297,8 @@ def _run_ray(jobs, workers, address, bar, task, finished, failed):
     lane = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES)(_lane_job)
     refs = {}
     try:
-        config_dicts = [job.config.to_dict() for job in jobs]
-        for i, model, seed in lanes_longest_first(jobs):
-            job = jobs[i]
-            out = str(job.run_dir.resolve()) if job.run_dir is not None else None
-            refs[lane.remote(config_dicts[i], model, seed, out)] = (job, model, seed)
+        for args, key in _lane_submissions(jobs, absolute=True):  # each one cancellable below
+            refs[lane.remote(*args)] = key
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
