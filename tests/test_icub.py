@@ -62,7 +62,8 @@ def run_to(env, start_deg, target_deg):
 @pytest.mark.parametrize("sphere,reward,outcome", [("B", 1.0, "target"), ("A", -0.5, "obstacle")])
 def test_commanding_a_sphere_posture_touches_it(scene, sphere, reward, outcome):
     posture, gap = closest_posture(scene, scene.centres["ABC".index(sphere)])
-    start = posture + np.array([0.0, 0.0, 0.0, -25.0])  # elbow bent back: away from the spheres
+    # the elbow 25 deg away from the touch posture (back, unless that passes its 5.5 deg limit)
+    start = posture + np.array([0.0, 0.0, 0.0, -25.0 if posture[3] > 35.0 else 25.0])
     env = gym.make("terl/ICubReach-v0")
     env.reset(options={"posture": start})
     assert env.unwrapped.scene.touched() is None
@@ -159,14 +160,14 @@ def test_solved_at_is_the_first_window_above_the_level():
 def test_an_icub_run_of_one_model_and_other_seeds_is_reported(tmp_path):
     """`terl run icub --models EXP` once crashed in the report (Fig. 14 wanted TERL seed 0)."""
     from terl import make_config, run_experiment
-    from terl.analysis.paper_figures import fig14_lane
+    from terl.analysis.paper_figures import fig14_lanes
     from terl.analysis.report import report
 
     config = make_config("icub", seeds=[3], models=["EXP"],
                          overrides=["experiment.trials_per_task=[2, 2]",
                                     "experiment.forgetting_trials=1", "icub.timeout=60"])
     run_experiment(config, tmp_path, workers=1, progress=False)
-    assert fig14_lane(config, tmp_path) == ("EXP", 3)
+    assert fig14_lanes(config, tmp_path) == [("EXP", 3)]
     paths = report(tmp_path)
     for name in ("fig12", "fig13", "fig14"):
         assert paths[name].stat().st_size > 10_000
@@ -234,14 +235,30 @@ def test_the_compiled_loop_steps_the_plant_as_the_env_does():
 def test_the_default_scene_puts_the_obstacle_in_the_way_of_two_distinct_targets():
     """Issue 9's properties 1-2, geometrically: the straight PD move to each target's touch
     posture hits A; no posture touches both targets; the shortest A-free path to either
-    target keeps 2 cm from the other's touch zone."""
+    target keeps 2 cm from the other's touch zone; the touch postures of B and C are close
+    in joint space."""
     from terl.analysis.icub_scene import scene_geometry
 
     g = scene_geometry(Config())
     assert g["direct_B"] == "A" and g["direct_C"] == "A"
     assert not g["touch_both_possible"]
     assert min(g["detour_B_clearance_m"], g["detour_C_clearance_m"]) >= 0.02
-    assert 0 < g["joint_distance_deg"] < 180
+    assert 0 < g["joint_distance_deg"] < 25  # close: round 2 of the search built 25 deg apart
+
+
+def test_a_pd_move_can_ignore_the_spheres_on_its_way(scene):
+    """The scene search places A on the hand path of a PD move (decision 63, round 2): that
+    path must not end where some other scene's sphere happens to be touched."""
+    from terl.analysis.icub_scene import pd_move
+
+    posture, _ = closest_posture(scene, scene.centres[0])  # a move that touches A
+    touched, stopped = pd_move(scene, posture, steps=300)
+    elsewhere = ICubScene(apply_overrides(Config(), ["icub.sphere_A=[-0.25, -0.25, 0.35]"]).icub)
+    _, full = pd_move(scene, posture, steps=300, stop_on_touch=False)
+    _, full_elsewhere = pd_move(elsewhere, posture, steps=300, stop_on_touch=False)
+    assert touched is not None and len(stopped) < len(full) == 301
+    np.testing.assert_array_equal(full, full_elsewhere)
+    np.testing.assert_array_equal(full[:len(stopped)], stopped)
 
 
 def test_the_default_gains_move_the_hand_at_a_plausible_speed():  # decision 67

@@ -5,7 +5,8 @@ EXP runs on the search seeds (100-102, never the evaluation seeds 0-19).
     python tools/icub_scene_search.py --out runs/scene-search --candidates 24 \
         --constructed 16 --near-target 16 --behind --beside       # the search as run
 
-Candidates, in rounds (every row is kept in ``OUT/candidates.json``; rerunning resumes):
+Candidates, in rounds (every row is kept in ``OUT/candidates.json``; rerunning resumes, and
+scores the learning rules again where the agent or terl's source changed):
 round 1, the issue's starting point and ``--candidates`` perturbations of it (each sphere
 centre moved by up to ``--spread`` per axis, a fixed generator); round 2
 (``--constructed``), B and C at the hand positions of interior postures 25 deg apart, A on
@@ -39,6 +40,7 @@ to the action box centre) is measured for the gains in use and printed with the 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 from pathlib import Path
 
@@ -86,7 +88,8 @@ def constructed(n: int, seed: int = 1, separation_deg: float = 25.0,
             scene_reset(scene.api, scene.plant, q, np.zeros(4))
             hand.append(scene.hand())
         b, c = hand
-        _, path = pd_move(scene, np.degrees(q_b))
+        _, path = pd_move(scene, np.degrees(q_b), stop_on_touch=False)  # whatever the
+        # default scene's spheres: the pool depends on the rule's seed alone
         arc = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
         a = path[np.searchsorted(arc, rng.uniform(*along) * arc[-1])]
         if min(np.linalg.norm(a - b), np.linalg.norm(a - c)) > 2 * reach + 0.01:
@@ -277,6 +280,15 @@ def solve_trial(spheres: dict, trials: int) -> dict:
     return out
 
 
+def scored_with() -> str:
+    """What the learning scores (rules 2 and 4) depend on besides the spheres: the icub
+    protocol's agent section and terl's source hash; a cached row scored with another is
+    scored again (its geometry is kept)."""
+    from terl._source import source_hash
+    agent = json.dumps(config_of(START).to_dict()["agent"], sort_keys=True)
+    return f"{source_hash()[:12]}-{hashlib.sha256(agent.encode()).hexdigest()[:12]}"
+
+
 def dynamics(spheres: dict) -> dict:
     from terl.analysis.icub_scene import move_dynamics
     return move_dynamics(config_of(spheres))
@@ -306,7 +318,9 @@ def main():
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "candidates.json"
     rows = json.loads(path.read_text()) if path.exists() else []
-    done = {json.dumps(r["spheres"], sort_keys=True): r for r in rows}
+    cached = {json.dumps(r["spheres"], sort_keys=True): r for r in rows}
+    done = {}  # this pool's rows, in its order (cached rows of other pools are not kept)
+    scorer = scored_with()
 
     def save():
         path.write_text(json.dumps(list(done.values()), indent=1))
@@ -323,7 +337,12 @@ def main():
                  behind_obstacle(pool[ROUND1_BEST], (-48, -52, -56), scale)]
     for i, spheres in enumerate(pool):
         key = json.dumps(spheres, sort_keys=True)
-        row = done.setdefault(key, {"candidate": i, "spheres": spheres})
+        row = done.setdefault(key, cached.get(key, {"spheres": spheres}))
+        row["candidate"] = i
+        if row.get("scored_with") != scorer:  # scores of another agent or source: redone
+            for stage in ("screen", "confirm", "dynamics"):
+                row.pop(stage, None)
+            row["scored_with"] = scorer
         if "geometry" not in row:
             row["geometry"] = geometry(spheres)
             save()

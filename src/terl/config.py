@@ -270,11 +270,11 @@ class ICubConfig(_Section):
     timestep: float = param(0.002, "MuJoCo time step [s]", "in (0, 0.01]", lambda x: 0 < x <= 0.01)
     substeps: int = param(5, "MuJoCo steps per control step (5 x 2 ms = the paper's 10 ms)",
                           ">= 1", lambda x: x >= 1)
-    sphere_A: tuple = param((-0.390, 0.167, 0.239), "obstacle sphere A centre [m] (decision 63)",
+    sphere_A: tuple = param((-0.413, 0.191, 0.185), "obstacle sphere A centre [m] (decision 63)",
                             "3 numbers", _three)
-    sphere_B: tuple = param((-0.362, 0.102, 0.196), "target sphere B centre [m] (decision 63)",
+    sphere_B: tuple = param((-0.407, 0.023, 0.148), "target sphere B centre [m] (decision 63)",
                             "3 numbers", _three)
-    sphere_C: tuple = param((-0.417, 0.070, 0.259), "target sphere C centre [m] (decision 63)",
+    sphere_C: tuple = param((-0.419, 0.125, 0.120), "target sphere C centre [m] (decision 63)",
                             "3 numbers", _three)
     sphere_radius: float = param(0.0175, "sphere radius [m] (diameter 3.5 cm)", "> 0", _positive)
     touch: str = param("palm", "what touches a sphere: 'palm' (a sphere of palm_radius at the "

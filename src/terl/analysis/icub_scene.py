@@ -15,16 +15,20 @@ def action_of(scene, posture_deg):
     return (np.radians(posture_deg) - scene.low) / (scene.high - scene.low)
 
 
-def pd_move(scene, posture_deg, steps: int = 400):
-    """(first sphere touched or None, hand path (n, 3)) of the PD move to ``posture_deg``."""
+def pd_move(scene, posture_deg, steps: int = 400, stop_on_touch: bool = True):
+    """(first sphere touched or None, hand path (n, 3)) of the PD move to ``posture_deg``;
+    the path ends at the first touch, or (``stop_on_touch=False``) runs all ``steps``, so
+    that it does not depend on where the scene's spheres are."""
     scene.reset()
-    action, path = action_of(scene, posture_deg), [scene.hand()]
+    action, path, first = action_of(scene, posture_deg), [scene.hand()], None
     for _ in range(steps):
         _, _, touched = scene.step(action)
         path.append(scene.hand())
-        if touched is not None:
-            return touched, np.array(path)
-    return None, np.array(path)
+        if touched is not None and first is None:
+            first = touched
+            if stop_on_touch:
+                break
+    return first, np.array(path)
 
 
 def segment_gaps(scene, q0, q1, n: int = 24):

@@ -271,25 +271,19 @@ def fig13(table: pa.Table, path, window: int = 100) -> Path:
     return _icub_panels(table, "steps", "reaching time [steps]", path, window)
 
 
-def fig14_lane(config: Config, run_dir: Path) -> tuple[str, int] | None:
-    """The (model, seed) Fig. 14 draws: TERL's first finished seed, else the first finished
-    lane of another model (the run's models in order); None if no lane has finished."""
+def fig14_lanes(config: Config, run_dir: Path) -> list[tuple[str, int]]:
+    """The (model, seed) lanes Fig. 14 draws, one per model (TERL first, then the run's
+    models in order): each model's first finished seed; empty if no lane has finished."""
     models = sorted(config.experiment.models, key=lambda m: m != "TERL")
-    return next(((m, s) for m in models for s in config.experiment.seeds
-                 if agent_path(run_dir, m, s).exists()), None)
+    chosen = (next((s for s in config.experiment.seeds if agent_path(run_dir, m, s).exists()),
+                   None) for m in models)
+    return [(m, s) for m, s in zip(models, chosen) if s is not None]
 
 
-def fig14(config: Config, run_dir: Path, path) -> Path | None:
-    """Fig. 14: hand trajectories of a trained lane (frozen trials; TERL where the run has
-    it, :func:`fig14_lane`) for B and C around A.  None when no lane has finished."""
-    chosen = fig14_lane(config, Path(run_dir))
-    if chosen is None:
-        return None
-    model, seed = chosen
+def _hand_paths(ax, config: Config, run_dir: Path, model: str, seed: int) -> None:
+    """One panel of Fig. 14: the spheres and a frozen trial of B and of C of a lane."""
     lane = Lane.trained(config, run_dir, model, seed)
     icub = config.icub
-    fig = plt.figure(figsize=(6, 5))
-    ax = fig.add_subplot(projection="3d")
     u = np.linspace(0, 2 * np.pi, 24)
     w = np.linspace(0, np.pi, 12)
     for name, colour in (("A", "tab:red"), ("B", "tab:green"), ("C", "tab:blue")):
@@ -308,11 +302,25 @@ def fig14(config: Config, run_dir: Path, path) -> Path | None:
     ax.scatter(*path_xyz[0], color="k", s=20, label="start")
     limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
     ax.set_box_aspect(limits[:, 1] - limits[:, 0])  # metres are metres on every axis
+    ax.locator_params(axis="x", nbins=4)  # readable ticks on the short axis
     ax.set_xlabel("x [m] (backward)")
     ax.set_ylabel("y [m] (right)")
     ax.set_zlabel("z [m]")
-    ax.set_title(f"trained {model}, seed {seed}: hand trajectories")
+    ax.set_title(f"trained {model}, seed {seed}")
     ax.legend(fontsize=7, loc="upper left")
+
+
+def fig14(config: Config, run_dir: Path, path) -> Path | None:
+    """Fig. 14: hand trajectories of trained lanes (frozen trials of B and of C around A),
+    one panel per model of the run (:func:`fig14_lanes`).  None when no lane has finished."""
+    lanes = fig14_lanes(config, Path(run_dir))
+    if not lanes:
+        return None
+    fig = plt.figure(figsize=(6 * len(lanes), 5))
+    for i, (model, seed) in enumerate(lanes):
+        _hand_paths(fig.add_subplot(1, len(lanes), i + 1, projection="3d"), config, run_dir,
+                    model, seed)
+    fig.suptitle("hand trajectories of trained lanes (frozen trials)")
     return save(fig, path)
 
 

@@ -36,7 +36,7 @@ FIGURES = {"fig3": "Fig. 3 — reaching time in the three sequential tests",
            "fig11": "Fig. 11 — the iCub scene: obstacle A (red), targets B (green), C (blue)",
            "fig12": "Fig. 12 — iCub: reward per trial (100-trial mean)",
            "fig13": "Fig. 13 — iCub: reaching time per trial (100-trial mean)",
-           "fig14": "Fig. 14 — iCub: hand trajectories of a trained lane (TERL seed 0 in a full run)"}
+           "fig14": "Fig. 14 — iCub: hand trajectories of trained lanes (frozen trials; TERL and EXP seed 0 in a full run)"}
 
 
 def _ci(row, name, digits=0):
