@@ -19,21 +19,19 @@ from pathlib import Path
 
 import numpy as np
 
-OUTCOMES = ("target", "other", "obstacle", "timeout")
-
-
-def frozen_outcomes(run_dir: Path, model: str, seed: int, task: int, trials: int) -> dict:
-    """{outcome: (trials, median steps or None)} of ``trials`` frozen trials of ``task``."""
-    from terl.config import Config
-    from terl.engine.planar import OUTCOMES as CODES
+def frozen_outcomes(config, run_dir: Path, model: str, seed: int, task: int,
+                    trials: int) -> dict:
+    """{outcome: (trials, median steps or None)} of ``trials`` frozen trials of ``task``, from
+    a fresh lane holding the saved final agent (so each task's trials draw the same streams)."""
+    from terl.engine.planar import OUTCOMES
     from terl.experiments.lane import Lane
 
-    config = Config.from_toml(run_dir / "config.toml")
     out = Lane.trained(config, run_dir, model, seed).trials(np.full(trials, task), False)
-    names = np.array([CODES[o] for o in out["outcome"]])
-    return {k: (int((names == k).sum()),
-                int(np.median(out["steps"][names == k])) if (names == k).any() else None)
-            for k in OUTCOMES}
+    table = {}
+    for code, name in enumerate(OUTCOMES):
+        steps = out["steps"][out["outcome"] == code]
+        table[name] = (len(steps), int(np.median(steps)) if len(steps) else None)
+    return table
 
 
 def main():
@@ -51,7 +49,7 @@ def main():
     rows = []
     for model, seed in lanes:
         for task, name in enumerate(config.experiment.tasks):
-            row = frozen_outcomes(args.run_dir, model, seed, task, args.trials)
+            row = frozen_outcomes(config, args.run_dir, model, seed, task, args.trials)
             rows.append({"model": model, "seed": seed, "task": name, **row})
             print(f"{model:5s} seed {seed:2d} task {name}: " + "  ".join(
                 f"{k} {n:3d} ({'-' if s is None else s})" for k, (n, s) in row.items()),
