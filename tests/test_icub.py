@@ -268,6 +268,18 @@ def test_the_default_gains_move_the_hand_at_a_plausible_speed():  # decision 67
     assert 0.2 < d["peak_hand_speed_m_s"] < 1.0 and 0.5 < d["settle_1cm_s"] < 2.0
 
 
+def test_the_icub_protocols_M_follows_its_movement_time():  # decision 72, Sec. 2.3.8
+    from terl import make_config
+    from terl.analysis.movement import (icub_movement_steps, planar_movement_steps,
+                                        scaled_exploitation_steps)
+
+    planar, icub = make_config("similar"), make_config("icub")
+    planar_steps, icub_steps = planar_movement_steps(planar), icub_movement_steps(icub)
+    assert 40 < planar_steps < planar.agent.exploitation_steps == 100 < icub_steps  # Table 2's M
+    assert icub.agent.exploitation_steps == scaled_exploitation_steps(100, planar_steps, icub_steps)
+    assert make_config("icub", preset="paper").agent.exploitation_steps == 220  # a protocol value
+
+
 def test_a_trace_of_the_wrong_width_is_refused():
     from terl import make_config
     from terl.experiments.lane import Lane

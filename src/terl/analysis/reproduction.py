@@ -122,8 +122,10 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
     """The scene's properties 1-4 (issue 9), measured on the scene of ``config`` and on
     EXP's lanes of ``table``, and the per-seed outcomes of the transfer claim."""
     from .icub_scene import move_dynamics, scene_geometry
+    from .movement import icub_movement_steps, planar_movement_steps, scaled_exploitation_steps
     from .stats import welch
     g, d = scene_geometry(config), move_dynamics(config)
+    planar_steps, icub_steps = planar_movement_steps(Config()), icub_movement_steps(config)
     rewards = curves(table, value="reward")
     outcomes = curves(table, value="outcome")
     lines = ["| property | measurement |", "|---|---|"]
@@ -151,10 +153,16 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
                      f"trial {', '.join('never' if a is None else str(a) for a in at)} "
                      f"(median {np.median(solved) if solved else float('nan'):.0f}; "
                      f"{len(solved)} of {len(at)} seeds) |")
-    lines.append(f"| 4. dynamics | move from the start posture to the action box centre: peak hand "
-                 f"speed {d['peak_hand_speed_m_s']:.2f} m/s, within 1 cm of its end after "
-                 f"{d['settle_1cm_s']:.2f} s (gains {list(config.icub.kp)} N m/rad, critically "
-                 f"damped) |")
+    lines += [f"| 4. dynamics | move from the start posture to the action box centre: peak hand "
+              f"speed {d['peak_hand_speed_m_s']:.2f} m/s, within 1 cm of its end after "
+              f"{d['settle_1cm_s']:.2f} s (gains {list(config.icub.kp)} N m/rad, critically "
+              f"damped) |",
+              f"| 4. movement time | a move from the start posture with a random constant "
+              f"action: median {icub_steps:.0f} steps to within 1 cm of its end (the planar "
+              f"arm's from a random posture: {planar_steps:.0f}); the exploitation phase "
+              f"M = {config.agent.exploitation_steps} (Table 2's 100 × {icub_steps:.0f} / "
+              f"{planar_steps:.0f} = {scaled_exploitation_steps(100, planar_steps, icub_steps)}, "
+              f"decision 72) |"]
     parts = ["### Scene properties", "", "\n".join(lines), ""]
     c_first = {m: v[:, :500].mean(axis=1) for (m, b, t), v in rewards.items() if t == "C"}
     if {"TERL", "EXP"} <= set(c_first):

@@ -45,10 +45,12 @@ PROTOCOLS = {
     "icub": Protocol("icub", ("B", "C"), (5000, 5000), "Fig. 11-14",
                      "iCub right arm: reach B then C around obstacle A, TERL vs EXP",
                      models=("TERL", "EXP"), plant="icub",
-                     # Table 2's 3D column; decisions 65 (tolerance) and 66 (no actor bias)
+                     # Table 2's 3D column; decisions 65 (tolerance), 66 (no actor bias) and
+                     # 72 (M for this arm's movement time, terl.analysis.movement)
                      overrides=("features.grid_size=8", "features.tolerance=1e-8",
                                 "agent.sigma2_actor_gating=0.3", "agent.sigma2_critic_gating=0.3",
                                 "agent.eta_actor=2.0", "agent.eta_critic=0.2",
+                                "agent.exploitation_steps=220",
                                 *(f"agent.{k}={json.dumps(v)}" for k, v in
                                   PROTOCOL_AGENT_FIELDS["icub"].items()))),
 }
