@@ -9,6 +9,7 @@ import numpy as np
 
 from ..config import Config
 from ..envs.icub import HAND_SITE, SPHERES, ICubScene, posture_searches
+from .movement import settle_steps
 
 
 def action_of(scene, posture_deg):
@@ -114,6 +115,5 @@ def move_dynamics(config: Config, steps: int = 300) -> dict:
     path = np.array(path)
     dt = config.icub.timestep * config.icub.substeps
     speed = np.linalg.norm(np.diff(path, axis=0), axis=1) / dt
-    off = np.flatnonzero(np.linalg.norm(path - path[-1], axis=1) > 0.01)
     return {"peak_hand_speed_m_s": float(speed.max()),
-            "settle_1cm_s": float((off[-1] + 1) * dt if len(off) else 0.0)}
+            "settle_1cm_s": float(settle_steps(path) * dt)}

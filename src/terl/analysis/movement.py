@@ -22,7 +22,8 @@ import numpy as np
 
 from ..config import Config
 
-#: the hand is "there" within this distance [m] (as :func:`terl.analysis.icub_scene.move_dynamics`)
+#: the hand is "there" within this distance [m] (also property 4's settling time,
+#: :func:`terl.analysis.icub_scene.move_dynamics`)
 TOLERANCE = 0.01
 
 

@@ -126,6 +126,7 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
     from .stats import welch
     g, d = scene_geometry(config), move_dynamics(config)
     planar_steps, icub_steps = planar_movement_steps(Config()), icub_movement_steps(config)
+    planar_m = Config().agent.exploitation_steps  # Table 2's M
     rewards = curves(table, value="reward")
     outcomes = curves(table, value="outcome")
     lines = ["| property | measurement |", "|---|---|"]
@@ -160,8 +161,9 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
               f"| 4. movement time | a move from the start posture with a random constant "
               f"action: median {icub_steps:.0f} steps to within 1 cm of its end (the planar "
               f"arm's from a random posture: {planar_steps:.0f}); the exploitation phase "
-              f"M = {config.agent.exploitation_steps} (Table 2's 100 × {icub_steps:.0f} / "
-              f"{planar_steps:.0f} = {scaled_exploitation_steps(100, planar_steps, icub_steps)}, "
+              f"M = {config.agent.exploitation_steps} (Table 2's {planar_m} × {icub_steps:.0f} / "
+              f"{planar_steps:.0f} = "
+              f"{scaled_exploitation_steps(planar_m, planar_steps, icub_steps)}, "
               f"decision 72) |"]
     parts = ["### Scene properties", "", "\n".join(lines), ""]
     c_first = {m: v[:, :500].mean(axis=1) for (m, b, t), v in rewards.items() if t == "C"}
