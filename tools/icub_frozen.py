@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+
 def frozen_outcomes(config, run_dir: Path, model: str, seed: int, task: int,
                     trials: int) -> dict:
     """{outcome: (trials, median steps or None)} of ``trials`` frozen trials of ``task``, from

@@ -16,12 +16,12 @@ def action_of(scene, posture_deg):
     return (np.radians(posture_deg) - scene.low) / (scene.high - scene.low)
 
 
-def pd_move(scene, posture_deg, steps: int = 400, stop_on_touch: bool = True):
-    """(first sphere touched or None, hand path (n, 3)) of the PD move to ``posture_deg``;
-    the path ends at the first touch, or (``stop_on_touch=False``) runs all ``steps``, so
-    that it does not depend on where the scene's spheres are."""
+def hand_path(scene, action, steps: int, stop_on_touch: bool = False):
+    """(first sphere touched or None, hand path (n, 3)) of ``steps`` control steps of the
+    constant ``action`` from the scene's start posture; with ``stop_on_touch`` the path
+    ends at the first touch."""
     scene.reset()
-    action, path, first = action_of(scene, posture_deg), [scene.hand()], None
+    path, first = [scene.hand()], None
     for _ in range(steps):
         _, _, touched = scene.step(action)
         path.append(scene.hand())
@@ -30,6 +30,13 @@ def pd_move(scene, posture_deg, steps: int = 400, stop_on_touch: bool = True):
             if stop_on_touch:
                 break
     return first, np.array(path)
+
+
+def pd_move(scene, posture_deg, steps: int = 400, stop_on_touch: bool = True):
+    """(first sphere touched or None, hand path (n, 3)) of the PD move to ``posture_deg``;
+    the path ends at the first touch, or (``stop_on_touch=False``) runs all ``steps``, so
+    that it does not depend on where the scene's spheres are."""
+    return hand_path(scene, action_of(scene, posture_deg), steps, stop_on_touch)
 
 
 def segment_gaps(scene, q0, q1, n: int = 24):
@@ -106,13 +113,7 @@ def scene_geometry(config: Config) -> dict:
 def move_dynamics(config: Config, steps: int = 300) -> dict:
     """Property 4: the move from the start posture to the centre of the action box: peak
     hand speed [m/s] and the time [s] after which the hand stays within 1 cm of its end."""
-    scene = ICubScene(config.icub)
-    scene.reset()
-    path = [scene.hand()]
-    for _ in range(steps):
-        scene.step(np.full(4, 0.5))
-        path.append(scene.hand())
-    path = np.array(path)
+    _, path = hand_path(ICubScene(config.icub), np.full(4, 0.5), steps)
     dt = config.icub.timestep * config.icub.substeps
     speed = np.linalg.norm(np.diff(path, axis=0), axis=1) / dt
     return {"peak_hand_speed_m_s": float(speed.max()),

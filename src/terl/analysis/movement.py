@@ -67,17 +67,10 @@ def icub_movement_steps(config: Config, moves: int = 200, seed: int = 0) -> floa
 @lru_cache(maxsize=8)
 def _icub_movement_steps(icub, moves: int, seed: int) -> float:
     from ..envs.icub import ICubScene
+    from .icub_scene import hand_path
     scene = ICubScene(icub)
     rng = np.random.default_rng(seed)
-    times = []
-    for _ in range(moves):
-        scene.reset()
-        action = rng.random(4)
-        path = [scene.hand()]
-        for _ in range(icub.timeout):
-            scene.step(action)
-            path.append(scene.hand())
-        times.append(settle_steps(np.array(path)))
+    times = [settle_steps(hand_path(scene, rng.random(4), icub.timeout)[1]) for _ in range(moves)]
     return float(np.median(times))
 
 

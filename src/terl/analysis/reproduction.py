@@ -125,8 +125,9 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
     from .movement import icub_movement_steps, planar_movement_steps, scaled_exploitation_steps
     from .stats import welch
     g, d = scene_geometry(config), move_dynamics(config)
-    planar_steps, icub_steps = planar_movement_steps(Config()), icub_movement_steps(config)
-    planar_m = Config().agent.exploitation_steps  # Table 2's M
+    planar = Config()  # the planar arm and Table 2's M
+    planar_steps, icub_steps = planar_movement_steps(planar), icub_movement_steps(config)
+    planar_m = planar.agent.exploitation_steps
     rewards = curves(table, value="reward")
     outcomes = curves(table, value="outcome")
     lines = ["| property | measurement |", "|---|---|"]
