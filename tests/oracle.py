@@ -150,6 +150,10 @@ class OracleAgent:
         self.failure_rate = np.zeros(n_tasks)                            # decision 39b: phi_k = 0
         self.failure_run = np.zeros(n_tasks)                             # decision 71: no run yet
         self.aN = np.zeros(self.J)
+        # D75: eq. 14's distance in [0, 1] action units, or in radians of desired angle,
+        # the joint box the actions map onto (SPEC §1)
+        self.span2 = (np.ones(self.J) if self.c["gating_distance"] == "unit"
+                      else (grid["high"] - grid["low"]) ** 2)
         self.record = {}
 
     def priors(self, task):
@@ -235,7 +239,8 @@ class OracleAgent:
         if self.learning:
             f1, gA1, gC1, aE1, a1 = prev["f"], prev["g_A"], prev["g_C"], prev["a_E"], prev["a"]
             if self.gated:
-                lA = np.exp(-((a1 - aE1) ** 2).sum(1) / (2 * c["sigma2_actor_gating"]))   # eq. 14
+                lA = np.exp(-(self.span2 * (a1 - aE1) ** 2).sum(1)
+                            / (2 * c["sigma2_actor_gating"]))            # eq. 14
                 hA = posterior(lA, gA1)                                  # eq. 15
                 h16 = hA if c["eq16_posterior"] == "h_t" else self.h_A_prev
                 self.W_AG[self.task] += c["eta_actor_gating"] * delta * (h16 - gA1)       # eq. 16

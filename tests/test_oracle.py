@@ -46,6 +46,7 @@ VARIANTS = [
     ("reproduce", ("agent.recruit_copy=false",)), ("reproduce", ("agent.baseline_rate='one'",)),
     ("reproduce", ("agent.failure_exploration=true",)),
     ("reproduce", ("agent.failure_clock=false",)),  # no event ends here: the same as reproduce
+    ("reproduce", ("agent.gating_distance='plant'",)),
     # non-default values of fields whose default (1.0, 0.0) would hide a misplaced one
     ("reproduce", ("features.sigma2=2.0", "arm.B_s=0.3")),
 ]

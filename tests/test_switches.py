@@ -28,7 +28,7 @@ CHANGES = {
     "scattered_bias_init": (0.5, "TERLs"), "recruit_copy": (False, "TERL"),
     "baseline_rate": ("one", "EXP"), "failure_memory": (0.4, "TERL"),
     "recruit_failure_rate": (0.0, "TERL"), "failure_exploration": (True, "SIM"),
-    "failure_clock": (False, "EXP"),
+    "failure_clock": (False, "EXP"), "gating_distance": ("plant", "TERL"),
 }
 #: overrides that a change needs (a config that is refused otherwise)
 NEEDS = {"freeze_scope": ["agent.recruit_copy=false"]}

@@ -202,7 +202,8 @@ class TERL:
                               f"{MAX_FEATURES}): lower features.grid_size, pass fewer inputs "
                               f"or a feature_map")
         self.rng = agent_generator(self.seed, model)
-        self.hp = agent_params(model, self.agent_config, external_features=feature_map is not None)
+        self.hp = agent_params(model, self.agent_config, self.action_high - self.action_low,
+                               external_features=feature_map is not None)
         n_actions = len(self.action_low)
         self.state = initial_state(model, self.agent_config, self.n_tasks, n_actions, D, self.rng)
         self.buf = make_scratch(self.state.b_A.shape[0], self.grid, n_actions)
@@ -366,6 +367,7 @@ class TERL:
                                  g["scale"], float(g["sigma2"]), bool(g["squared"]),
                                  float(g["log_inv_tolerance"]))
         agent.hp = agent_params(agent.model, agent.agent_config,
+                                agent.action_high - agent.action_low,
                                 external_features=meta["inputs"] == "feature_map")
         E, J = arrays["state.b_A"].shape
         D = agent.grid.n_features

@@ -9,10 +9,11 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from .config import MODELS, PRESETS, Config, ConfigError, field_docs, preset_conflicts
+from .config import MODELS, PRESETS, TARGET_SETS, Config, ConfigError, field_docs, \
+    preset_conflicts
 from .envs.icub import ICubModelError
 from .experiments.protocols import PROTOCOLS, make_config, parse_choices, parse_seeds, \
-    trial_overrides
+    target_overrides, trial_overrides
 
 
 def _fields_epilog() -> str:
@@ -106,14 +107,17 @@ def main():
 @click.option("--out", type=click.Path(file_okay=False),
               help="run directory [default: runs/EXPERIMENT-PRESET-CONFIGHASH]; rerunning "
                    "into it resumes")
+@click.option("--targets", "target_set", type=click.Choice(list(TARGET_SETS)),
+              help="a named target set instead of the protocol's (six-transfer: D74, the "
+                   "six-task default; six-spec: the six targets read from the text; four)")
 @trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
 @workers_option
 @executor_option
 @address_option
 @no_progress_option
 @allow_code_change_option
-def run(experiment, seeds, models, preset, overrides, config_file, out, trials_per_task, workers,
-        executor, address, no_progress, allow_code_change):
+def run(experiment, seeds, models, preset, overrides, config_file, out, target_set,
+        trials_per_task, workers, executor, address, no_progress, allow_code_change):
     """Run one experiment of the paper (SPEC §5) and report it.
 
     Each model x seed is one lane; lanes run in parallel and are saved as
@@ -136,7 +140,8 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
         config = make_config(name, preset=preset if (preset or base is not None) else "reproduce",
                              seeds=parse_seeds(seeds) if seeds else None,
                              models=parse_choices(models, "--models", MODELS),
-                             overrides=[*trial_overrides(name, trials_per_task, base), *overrides],
+                             overrides=[*target_overrides(target_set),
+                                        *trial_overrides(name, trials_per_task, base), *overrides],
                              base=base)
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
@@ -313,6 +318,9 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
                    "[default: reproduce, or the --config file's agent fields]")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="override a config field in every variant (before the variant's fields)")
+@click.option("--targets", "target_set", type=click.Choice(list(TARGET_SETS)),
+              help="a named target set instead of the protocol's (six-transfer: D74, the "
+                   "six-task default; six-spec: the six targets read from the text; four)")
 @trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
 @click.option("--baseline", help="the variant the others are compared with (probability of "
                                  "improvement) [default: the grid file's, else the first]")
@@ -325,7 +333,7 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
 @no_progress_option
 @allow_code_change_option
 def sweep(experiment, config_file, grid, grid_file, seeds, models, preset, overrides,
-          trials_per_task, baseline, out, workers, executor, address, no_progress,
+          target_set, trials_per_task, baseline, out, workers, executor, address, no_progress,
           allow_code_change):
     """Run a grid of config variants of one experiment, resumably, and summarise it.
 
@@ -347,8 +355,8 @@ def sweep(experiment, config_file, grid, grid_file, seeds, models, preset, overr
             raise ConfigError(f"give an EXPERIMENT ({', '.join(PROTOCOLS)}) or --config FILE")
         plan = make_sweep(experiment, grid, grid_file, preset,
                           parse_seeds(seeds) if seeds else None,
-                          parse_choices(models, "--models", MODELS), trials_per_task, overrides,
-                          baseline, config_file)
+                          parse_choices(models, "--models", MODELS), trials_per_task,
+                          (*target_overrides(target_set), *overrides), baseline, config_file)
         check_executor(executor, address)
     except ConfigError as err:
         raise click.UsageError(str(err)) from None

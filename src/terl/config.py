@@ -224,6 +224,11 @@ class AgentConfig(_Section):
     recruit_failure_rate: float = param(0.5, "recruit_copy acts only while the task's failure "
                                         "rate phi exceeds this (decision 39b)", "in [0, 1)",
                                         lambda x: 0 <= x < 1)
+    gating_distance: str = param("unit", "units of eq. 14's distance ||a - a^A_e||: 'unit', "
+                                 "the actor's [0, 1] outputs, or 'plant', the plant's action "
+                                 "units (radians of desired joint angle on both arms; a Gymnasium "
+                                 "env's Box units), in which sigma_AG^2 is then read (D75)",
+                                 choices=("unit", "plant"))
     baseline_rate: str = param("main_expert", "g^L of SIM's and EXP's one expert per task: 'one' or "
                                "'main_expert', eq. 17's rank-0 share as TERL's main expert "
                                "(0.834; decision 38)", choices=("one", "main_expert"))
@@ -320,7 +325,7 @@ class GymConfig(_Section):
 #: nothing else.  ``reproduce`` is also the agent defaults.
 _PAPER = {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
           "eq16_posterior": "h_t-1", "freeze_scope": "current_task", "recruit_copy": False,
-          "baseline_rate": "one", "failure_clock": False}
+          "baseline_rate": "one", "failure_clock": False, "gating_distance": "unit"}
 PRESETS: dict[str, dict[str, Any]] = {
     "reproduce": {key: AgentConfig.__dataclass_fields__[key].default for key in _PAPER},
     "paper": _PAPER,
@@ -385,9 +390,17 @@ class ExperimentConfig(_Section):
 
 #: SPEC §1: the four-target tests (A = B: same mapping; C-D 8.1 cm; A-D 28 cm).
 FOUR_TARGETS = {"A": (0.35, 0.01), "B": (0.35, 0.01), "C": (0.39, 0.31), "D": (0.46, 0.27)}
-#: SPEC §1: the six-target test (Fig. 6), clusters {A, C, E} and {B, D, F}.
-SIX_TARGETS = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.41, 0.045), "D": (0.39, 0.30),
-               "E": (0.35, 0.08), "F": (0.40, 0.23)}
+#: SPEC §1: the six-target test (Fig. 6) as read from the text alone, clusters {A, C, E}
+#: and {B, D, F}.
+SIX_TARGETS_SPEC = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.41, 0.045),
+                    "D": (0.39, 0.30), "E": (0.35, 0.08), "F": (0.40, 0.23)}
+#: D74: the six targets derived from the paper's transfer structure
+#: (:func:`terl.analysis.transfer_geometry.derive_six_targets`, tools/six_task_targets.py)
+SIX_TARGETS_TRANSFER = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.362, -0.079),
+                        "D": (0.372, 0.359), "E": (0.286, 0.07), "F": (0.52, 0.211)}
+#: named target sets (``--targets NAME``)
+TARGET_SETS = {"four": FOUR_TARGETS, "six-spec": SIX_TARGETS_SPEC,
+               "six-transfer": SIX_TARGETS_TRANSFER}
 
 SECTIONS = {"experiment": ExperimentConfig, "arm": ArmConfig, "features": FeatureConfig,
             "agent": AgentConfig, "icub": ICubConfig, "gym": GymConfig}

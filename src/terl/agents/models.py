@@ -26,9 +26,12 @@ from ..config import AgentConfig, MODELS
 from .terl import AgentParams, AgentState
 
 
-def agent_params(model: str, cfg: AgentConfig, external_features: bool = False) -> AgentParams:
-    """The kernel parameters of ``model`` under the agent config ``cfg``; with
-    ``external_features`` the caller supplies eq. 1's features (a user feature map)."""
+def agent_params(model: str, cfg: AgentConfig, action_span, external_features: bool = False
+                 ) -> AgentParams:
+    """The kernel parameters of ``model`` under the agent config ``cfg`` for a plant whose
+    action entry j spans ``action_span[j]`` of its own units (the [0, 1] action's range:
+    radians of desired joint angle on the arms); with ``external_features`` the caller
+    supplies eq. 1's features (a user feature map)."""
     gated = model in ("TERL", "TERLs")
     return AgentParams(
         kappa=cfg.kappa, sigma2_actor_gating=cfg.sigma2_actor_gating,
@@ -47,7 +50,15 @@ def agent_params(model: str, cfg: AgentConfig, external_features: bool = False) 
         failure_exploration=cfg.failure_exploration, failure_clock=cfg.failure_clock,
         recruit_failure_rate=cfg.recruit_failure_rate,
         baseline_share=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
-        external_features=external_features)
+        external_features=external_features, gating_scale=gating_scale(cfg, action_span))
+
+
+def gating_scale(cfg: AgentConfig, action_span) -> np.ndarray:
+    """Eq. 14's weight of each action entry's squared difference: 1 (``gating_distance =
+    'unit'``, the actor's [0, 1] units) or the entry's squared span (``'plant'``: the
+    plant's units, D75)."""
+    span = np.asarray(action_span, float)
+    return np.ones(len(span)) if cfg.gating_distance == "unit" else span * span
 
 
 def main_expert_share(cfg: AgentConfig) -> float:

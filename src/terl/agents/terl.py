@@ -64,6 +64,7 @@ class AgentParams(NamedTuple):
     recruit_failure_rate: float  #: a copy needs the task's failure rate above this
     baseline_share: float  #: SIM/EXP g^L of their one expert: 1, or eq. 17's rank-0 share
     external_features: bool  #: the caller writes f_t into the buffers (a user feature map)
+    gating_scale: np.ndarray  #: (J,) eq. 14's weight of each action entry's squared difference
 
 
 class AgentState(NamedTuple):
@@ -307,12 +308,14 @@ def td_error(t, terminal, r, v_t, v_prev, gamma):
 # --- gating networks: learning ------------------------------------------------
 
 @jit(inline=True)
-def actor_likelihood(a, a_E, sigma2, out):
-    """Eq. 14: l^AG_e = exp(-||a_{t-1} - a^A_{e,t-1}||^2 / (2 sigma_AG^2))."""
+def actor_likelihood(a, a_E, sigma2, scale, out):
+    """Eq. 14: l^AG_e = exp(-||a_{t-1} - a^A_{e,t-1}||^2 / (2 sigma_AG^2)), the distance
+    measured with ``scale[j]`` per squared entry (1: the actor's [0, 1] units; the squared
+    span of joint j: the plant's units, D75)."""
     for e in range(a_E.shape[0]):
         sq = 0.0
         for j in range(a_E.shape[1]):
-            sq += (a[j] - a_E[e, j]) ** 2
+            sq += scale[j] * (a[j] - a_E[e, j]) ** 2
         out[e] = exp(-sq / (2.0 * sigma2))
 
 
@@ -518,7 +521,7 @@ def learn(agent, hp, task, buf, prev, cur, delta):
     """All step-t updates from delta_t, delta^C_t (``buf.td_E``) and the t-1 quantities."""
     g_A, g_C, a_prev, a_E = buf.g_A[prev], buf.g_C[prev], buf.a[prev], buf.a_E[prev]
     if hp.gating_learned:
-        actor_likelihood(a_prev, a_E, hp.sigma2_actor_gating, buf.likelihood)
+        actor_likelihood(a_prev, a_E, hp.sigma2_actor_gating, hp.gating_scale, buf.likelihood)
         posterior(buf.likelihood, g_A, buf.h_A[cur])  # eq. 15
         h = buf.h_A[cur] if hp.eq16_current_posterior else buf.h_A[prev]
         gating_update(agent.W_AG[task], hp.eta_actor_gating * delta, h, g_A)  # eq. 16

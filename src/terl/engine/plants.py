@@ -1,7 +1,9 @@
 """The plants a lane can drive: one interface for the planar arm, the iCub arm and any
 Gymnasium environment.
 
-A plant knows its number of actions (``n_joints``), the box its features span
+A plant knows its number of actions (``n_joints``), the range of its own units that each
+[0, 1] action entry spans (``action_span``: radians of desired joint angle on the arms,
+the Box's units of a Gymnasium environment), the box its features span
 (``low``, ``high``: joint angles [rad] for the arms, the observation entries for a
 Gymnasium environment), how to check a config before any work (``validate``) and how
 to run a block of trials of a lane's agent, filling the same per-trial records
@@ -32,6 +34,7 @@ class PlanarPlant:
         self.radius, self.timeout = a.reach_radius, a.timeout
         self.low = np.radians([a.shoulder_range_deg[0], a.elbow_range_deg[0]])
         self.high = np.radians([a.shoulder_range_deg[1], a.elbow_range_deg[1]])
+        self.action_span = self.high - self.low  # actions map onto the joint box
 
     @staticmethod
     def validate(config: Config) -> None:
@@ -58,6 +61,7 @@ class ICubPlant:
         self.timeout, self.obstacle_reward = config.icub.timeout, config.icub.obstacle_reward
         self.targets = np.array([SPHERES.index(name) for name in task_names], np.int64)
         self.low, self.high = self.scene.low, self.scene.high  # features span the action box
+        self.action_span = self.high - self.low
 
     @staticmethod
     def validate(config: Config) -> None:
@@ -83,6 +87,7 @@ class GymPlant:
         self.inputs = _inputs_from_spec(spec, None)
         self.action_low, self.action_high = action_bounds(self.env.action_space)
         self.n_joints = len(self.action_low)
+        self.action_span = self.action_high - self.action_low
         self.action_shape = self.env.action_space.shape
         self.task_names, self.task_option, self.timeout = task_names, g.task_option, g.timeout
 

@@ -54,7 +54,7 @@ class Lane:
         self.plant = PLANTS[config.experiment.plant](config, self.task_names)
         self.grid = feature_grid(config, self.plant.low, self.plant.high)
         self.rng_env, self.rng_agent, self.rng_schedule = lane_generators(seed, model)
-        self.hp = agent_params(model, config.agent)
+        self.hp = agent_params(model, config.agent, self.plant.action_span)
         self.agent = initial_state(model, config.agent, len(self.task_names),
                                    self.plant.n_joints, self.grid.n_features, self.rng_agent)
         self.n_experts = self.agent.b_A.shape[0]

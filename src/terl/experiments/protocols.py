@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 
-from ..config import FOUR_TARGETS, MODELS, PROTOCOL_AGENT_FIELDS, SIX_TARGETS, AgentConfig, \
-    Config, ConfigError, ExperimentConfig, apply_overrides, with_preset
+from ..config import FOUR_TARGETS, MODELS, PROTOCOL_AGENT_FIELDS, SIX_TARGETS_TRANSFER, \
+    TARGET_SETS, AgentConfig, Config, ConfigError, ExperimentConfig, apply_overrides, with_preset
 
 
 @dataclass(frozen=True)
@@ -36,11 +36,12 @@ PROTOCOLS = {
     "different": Protocol("different", ("A", "D"), (700, 700), "Fig. 3c, 4c, 5c",
                           "A then D: different mappings (targets 28 cm apart)"),
     "six-tasks": Protocol("six-tasks", ("A", "B", "C", "D", "E", "F"), (500,) * 6, "Fig. 6-9",
-                          "six targets in two clusters, learned in order, E = 30",
-                          targets=dict(SIX_TARGETS), n_experts=30),
+                          "six targets in two clusters (D74), learned in order, E = 30",
+                          targets=dict(SIX_TARGETS_TRANSFER), n_experts=30),
     "interleaved": Protocol("interleaved", ("A", "B", "C", "D", "E", "F"), (1500,), "Fig. 10",
-                            "the six targets, one task drawn uniformly per trial, E = 30",
-                            targets=dict(SIX_TARGETS), n_experts=30, schedule="interleaved",
+                            "the six targets (D74), one task drawn uniformly per trial, E = 30",
+                            targets=dict(SIX_TARGETS_TRANSFER), n_experts=30,
+                            schedule="interleaved",
                             forgetting_trials=0),
     "icub": Protocol("icub", ("B", "C"), (5000, 5000), "Fig. 11-14",
                      "iCub right arm: reach B then C around obstacle A, TERL vs EXP",
@@ -57,11 +58,13 @@ PROTOCOLS = {
 
 
 def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=None, models=None,
-                overrides=(), base: Config | None = None) -> Config:
+                overrides=(), base: Config | None = None, targets: str | None = None) -> Config:
     """The validated config of ``experiment`` with the given preset, seeds, models and
     ``section.key=value`` overrides (applied last).  ``base`` (e.g. a loaded TOML)
     replaces the protocol defaults; ``preset`` then sets only its defining fields
-    (:func:`terl.config.with_preset`), so every other field of ``base`` is kept."""
+    (:func:`terl.config.with_preset`), so every other field of ``base`` is kept.
+    ``targets`` names a target set of :data:`terl.config.TARGET_SETS` that replaces the
+    protocol's targets (before the overrides)."""
     protocol_overrides: tuple[str, ...] = ()
     if base is None:
         if experiment not in PROTOCOLS:
@@ -76,12 +79,22 @@ def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=No
         protocol_overrides = protocol.overrides
     config = with_preset(base, preset) if preset is not None else base
     config = apply_overrides(config, protocol_overrides)
-    extra = []
+    extra = [*target_overrides(targets)]
     if seeds is not None:
         extra.append(f"experiment.seeds={list(seeds)}")
     if models is not None:
         extra.append(f"experiment.models={list(models)!r}".replace("'", '"'))
     return apply_overrides(config, [*extra, *overrides])
+
+
+def target_overrides(name: str | None) -> tuple[str, ...]:
+    """``--targets NAME``: the ``targets.X=[x, y]`` overrides of a named target set."""
+    if name is None:
+        return ()
+    if name not in TARGET_SETS:
+        raise ConfigError(f"--targets {name!r} is not allowed: choose one of "
+                          f"{', '.join(TARGET_SETS)}")
+    return tuple(f"targets.{k}={list(v)}" for k, v in TARGET_SETS[name].items())
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:

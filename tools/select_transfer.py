@@ -1,0 +1,153 @@
+"""Choose the `reproduce` defaults of decision D75 (docs/decisions.md) by its rule.
+
+Runs (or resumes) one `terl sweep` per 2D test over the candidates of
+``tools/transfer_candidates.toml`` on the selection seeds (0-9), scores every candidate
+by the rule, prints the table and the ranking, and writes ``OUT/selection.json`` and
+``OUT/sensitivity.png`` (TERL - EXP per candidate and test, with 95% intervals).  The rule
+is fixed in decisions.md; this script only applies it.  The 3D check of the winner is
+a separate run (``terl run icub --set ...``), as the rule says.
+
+    python tools/select_transfer.py --out runs/select-d75
+    python tools/select_transfer.py --out runs/select-d75 --seeds 0-3   # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from terl.analysis.claims import all_claims, fig5_claims, overall_per_seed  # noqa: E402
+from terl.analysis.inspect import lock_ins  # noqa: E402
+from terl.analysis.stats import t_interval  # noqa: E402
+from terl.analysis.verdicts import table1  # noqa: E402
+from terl.experiments.protocols import parse_seeds  # noqa: E402
+from terl.experiments.sweep import Sweep, grid_file_variants, run_sweeps  # noqa: E402
+
+GRID = Path(__file__).with_name("transfer_candidates.toml")
+TESTS = ("same", "similar", "different", "six-tasks", "interleaved")
+#: D75's score: claim keys of the claims report, plus "no lock-in"
+SCORED = ("six_tasks_TERL<EXP", "interleaved_TERL<EXP", "six TERLs<TERL mean",
+          "interleaved TERLs<TERL mean", "no TERL lock-in", "six_tasks_transfer_A->C",
+          "six_tasks_transfer_A->E", "six_tasks_transfer_B->D", "six_tasks_transfer_B->F")
+MODELS = ("SIM", "EXP", "TERL", "TERLs")
+
+
+def score(tables: dict) -> dict:
+    """One candidate's admissibility inputs and score (D75)."""
+    claims = {c["claim"]: c for c in all_claims(tables)}
+    mean = {(t, m): float(overall_per_seed(tables[t], m).mean())
+            for t in ("six-tasks", "interleaved") for m in MODELS}
+    locked = lock_ins(tables["six-tasks"]) + lock_ins(tables["interleaved"])
+    held = {"six TERLs<TERL mean": mean["six-tasks", "TERLs"] < mean["six-tasks", "TERL"],
+            "interleaved TERLs<TERL mean":
+                mean["interleaved", "TERLs"] < mean["interleaved", "TERL"],
+            "no TERL lock-in": not locked}
+    held.update({k: bool(claims[k]["holds"]) for k in SCORED if k in claims})
+    cells = [c for c in table1(tables) if c["test"] in ("same", "similar", "different")]
+    return {"table1_mismatches": [f"{c['test']} {c['model']} {c['criterion']}" for c in cells
+                                  if c["match"] is False],
+            "fig5": {c["claim"]: c["holds"] for c in fig5_claims(tables)},
+            "scored": {k: held.get(k, False) for k in SCORED},
+            "score": sum(held.get(k, False) for k in SCORED),
+            "claims_held": sum(bool(c["holds"]) for c in claims.values()),
+            "claims": len(claims),
+            "terl_mean": (mean["six-tasks", "TERL"] + mean["interleaved", "TERL"]) / 2,
+            "means": {f"{t} {m}": v for (t, m), v in mean.items()},
+            "lock_ins": [list(x) for x in locked],
+            "difference": differences(tables)}
+
+
+def differences(tables: dict) -> dict:
+    """TERL - EXP per test: second-task first-50 (two-task tests), mean reaching time per
+    learning trial (six-task, interleaved); mean and 95% t interval over seeds."""
+    from terl.analysis.claims import first50
+    from terl.analysis.summary import curves
+
+    out = {}
+    for test, table in tables.items():
+        if test in ("six-tasks", "interleaved"):
+            d = overall_per_seed(table, "TERL") - overall_per_seed(table, "EXP")
+        else:
+            learn = curves(table)
+            second = next(t for (_, b, t) in learn if b == 1)
+            d = first50(learn, "TERL", 1, second) - first50(learn, "EXP", 1, second)
+        m, half = t_interval(d)
+        out[test] = {"mean": m, "low": m - half, "high": m + half}
+    return out
+
+
+def n_changed(variant) -> int:
+    base = dict(VARIANTS[0].fields)
+    return sum(base.get(k) != v for k, v in variant.fields)
+
+
+def ranking(scores: dict) -> list[str]:
+    """D75: the admissible candidates, best first (score, claims held, lower TERL mean,
+    fewer fields changed from K0)."""
+    first = VARIANTS[0].name
+    held_by_first = {k for k, v in scores[first]["fig5"].items() if v}
+    admissible = [c for c in scores if not scores[c]["table1_mismatches"]
+                  and all(scores[c]["fig5"][k] for k in held_by_first)]
+    changed = {v.name: n_changed(v) for v in VARIANTS}
+    return sorted(admissible, key=lambda c: (-scores[c]["score"], -scores[c]["claims_held"],
+                                             scores[c]["terl_mean"], changed[c]))
+
+
+def sensitivity_figure(scores: dict, path: Path) -> None:
+    fig, axes = plt.subplots(1, len(TESTS), figsize=(3.0 * len(TESTS), 3.2), sharey=False)
+    names = list(scores)
+    for ax, test in zip(axes, TESTS):
+        d = [scores[n]["difference"][test] for n in names]
+        y = np.arange(len(names))
+        ax.errorbar([x["mean"] for x in d], y,
+                    xerr=[[x["mean"] - x["low"] for x in d], [x["high"] - x["mean"] for x in d]],
+                    fmt="o", color="k", capsize=3)
+        ax.axvline(0, color="grey", lw=0.8)
+        ax.set_yticks(y, names)
+        ax.invert_yaxis()
+        ax.set_title(test)
+        ax.set_xlabel("TERL − EXP [steps]")
+    fig.suptitle("D75 candidates: TERL − EXP (second task's first 50 trials; six-task and "
+                 "interleaved: every trial), mean and 95% t interval over seeds", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+VARIANTS, BASELINE = grid_file_variants(GRID)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--seeds", default="0-9")
+    parser.add_argument("--workers", type=int)
+    args = parser.parse_args()
+    seeds = parse_seeds(args.seeds)
+    sweeps = [(Sweep(test, VARIANTS, "reproduce", tuple(seeds), MODELS, None, (), BASELINE),
+               args.out / test) for test in TESTS]
+    results = run_sweeps(sweeps, args.workers, label="select", summary=False)
+    scores = {v.name: score({test: results[args.out / test][v.name] for test in TESTS})
+              for v in VARIANTS}
+    order = ranking(scores)
+    for name, s in scores.items():
+        missed = [k for k, v in s["scored"].items() if not v]
+        print(f"{name}: Table 1 mismatches {s['table1_mismatches'] or 'none'}; score "
+              f"{s['score']}/{len(SCORED)} (missed {missed}); claims {s['claims_held']}/"
+              f"{s['claims']}; TERL mean {s['terl_mean']:.1f}; lock-ins {len(s['lock_ins'])}; "
+              f"Fig. 5 {s['fig5']}")
+    print(f"ranking (admissible, best first): {order}")
+    sensitivity_figure(scores, args.out / "sensitivity.png")
+    (args.out / "selection.json").write_text(json.dumps(
+        {"seeds": list(seeds), "scores": scores, "ranking": order}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
