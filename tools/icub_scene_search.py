@@ -4,6 +4,7 @@ EXP runs on the search seeds (100-102, never the evaluation seeds 0-19).
 
     python tools/icub_scene_search.py --out runs/scene-search --candidates 24 \
         --constructed 16 --near-target 16 --behind --beside       # the search as run
+    python tools/icub_scene_search.py --out runs/scene-search --transfer   # decision 76
 
 Candidates, in rounds (every row is kept in ``OUT/candidates.json``; rerunning resumes, and
 scores the learning rules again where the agent or terl's source changed):
@@ -14,7 +15,9 @@ the PD path to B at 40-70% of its length; round 3 (``--near-target``), the same 
 70-90%; round 4 (``--near-trained``, dropped: see decision 63), C near the posture at which
 a trained EXP touches B; round 5 (``--behind``), C = B rotated about the axis from the start
 hand position through A; round 6 (``--beside``), C beside the hand path of a trained EXP to
-B.  All with the ``[icub]`` defaults otherwise (gains, touch model, timeout) and the
+B; round 7 (``--transfer``, decision 76, by its own rule in ``transfer_search``), C beside
+B's trained route of the current scene, closest first.  All with the ``[icub]`` defaults
+otherwise (gains, touch model, timeout) and the
 ``icub`` protocol's agent.  The rule, fixed before the candidates ran (two changes on the
 way are recorded in decision 63):
 
@@ -200,6 +203,57 @@ def beside_path(base: dict, fractions=(0.5, 0.6, 0.7, 0.8), clearance: float = 0
     return out
 
 
+#: decision 76 (round 7): where along B's trained route, and C's touch-zone clearances from it
+TRANSFER_FRACTIONS = (0.6, 0.7, 0.8)
+TRANSFER_CLEARANCES = (0.005, 0.0075, 0.01, 0.015)
+TRANSFER_TURNS = tuple(range(0, 360, 45))
+
+
+def transfer_candidates(base: dict) -> list[dict]:
+    """Round 7 (decision 76): A and B of ``base``; C beside B's trained route (round 6's
+    construction) at every fraction, direction and touch-zone clearance of decision 76,
+    each row tagged with its clearance."""
+    out = []
+    for clearance in TRANSFER_CLEARANCES:
+        for c in beside_path(base, TRANSFER_FRACTIONS, clearance, TRANSFER_TURNS):
+            out.append({**c, "clearance": clearance})
+    return out
+
+
+def transfer_geometry(spheres: dict) -> dict:
+    """Decision 76's rule 1 inputs: reachability, the touch postures of B and C, the first
+    sphere each straight PD move touches, |B - C|, |A - C| and the joint distance from B's
+    touch posture to C's nearest one (no detour clearances)."""
+    from terl.analysis.icub_scene import pd_move, touch_posture
+    from terl.envs.icub import ICubModelError, ICubScene, check_spheres_reachable
+
+    config = config_of(spheres)
+    scene = ICubScene(config.icub)
+    try:
+        check_spheres_reachable(scene)
+    except ICubModelError as err:
+        return {"reachable": False, "why": str(err)}
+    centre = {k: np.array(spheres[k]) for k in "ABC"}
+    start = np.array(config.icub.start_posture_deg)
+    posture = {k: touch_posture(scene, centre[k], start) for k in ("B", "C")}
+    nearest_c = touch_posture(scene, centre["C"], posture["B"])
+    return {"reachable": True, "posture_B": posture["B"].round(1).tolist(),
+            "posture_C": posture["C"].round(1).tolist(),
+            "direct_B": pd_move(scene, posture["B"])[0], "direct_C": pd_move(scene, posture["C"])[0],
+            "bc_distance_m": float(np.linalg.norm(centre["B"] - centre["C"])),
+            "ac_distance_m": float(np.linalg.norm(centre["A"] - centre["C"])),
+            "joint_distance_deg": float(np.linalg.norm(posture["B"] - nearest_c))}
+
+
+def transfer_geometry_pass(g: dict) -> bool:
+    """Decision 76's rule 1 on the stored geometry of a candidate."""
+    from terl import Config
+    icub = Config().icub
+    reach = icub.sphere_radius + icub.palm_radius
+    return bool(g.get("reachable") and g["bc_distance_m"] > 2 * reach and
+                g["ac_distance_m"] > 2 * reach and g["direct_B"] == "A" and g["direct_C"] == "A")
+
+
 def overrides(spheres: dict) -> list[str]:
     return [f"icub.sphere_{k}={list(v)}" for k, v in spheres.items()]
 
@@ -256,11 +310,12 @@ def first_trials(spheres: dict, trials: int) -> dict:
     return out
 
 
-def exp_rewards(spheres: dict, seed: int, task: int, trials: int):
-    """EXP's rewards over its first ``trials`` trials of ``task`` (a fresh lane)."""
+def exp_learning(spheres: dict, seed: int, task: int, trials: int):
+    """EXP's rewards and outcomes over its first ``trials`` trials of ``task`` (a fresh
+    lane)."""
     from terl.experiments.lane import Lane
-    return Lane(config_of(spheres, [seed]), "EXP", seed).trials(np.full(trials, task),
-                                                                 True)["reward"]
+    rec = Lane(config_of(spheres, [seed]), "EXP", seed).trials(np.full(trials, task), True)
+    return rec["reward"], rec["outcome"]
 
 
 def solve_trial(spheres: dict, trials: int) -> dict:
@@ -272,11 +327,16 @@ def solve_trial(spheres: dict, trials: int) -> dict:
     from terl.experiments.runner import default_workers
     jobs = [(spheres, seed, k, trials) for k in (0, 1) for seed in SEARCH_SEEDS]
     with mp.get_context("spawn").Pool(min(len(jobs), default_workers())) as pool:
-        rewards = pool.starmap(exp_rewards, jobs)
+        learned = pool.starmap(exp_learning, jobs)
     n = len(SEARCH_SEEDS)
+    rewards = [r for r, _ in learned]
     out = {"solved_B": solved_at(rewards[:n]), "solved_C": solved_at(rewards[n:])}
     out["confirm_pass"] = all(s is not None and s >= 800 for s in out["solved_B"]) and \
         all(s is not None for s in out["solved_C"])
+    # decision 76: the share of B's last 1000 learning trials that end on C (outcome code)
+    from terl.engine.planar import OUTCOMES
+    last_b = np.concatenate([o[-1000:] for _, o in learned[:n]])
+    out["B_ends_on_C"] = float(np.mean(last_b == OUTCOMES.index("other")))
     return out
 
 
@@ -292,6 +352,61 @@ def scored_with() -> str:
 def dynamics(spheres: dict) -> dict:
     from terl.analysis.icub_scene import move_dynamics
     return move_dynamics(config_of(spheres))
+
+
+def transfer_search(out: Path, screen_trials: int, confirm_trials: int) -> dict | None:
+    """Round 7, decision 76's rule: C beside B's trained route of the D63 scene, the
+    smallest clearance first; returns the chosen row (every scored row is kept in
+    ``OUT/transfer_candidates.json``; rerunning resumes)."""
+    from terl import Config
+    icub = Config().icub
+    base = {k: tuple(getattr(icub, f"sphere_{k}")) for k in "ABC"}
+    path = out / "transfer_candidates.json"
+    cached = {json.dumps(r["spheres"], sort_keys=True): r
+              for r in (json.loads(path.read_text()) if path.exists() else [])}
+    scorer = scored_with()
+    rows = []
+    for i, c in enumerate(transfer_candidates(base)):
+        spheres = {k: c[k] for k in "ABC"}
+        row = cached.get(json.dumps(spheres, sort_keys=True), {"spheres": spheres})
+        row.update(candidate=i, clearance=c["clearance"])
+        if row.get("scored_with") != scorer:
+            for stage in ("screen", "confirm"):
+                row.pop(stage, None)
+            row["scored_with"] = scorer
+        rows.append(row)
+
+    def save():
+        path.write_text(json.dumps(rows, indent=1))
+
+    for clearance in TRANSFER_CLEARANCES:
+        level = [r for r in rows if r["clearance"] == clearance]
+        for row in level:
+            if "geometry" not in row:
+                row["geometry"] = transfer_geometry(row["spheres"])
+                save()
+            row["geometry"]["geometry_pass"] = transfer_geometry_pass(row["geometry"])
+        passing = sorted((r for r in level if r["geometry"]["geometry_pass"]),
+                         key=lambda r: (r["geometry"]["joint_distance_deg"], r["candidate"]))
+        print(f"clearance {100 * clearance:.2f} cm: {len(passing)} of {len(level)} pass rule 1",
+              flush=True)
+        for row in passing:
+            if "screen" not in row:
+                row["screen"] = first_trials(row["spheres"], screen_trials)
+                save()
+            if not row["screen"]["screen_pass"]:
+                continue
+            if "confirm" not in row:
+                row["confirm"] = solve_trial(row["spheres"], confirm_trials)
+                save()
+            c = row["confirm"]
+            print(f"  candidate {row['candidate']}: B {c['solved_B']} C {c['solved_C']}, "
+                  f"B's last 1000 trials on C {100 * c['B_ends_on_C']:.1f}%", flush=True)
+            if c["confirm_pass"] and c["B_ends_on_C"] <= 0.01:
+                row["dynamics"] = dynamics(row["spheres"])
+                save()
+                return row
+    return None
 
 
 def main():
@@ -312,10 +427,20 @@ def main():
     parser.add_argument("--near-target", type=int, default=0,
                         help="round 3: this many constructed candidates with A at 70-90%% of "
                              "the path to B (after round 2's)")
+    parser.add_argument("--transfer", action="store_true",
+                        help="round 7 alone (decision 76): C beside B's trained route of the "
+                             "current scene, by its own rule")
     parser.add_argument("--screen-trials", type=int, default=100)
     parser.add_argument("--confirm-trials", type=int, default=5000)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.transfer:
+        chosen = transfer_search(args.out, args.screen_trials, args.confirm_trials)
+        print("no candidate passes decision 76's rule" if chosen is None else
+              f"chosen: candidate {chosen['candidate']}: {chosen['spheres']}\n" +
+              json.dumps({k: chosen[k] for k in ("geometry", "screen", "confirm", "dynamics")},
+                         indent=1))
+        return
     path = args.out / "candidates.json"
     rows = json.loads(path.read_text()) if path.exists() else []
     cached = {json.dumps(r["spheres"], sort_keys=True): r for r in rows}
