@@ -83,14 +83,45 @@ def test_claims_json_and_report_section(tiny_reproduction):
 
 def test_holdout_seeds_get_their_own_table1_and_claims(tmp_path):
     result = reproduce(tmp_path, experiments=("same",), seeds=(0, 1), overrides=TINY,
-                       trials_per_task=6, progress=False, holdout_seeds=(2, 3))
-    held = json.loads((tmp_path / "report" / "claims_holdout.json").read_text())
-    assert {c["claim"] for c in held} >= {"fig5_same", "first_task_same_TERL<EXP"}
-    cells = json.loads((tmp_path / "report" / "verdicts_holdout.json").read_text())
-    assert len(cells) == 6 and (tmp_path / "holdout" / "same" / "lanes").is_dir()
-    seeds = set(load_results(tmp_path / "holdout" / "same").column("seed").to_pylist())
-    assert seeds == {2, 3}
-    assert "## Held-out seeds 2–3" in result["markdown"]
+                       trials_per_task=6, progress=False, holdout_seeds=[(2, 3), (4, 5)])
+    for label, seeds in (("2-3", {2, 3}), ("4-5", {4, 5})):
+        report = tmp_path / "report"
+        held = json.loads((report / f"claims_holdout_{label}.json").read_text())
+        assert {c["claim"] for c in held} >= {"fig5_same", "first_task_same_TERL<EXP"}
+        cells = json.loads((report / f"verdicts_holdout_{label}.json").read_text())
+        assert len(cells) == 6 and (tmp_path / "holdout" / label / "same" / "lanes").is_dir()
+        lanes = load_results(tmp_path / "holdout" / label / "same")
+        assert set(lanes.column("seed").to_pylist()) == seeds
+    text = result["markdown"]
+    assert "## Held-out seeds 2–3" in text and "## Held-out seeds 4–5" in text
+    assert "| claim | seeds 0–1 | seeds 2–3 | seeds 4–5 |" in text
+
+
+def test_six_task_claims_on_both_target_sets_and_the_first_task_evidence(tiny_reproduction):
+    out, result = tiny_reproduction
+    report = out / "report"
+    spec = json.loads((report / "claims_six-spec.json").read_text())
+    assert {"six_tasks_TERL<EXP", "six_tasks_transfer_B->F", "interleaved_TERL<EXP"} <= \
+        {c["claim"] for c in spec}
+    from terl.config import SIX_TARGETS_SPEC, SIX_TARGETS_TRANSFER
+    assert load_results(out / "six-spec" / "six-tasks") is not None
+    from terl.config import Config
+    assert Config.from_toml(out / "six-spec" / "six-tasks" / "config.toml").targets == \
+        SIX_TARGETS_SPEC
+    assert Config.from_toml(out / "six-tasks" / "config.toml").targets == SIX_TARGETS_TRANSFER
+    gains = json.loads((report / "first_task.json").read_text())
+    assert {(g["test"], g["actor_bias_init"]) for g in gains} == \
+        {(t, b) for t in ("same", "similar") for b in (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)}
+    one = Config.from_toml(out / "first-task" / "same-bias0.7" / "config.toml")
+    assert one.agent.actor_bias_init == 0.7 and one.agent.n_experts == 30
+    assert one.experiment.tasks == ("A",)
+    text = result["markdown"]
+    assert "### Six tasks and interleaved on the text-read targets (six-spec)" in text
+    assert "### The first task against the initial spread of the actor biases" in text
+    assert (report / "first_task.png").stat().st_size > 10_000
+    icub = {c["claim"] for c in result["icub_claim_list"]}
+    assert icub == {"icub_C_first500_TERL>EXP", "icub_C_solved_TERL<EXP_C",
+                    "icub_C_solved_TERL<TERL_B", "icub_TERL_learns_C"}
 
 
 def test_reproduce_resumes_without_rerunning(tiny_reproduction):

@@ -166,16 +166,20 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, target_s
     console.print(f"figures: {paths['curves']}, {paths['forgetting_plot']}")
 
 
-def _holdout(text, seeds):
-    """--holdout-seeds: parsed, and disjoint from the seeds the defaults were chosen on."""
-    if not text:
-        return None
-    held = parse_seeds(text)
-    both = sorted(set(held) & set(seeds))
-    if both:
-        raise ConfigError(f"--holdout-seeds {text!r} is not allowed: seed(s) "
-                          f"{', '.join(map(str, both))} are also in --seeds")
-    return held
+def _holdouts(texts, seeds) -> list[tuple[int, ...]]:
+    """--holdout-seeds (repeatable): each set parsed, disjoint from the seeds the defaults
+    were chosen on and from the other sets."""
+    sets, seen = [], set(seeds)
+    for text in texts:
+        held = parse_seeds(text)
+        both = sorted(set(held) & seen)
+        if both:
+            raise ConfigError(f"--holdout-seeds {text!r} is not allowed: seed(s) "
+                              f"{', '.join(map(str, both))} are also in --seeds or in another "
+                              f"--holdout-seeds")
+        sets.append(held)
+        seen |= set(held)
+    return sets
 
 
 def _seeds_or_default(seeds):
@@ -199,9 +203,10 @@ def _seeds_or_default(seeds):
 @write_docs_option("docs/results.md (and docs/figures/reproduce/)")
 @trials_option("for a quick look: N trials per task (interleaved: N x 6) instead of the "
                "paper's counts")
-@click.option("--holdout-seeds", help="also run the 2D experiments on these held-out seeds "
-              "(N, A-B or A,B,...; the committed set: 10-19) and report their Table 1 and "
-              "claims; they must not overlap --seeds")
+@click.option("--holdout-seeds", multiple=True,
+              help="also run the experiments on these held-out seeds (N, A-B or A,B,...; "
+                   "repeatable; the committed sets: 10-19 and 20-29) and report their Table 1 "
+                   "and claims; they must not overlap --seeds or each other")
 @workers_option
 @no_progress_option
 @allow_code_change_option
@@ -211,8 +216,10 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
 
     OUT/report/ receives report.md, report.html (figures inline), verdicts.json
     (one entry per Table 1 cell), claims.json (each claim of Secs. 3.2-3.4 with its
-    statistic), fig3-fig14 and reaching.gif; with --holdout-seeds also
-    verdicts_holdout.json and claims_holdout.json.
+    statistic), fig3-fig14 and reaching.gif, claims_six-spec.json (the six-task and
+    interleaved claims on the text-read targets) and first_task.json/.png (the first
+    task against the actor biases' spread); with --holdout-seeds also
+    verdicts_holdout_LABEL.json and claims_holdout_LABEL.json per set.
     """
     from .analysis.reproduction import match_mark
     from .experiments import reproduce as R
@@ -221,7 +228,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
     try:
         experiments = parse_choices(only, "--only", R.EXPERIMENTS, R.EXPERIMENTS)
         seed_list = _seeds_or_default(seeds)
-        held = _holdout(holdout_seeds, seed_list)
+        held = _holdouts(holdout_seeds, seed_list)
         R.reproduction_configs(experiments, seed_list, preset, overrides,
                                trials_per_task)  # validate before any work
     except ConfigError as err:
@@ -239,9 +246,15 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
         mark = f"[{colour}]{match_mark(cell)}[/]"
         console.print(f"{cell['test']:>9} {cell['model']:>5} {cell['criterion']:<15} "
                       f"ours {cell['ours']}  paper {cell['paper']}  {mark}  p={cell['p_value']}")
-    claims = result["claim_list"]
-    console.print(f"claims of Secs. 3.2-3.4: {sum(c['holds'] for c in claims)} of {len(claims)} "
-                  f"hold; not holding: {', '.join(c['claim'] for c in claims if not c['holds']) or 'none'}")
+    sets = [("", result["claim_list"], result["icub_claim_list"])] + [
+        (f" (held-out {R.holdout_label(h['seeds'])})", h["claims"], h["icub_claims"])
+        for h in result["holdouts"]]
+    for label, claims, icub in sets:
+        for name, group in (("Secs. 3.2-3.4", claims), ("iCub", icub)):
+            if group:
+                console.print(f"claims of {name}{label}: {sum(c['holds'] for c in group)} of "
+                              f"{len(group)} hold; not holding: "
+                              f"{', '.join(c['claim'] for c in group if not c['holds']) or 'none'}")
     console.print(f"report: {result['report']}, {result['html']}, {result['verdicts']}, "
                   f"{result['claims']}" + (f"; {results_md}" if results_md else ""))
 

@@ -221,8 +221,9 @@ class AgentConfig(_Section):
                                 "as many steps into the schedule as that run of trials lasted, "
                                 "at most M (decision 71; no effect where trials end only on "
                                 "success or timeout, as in 2D)")
-    recruit_failure_rate: float = param(0.5, "recruit_copy acts only while the task's failure "
-                                        "rate phi exceeds this (decision 39b)", "in [0, 1)",
+    recruit_failure_rate: float = param(0.2, "recruit_copy acts only while the task's failure "
+                                        "rate phi exceeds this (decision 39b; 0.2 releases "
+                                        "near-miss lock-ins, D75)", "in [0, 1)",
                                         lambda x: 0 <= x < 1)
     gating_distance: str = param("unit", "units of eq. 14's distance ||a - a^A_e||: 'unit', "
                                  "the actor's [0, 1] outputs, or 'plant', the plant's action "

@@ -263,6 +263,88 @@ def no_forgetting_claim(tables: dict[str, pa.Table]) -> dict | None:
                   "checks": checks, "holds": not any(c["forgets"] for c in checks)})
 
 
+# --- the 3D test (Sec. 3.5, Figs. 12-13) ----------------------------------------------
+
+#: Fig. 12's measure of solving a task: the trial at which the 100-trial mean reward first
+#: exceeds this (decision 63's rule 4, the report's property 3)
+SOLVED_LEVEL, SOLVED_WINDOW = 0.8, 100
+#: a TERL lane "learns C" when its mean reward over the last 500 trials of C reaches this
+LEARNED_REWARD = 0.5
+
+
+def solved_at(rewards, window: int = SOLVED_WINDOW, level: float = SOLVED_LEVEL):
+    """Per seed: the trial at which the ``window``-trial mean reward first exceeds ``level``
+    (None if never)."""
+    out = []
+    for row in rewards:
+        mean = np.convolve(row, np.ones(window) / window, mode="valid")
+        above = np.flatnonzero(mean > level)
+        out.append(int(above[0]) + window if len(above) else None)
+    return out
+
+
+def _median_solved(rewards) -> float:
+    """The median over seeds of :func:`solved_at` (a seed that never solves counts as
+    after the last trial)."""
+    at = [len(r) + 1 if a is None else a for a, r in zip(solved_at(rewards), rewards)]
+    return float(np.median(at))
+
+
+def icub_claims(table: pa.Table) -> list[dict]:
+    """Sec. 3.5's claims on the iCub (B then C): TERL's early reward on C above EXP's
+    (Welch), C solved sooner than by EXP and than TERL's own B (median trial to a 100-trial
+    mean reward of 0.8), and every TERL seed learning C."""
+    rewards = curves(table, value="reward")
+    keys = {(m, t): k for k in rewards for (m, _, t) in [k]}
+    if not {("TERL", "B"), ("TERL", "C"), ("EXP", "C")} <= set(keys):
+        return []
+    terl_c, exp_c, terl_b = (rewards[keys[k]] for k in (("TERL", "C"), ("EXP", "C"),
+                                                        ("TERL", "B")))
+    quote = ("Reward acquired by TRL and EXP during learning of Task C and showing the "
+             "advantage of TRL over EXP due to its capacity for transfer")
+    first = comparison(-terl_c[:, :500].mean(axis=1), -exp_c[:, :500].mean(axis=1),
+                       "TERL", "EXP")
+    first["measure"] = "task C: first-500 mean reward, negated (lower is better)"
+    out = [claim("icub_C_first500_TERL>EXP", "3.5", quote, first)]
+    medians = {"TERL C": _median_solved(terl_c), "EXP C": _median_solved(exp_c),
+               "TERL B": _median_solved(terl_b)}
+    for other in ("EXP C", "TERL B"):
+        out.append(claim(f"icub_C_solved_TERL<{other.replace(' ', '_')}", "3.5",
+                         "Fig. 12: TERL learns C much faster than EXP and than its own B",
+                         {"test": f"median trial to a {SOLVED_WINDOW}-trial mean reward above "
+                                  f"{SOLVED_LEVEL} (never: after the last trial)",
+                          "medians": medians, "p_value": None,
+                          "holds": bool(medians["TERL C"] < medians[other])}))
+    last = terl_c[:, -500:].mean(axis=1)
+    out.append(claim("icub_TERL_learns_C", "3.5", "Fig. 12: TERL solves Task C",
+                     {"test": f"seeds whose mean reward over the last 500 trials of C is below "
+                              f"{LEARNED_REWARD}", "per_seed": [float(v) for v in last],
+                      "below": int((last < LEARNED_REWARD).sum()), "p_value": None,
+                      "holds": bool((last >= LEARNED_REWARD).all())}))
+    return out
+
+
+# --- the first task against the initial spread of the actor biases --------------------
+
+def first_task_gains(tables: dict) -> list[dict]:
+    """Per (test, actor_bias_init) of ``tables`` ({(test, bias): table of the first task
+    alone}): the first-WINDOW mean reaching time per model and TERL's gain over EXP and SIM
+    (baseline - TERL), mean and 95% t interval over seeds."""
+    rows = []
+    for (test, bias), table in sorted(tables.items()):
+        learn = curves(table)
+        task = next(t for (_, b, t) in learn if b == 0)
+        first = {m: first50(learn, m, 0, task) for m in ("TERL", "EXP", "SIM")}
+        row = {"test": test, "task": task, "actor_bias_init": bias}
+        for m, v in first.items():
+            row[m] = float(v.mean())
+        for baseline in ("EXP", "SIM"):
+            mean, half = t_interval(first[baseline] - first["TERL"])
+            row[f"gain_vs_{baseline}"] = {"mean": mean, "low": mean - half, "high": mean + half}
+        rows.append(row)
+    return rows
+
+
 def all_claims(tables: dict[str, pa.Table]) -> list[dict]:
     """Every claim that the present experiments allow, in the paper's order."""
     out = [*fig5_claims(tables), *first_task_claims(tables)]
@@ -307,6 +389,10 @@ def _statistic(c: dict) -> str:
             f"{m} {v['mean']:.0f}±{v['std']:.0f}" for m, v in c["values"].items()) + ")"
     if "seeds_with_pattern" in c:
         return f"{c['seeds_with_pattern']} of {c['seeds']} seeds (chance {c['chance']:.2f})"
+    if "medians" in c:
+        return ", ".join(f"{k} {v:.0f}" for k, v in c["medians"].items())
+    if "below" in c:
+        return f"{c['below']} of {len(c['per_seed'])} seeds below (lowest {min(c['per_seed']):.3f})"
     if "checks" in c:
         bad = [f"{x['test']} {x['task']}" for x in c["checks"] if x["forgets"]]
         return f"{len(c['checks'])} frozen tests; significantly worse: {', '.join(bad) or 'none'}"

@@ -21,7 +21,8 @@ from .. import __version__
 from ..config import Config
 from ..experiments.store import git_revision, now
 from . import paper_figures as P
-from .claims import all_claims, claims_markdown
+from .claims import all_claims, claims_markdown, first_task_gains, icub_claims, \
+    interleaved_claims, six_task_claims, solved_at, variance_claim
 from .metrics import task_metrics
 from .summary import curves
 from .verdicts import table1
@@ -105,17 +106,6 @@ def icub_markdown(table: pa.Table) -> str:
         lines.append(f"| {model} | {task} | {first:.3f} [{low:.3f}, {high:.3f}] | {last:.3f} | "
                      f"{steps[(model, block, task)][:, :500].mean():.0f} |")
     return "\n".join(lines) + "\n"
-
-
-def solved_at(rewards, window: int = 100, level: float = 0.8):
-    """Per seed: the trial at which the ``window``-trial mean reward first exceeds ``level``
-    (None if never)."""
-    out = []
-    for row in rewards:
-        mean = np.convolve(row, np.ones(window) / window, mode="valid")
-        above = np.flatnonzero(mean > level)
-        out.append(int(above[0]) + window if len(above) else None)
-    return out
 
 
 def icub_scene_markdown(table: pa.Table, config: Config) -> str:
@@ -234,21 +224,123 @@ def icub_figures(out: Path, table: pa.Table, config: Config, run_dir: Path) -> d
     return {name: path for name, path in paths.items() if path is not None}
 
 
+def seeds_title(seeds) -> str:
+    seeds = list(seeds)
+    return f"{seeds[0]}–{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) \
+        else ", ".join(map(str, seeds))
+
+
 def holdout_markdown(holdout: dict) -> str:
-    """The held-out seeds' Table 1 and claims (seeds never used to choose a default)."""
-    seeds = holdout["seeds"]
-    parts = [f"## Held-out seeds {seeds[0]}–{seeds[-1]}" if list(seeds) == list(
-        range(seeds[0], seeds[-1] + 1)) else f"## Held-out seeds {', '.join(map(str, seeds))}",
-        "", "The same 2D experiments and preset on seeds that were never used to choose a "
-        "default (docs/decisions.md, row 39): Table 1 and the claims, by the same rules.", ""]
+    """A held-out seed set's Table 1 and claims (seeds never used to choose a default)."""
+    parts = [f"## Held-out seeds {seeds_title(holdout['seeds'])}", "",
+             "The same experiments and preset on seeds that were never used to choose a "
+             "default (docs/decisions.md, D39, D75): Table 1 and the claims, by the same rules.",
+             ""]
     if holdout["cells"]:
         parts += ["### Table 1", "", verdicts_markdown(holdout["cells"]), ""]
     parts += ["### Claims", "", claims_markdown(holdout["claims"]), ""]
+    if holdout["icub_claims"]:
+        parts += ["### iCub claims", "", claims_markdown(holdout["icub_claims"]), ""]
     return "\n".join(parts)
 
 
+def compared_claims(tables: dict[str, pa.Table]) -> list[dict]:
+    """The six-task and interleaved claims of ``tables`` (another target set)."""
+    out = []
+    if "six-tasks" in tables:
+        out += [*six_task_claims(tables["six-tasks"]),
+                variance_claim(tables["six-tasks"], "six_tasks")]
+    if "interleaved" in tables:
+        out += [*interleaved_claims(tables["interleaved"]),
+                variance_claim(tables["interleaved"], "interleaved")]
+    return [c for c in out if c is not None]
+
+
+def _verdict(c: dict | None) -> str:
+    if c is None:
+        return "—"
+    p = "" if c.get("p_value") is None else f", p = {c['p_value']:.2g}"
+    values = c.get("values", {})
+    means = " vs ".join(f"{v['mean']:.1f}" for v in values.values()
+                        if isinstance(v, dict) and "low" in v)
+    return f"{'✓' if c['holds'] else '✗'} {means}{p}".strip()
+
+
+def compared_markdown(claims: list[dict], other: list[dict], targets: str) -> str:
+    """The six-task and interleaved claims on the default targets (D74) and on ``targets``,
+    side by side."""
+    mine = {c["claim"]: c for c in claims}
+    lines = [f"| claim | six-transfer (D74, the default) | {targets} |", "|---|---|---|"]
+    for c in other:
+        lines.append(f"| {c['claim']} | {_verdict(mine.get(c['claim']))} | {_verdict(c)} |")
+    held = sum(c["holds"] for c in other)
+    mine_held = sum(mine[c["claim"]]["holds"] for c in other if c["claim"] in mine)
+    lines += ["", f"{mine_held} of {len(other)} hold on six-transfer, {held} on {targets} "
+              f"(means of the compared models, the first one's first)."]
+    return "\n".join(lines) + "\n"
+
+
+def across_seed_sets_markdown(sets: dict[str, list[dict]]) -> str:
+    """Every claim's verdict on each seed set, one column per set."""
+    names = list(dict.fromkeys(c["claim"] for claims in sets.values() for c in claims))
+    verdicts = {label: {c["claim"]: c["holds"] for c in claims} for label, claims in sets.items()}
+    lines = ["| claim | " + " | ".join(f"seeds {label}" for label in sets) + " |",
+             "|---|" + "---|" * len(sets)]
+    for name in names:
+        marks = ["—" if name not in verdicts[label] else "✓" if verdicts[label][name] else "✗"
+                 for label in sets]
+        lines.append(f"| {name} | " + " | ".join(marks) + " |")
+    lines.append("| **held** | " + " | ".join(
+        f"**{sum(v.values())} of {len(v)}**" for v in verdicts.values()) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def first_task_markdown(rows: list[dict], figure: str | None) -> str:
+    """TERL's first-task gain over EXP and SIM against ``agent.actor_bias_init``."""
+    def ci(g):
+        return f"{g['mean']:+.1f} [{g['low']:+.1f}, {g['high']:+.1f}]"
+    lines = ["| test (first task) | actor_bias_init | TERL | EXP | SIM | gain vs EXP | "
+             "gain vs SIM |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['test']} ({r['task']}) | {r['actor_bias_init']} | {r['TERL']:.0f} | "
+                     f"{r['EXP']:.0f} | {r['SIM']:.0f} | {ci(r['gain_vs_EXP'])} | "
+                     f"{ci(r['gain_vs_SIM'])} |")
+    parts = ["First-50 mean reaching time of the first task alone (50 trials, 30 experts), "
+             "and TERL's gain = baseline − TERL, mean [95% t interval] over seeds. The paper "
+             "explains the first-task advantage by \"the initial (small) scattering of the "
+             "actor experts\"; `actor_bias_init` sets that scattering for TERL (and the "
+             "initial bias of SIM's and EXP's one expert).", "", "\n".join(lines), ""]
+    if figure:
+        parts += [f"![first-task gain against actor_bias_init]({figure})", ""]
+    return "\n".join(parts)
+
+
+def first_task_figure(rows: list[dict], path: Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2), sharey=True)
+    for ax, baseline in zip(axes, ("EXP", "SIM")):
+        for test in dict.fromkeys(r["test"] for r in rows):
+            mine = [r for r in rows if r["test"] == test]
+            x = [r["actor_bias_init"] for r in mine]
+            g = [r[f"gain_vs_{baseline}"] for r in mine]
+            ax.errorbar(x, [v["mean"] for v in g], yerr=[[v["mean"] - v["low"] for v in g],
+                                                         [v["high"] - v["mean"] for v in g]],
+                        marker="o", capsize=3, label=f"{test} ({mine[0]['task']})")
+        ax.axhline(0, color="grey", lw=0.8)
+        ax.set_xlabel("actor_bias_init")
+        ax.set_title(f"TERL's first-task gain over {baseline}")
+    axes[0].set_ylabel("baseline − TERL, first 50 trials [steps]")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def build_markdown(tables, configs, cells, paths, command, title_note="", claims=(),
-                   holdout=None) -> str:
+                   holdouts=(), compared=None, first_task=(), main_icub_claims=()) -> str:
     seeds = sorted({s for c in configs.values() for s in c.experiment.seeds})
     parts = [f"# TERL: reproduction of the paper's evaluation{title_note}", "",
              f"- command: `{command}`",
@@ -269,8 +361,28 @@ def build_markdown(tables, configs, cells, paths, command, title_note="", claims
                   "Each qualitative claim of the paper, its statistic over seeds and whether it "
                   "holds (`claims.json` has every value per seed).", "", claims_markdown(claims),
                   ""]
-    if holdout:
-        parts += [holdout_markdown(holdout)]
+    if compared and compared["claims"]:
+        parts += [f"### Six tasks and interleaved on the text-read targets ({compared['targets']})",
+                  "", "The same claims on the six targets read from the text (before D74), same "
+                  "seeds and preset.", "",
+                  compared_markdown(claims, compared["claims"], compared["targets"]), ""]
+    if first_task:
+        parts += ["### The first task against the initial spread of the actor biases", "",
+                  first_task_markdown(first_task, paths["first_task"].name
+                                      if "first_task" in paths else None), ""]
+    if main_icub_claims:
+        parts += ["### iCub claims (Sec. 3.5)", "", claims_markdown(main_icub_claims), ""]
+    if holdouts:
+        seeds_main = seeds_title(seeds)
+        parts += ["## Claims on every seed set", "",
+                  "Each claim's verdict on the seeds the defaults were chosen on and on each "
+                  "held-out set (2D claims, then the iCub's).", "",
+                  across_seed_sets_markdown({seeds_main: list(claims), **{
+                      seeds_title(h["seeds"]): h["claims"] for h in holdouts}}), ""]
+        if main_icub_claims:
+            parts += [across_seed_sets_markdown({seeds_main: list(main_icub_claims), **{
+                seeds_title(h["seeds"]): h["icub_claims"] for h in holdouts}}), ""]
+        parts += [holdout_markdown(h) for h in holdouts]
     if "six-tasks" in tables:
         parts += ["## Six tasks — overall performance (Fig. 9)", "",
                   overall_markdown(tables["six-tasks"]), ""]
@@ -336,27 +448,51 @@ def _beside(function, config: Config | None, out: Path):
 
 
 def write_reproduction_report(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
-                              command: str, run_dirs: dict[str, Path],
-                              holdout: dict | None = None) -> dict:
-    """Write report.md, report.html, verdicts.json, claims.json and the figures into ``out``;
-    with ``holdout`` ({"seeds", "tables"}) also verdicts_holdout.json and claims_holdout.json."""
+                              command: str, run_dirs: dict[str, Path], holdouts=(),
+                              compared: dict | None = None, first_task: dict | None = None
+                              ) -> dict:
+    """Write report.md, report.html, verdicts.json, claims.json and the figures into ``out``.
+    ``holdouts``: a list of {"seeds", "tables"}, each also written as
+    verdicts_holdout_LABEL.json and claims_holdout_LABEL.json; ``compared``: {"targets",
+    "tables"} of the six-task and interleaved tests on another target set
+    (claims_TARGETS.json); ``first_task``: {(test, actor_bias_init): table} of the first
+    task alone (first_task.json, first_task.png)."""
+    from ..experiments.reproduce import holdout_label
+
     out.mkdir(parents=True, exist_ok=True)
     with _beside(snapshot_figures, snapshot_config(configs), out) as snapshots:
         cells = table1(tables)
         claims = all_claims(tables)
         paths = draw_figures(out, tables, configs, run_dirs)
         paths.update(snapshots())
+    main_icub = icub_claims(tables["icub"]) if "icub" in tables else []
     (out / "verdicts.json").write_text(json.dumps(cells, indent=2))
-    (out / "claims.json").write_text(json.dumps(claims, indent=2))
-    if holdout:
-        holdout = {**holdout, "cells": table1(holdout["tables"]),
-                   "claims": all_claims(holdout["tables"])}
-        (out / "verdicts_holdout.json").write_text(json.dumps(holdout["cells"], indent=2))
-        (out / "claims_holdout.json").write_text(json.dumps(holdout["claims"], indent=2))
+    (out / "claims.json").write_text(json.dumps([*claims, *main_icub], indent=2))
+    judged = []
+    for holdout in holdouts:
+        h = {**holdout, "cells": table1(holdout["tables"]),
+             "claims": all_claims(holdout["tables"]),
+             "icub_claims": icub_claims(holdout["tables"]["icub"])
+             if "icub" in holdout["tables"] else []}
+        label = holdout_label(h["seeds"])
+        (out / f"verdicts_holdout_{label}.json").write_text(json.dumps(h["cells"], indent=2))
+        (out / f"claims_holdout_{label}.json").write_text(
+            json.dumps([*h["claims"], *h["icub_claims"]], indent=2))
+        judged.append(h)
+    if compared and compared["tables"]:
+        compared = {**compared, "claims": compared_claims(compared["tables"])}
+        (out / f"claims_{compared['targets']}.json").write_text(
+            json.dumps(compared["claims"], indent=2))
+    gains = first_task_gains(first_task) if first_task else []
+    if gains:
+        (out / "first_task.json").write_text(json.dumps(gains, indent=2))
+        paths["first_task"] = first_task_figure(gains, out / "first_task.png")
     markdown = build_markdown(tables, configs, cells, paths, command, claims=claims,
-                              holdout=holdout)
+                              holdouts=judged, compared=compared, first_task=gains,
+                              main_icub_claims=main_icub)
     (out / "report.md").write_text(markdown)
     (out / "report.html").write_text(to_html(markdown, out))
     return {"report": out / "report.md", "html": out / "report.html",
             "verdicts": out / "verdicts.json", "claims": out / "claims.json", "cells": cells,
-            "claim_list": claims, "markdown": markdown, **paths}
+            "claim_list": claims, "icub_claim_list": main_icub, "holdouts": judged,
+            "markdown": markdown, **paths}

@@ -1,4 +1,4 @@
-"""`terl reproduce`: every 2D experiment of the paper, one pool, one report (SPEC §5-§6)."""
+"""`terl reproduce`: every experiment of the paper, one pool, one report (SPEC §5-§6)."""
 
 from __future__ import annotations
 
@@ -21,36 +21,92 @@ def reproduction_configs(experiments=EXPERIMENTS, seeds=PAPER_SEEDS, preset="rep
             for name in experiments}
 
 
+#: the named target set the six-task and interleaved claims are also judged on, side by
+#: side (D74: what each claim rests on)
+COMPARED_TARGETS = "six-spec"
+#: the first task's evidence when its claim fails (issue 22): TERL's gain over EXP and SIM
+#: against the initial spread of the actor biases, with 30 experts
+FIRST_TASK_BIASES = (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
+FIRST_TASK_EXPERTS = 30
+
+
+def holdout_label(seeds) -> str:
+    """A held-out seed set's name: ``10-19`` for a range, else the seeds joined by commas."""
+    seeds = list(seeds)
+    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 1:
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ",".join(map(str, seeds))
+
+
+def compared_target_configs(experiments, seeds, preset, overrides, trials_per_task):
+    """The six-task and interleaved tests of ``experiments`` on :data:`COMPARED_TARGETS`."""
+    names = [n for n in experiments if n in ("six-tasks", "interleaved")]
+    return {name: make_config(name, preset=preset, seeds=seeds, targets=COMPARED_TARGETS,
+                              overrides=[*trial_overrides(name, trials_per_task), *overrides])
+            for name in names}
+
+
+def first_task_configs(experiments, seeds, preset, overrides, trials_per_task=None):
+    """{(test, bias): the first task of the same / similar test alone, 50 trials (fewer
+    with a smaller ``trials_per_task``), with FIRST_TASK_EXPERTS experts and
+    ``agent.actor_bias_init = bias``}."""
+    trials = 50 if trials_per_task is None else min(50, trials_per_task)
+    out = {}
+    for test in ("same", "similar"):
+        if test not in experiments:
+            continue
+        task = make_config(test).tasks[0]
+        for bias in FIRST_TASK_BIASES:
+            out[(test, bias)] = make_config(
+                test, preset=preset, seeds=seeds, models=("SIM", "EXP", "TERL"),
+                overrides=[f'experiment.tasks=["{task}"]', f"experiment.trials_per_task=[{trials}]",
+                           "experiment.forgetting_trials=0",
+                           f"agent.n_experts={FIRST_TASK_EXPERTS}",
+                           f"agent.actor_bias_init={bias}", *overrides])
+    return out
+
+
 def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEEDS,
               preset="reproduce", overrides=(), workers=None, progress=True,
               command="terl reproduce", results_md: str | Path | None = None,
               trials_per_task: int | None = None, allow_code_change: bool = False,
-              holdout_seeds=None) -> dict:
+              holdout_seeds=()) -> dict:
     """Run (or resume) the experiments into ``out_dir/NAME`` and write ``out_dir/report``.
 
     With ``results_md`` the report is also written there as Markdown, its
-    figures copied beside it under ``figures/reproduce/``.  With ``holdout_seeds``
-    the planar experiments also run on those seeds (into ``out_dir/holdout/NAME``) and
-    the report adds their Table 1 and claims.
+    figures copied beside it under ``figures/reproduce/``.  ``holdout_seeds``, a list of
+    seed sets, runs every experiment again on each set (into ``out_dir/holdout/LABEL/NAME``)
+    and the report adds their Table 1 and claims.  The six-task and interleaved tests
+    also run on :data:`COMPARED_TARGETS` (``out_dir/six-spec/NAME``), and the same and
+    similar tests' first task against the actor biases' spread (``out_dir/first-task/``).
     """
     from ..analysis.reproduction import write_reproduction_report
 
     out = Path(out_dir)
     configs = reproduction_configs(experiments, seeds, preset, overrides, trials_per_task)
-    run_dirs = {name: out / name for name in configs}
-    held = {} if not holdout_seeds else reproduction_configs(
-        [n for n in experiments if configs[n].experiment.plant == "planar"], holdout_seeds,
-        preset, overrides, trials_per_task)
-    held_dirs = {name: out / "holdout" / name for name in held}
-    runs = [(c, run_dirs[name]) for name, c in configs.items()] + \
-        [(c, held_dirs[name]) for name, c in held.items()]
-    results = run_many(runs, workers, progress, label="reproduce",
-                       allow_code_change=allow_code_change)
-    tables = dict(zip(configs, results[:len(configs)]))
-    holdout = {"seeds": tuple(holdout_seeds), "tables": dict(zip(held, results[len(configs):]))} \
-        if held else None
-    result = write_reproduction_report(out / "report", tables, configs, command, run_dirs,
-                                       holdout)
+    groups = {"main": {name: (c, out / name) for name, c in configs.items()}}
+    for held in holdout_seeds:
+        label = holdout_label(held)
+        groups[f"holdout {label}"] = {
+            name: (c, out / "holdout" / label / name) for name, c in reproduction_configs(
+                experiments, held, preset, overrides, trials_per_task).items()}
+    groups["compared"] = {name: (c, out / COMPARED_TARGETS / name) for name, c in
+                          compared_target_configs(experiments, seeds, preset, overrides,
+                                                  trials_per_task).items()}
+    groups["first task"] = {key: (c, out / "first-task" / f"{key[0]}-bias{key[1]}") for key, c
+                            in first_task_configs(experiments, seeds, preset, overrides,
+                                                  trials_per_task).items()}
+    runs = [run for group in groups.values() for run in group.values()]
+    results = iter(run_many(runs, workers, progress, label="reproduce",
+                            allow_code_change=allow_code_change))
+    tables = {g: {key: next(results) for key in group} for g, group in groups.items()}
+    holdouts = [{"seeds": tuple(held), "tables": tables[f"holdout {holdout_label(held)}"]}
+                for held in holdout_seeds]
+    result = write_reproduction_report(
+        out / "report", tables["main"], configs, command,
+        {name: d for name, (_, d) in groups["main"].items()}, holdouts,
+        compared={"targets": COMPARED_TARGETS, "tables": tables["compared"]},
+        first_task=tables["first task"])
     if results_md is not None:
         write_results_md(Path(results_md), result)
     return result
