@@ -233,17 +233,16 @@ def test_the_compiled_loop_steps_the_plant_as_the_env_does():
 
 
 def test_the_default_scene_puts_the_obstacle_in_the_way_of_two_distinct_targets():
-    """Issue 9's properties 1-2, geometrically: the straight PD move to each target's touch
-    posture hits A; no posture touches both targets; the shortest A-free path to either
-    target keeps 2 cm from the other's touch zone; the touch postures of B and C are close
-    in joint space."""
+    """Issue 9's property 1 and decision 76's rule 1, geometrically: the straight PD move to
+    each target's touch posture hits A; no posture touches both targets, nor C and A."""
     from terl.analysis.icub_scene import scene_geometry
 
-    g = scene_geometry(Config())
+    config = Config()
+    g = scene_geometry(config)
     assert g["direct_B"] == "A" and g["direct_C"] == "A"
     assert not g["touch_both_possible"]
-    assert min(g["detour_B_clearance_m"], g["detour_C_clearance_m"]) >= 0.02
-    assert 0 < g["joint_distance_deg"] < 25  # close: round 2 of the search built 25 deg apart
+    reach = config.icub.sphere_radius + config.icub.palm_radius
+    assert np.linalg.norm(np.subtract(config.icub.sphere_A, config.icub.sphere_C)) > 2 * reach
 
 
 def test_a_pd_move_can_ignore_the_spheres_on_its_way(scene):

@@ -9,6 +9,11 @@ a separate run (``terl run icub --set ...``), as the rule says.
 
     python tools/select_transfer.py --out runs/select-d75
     python tools/select_transfer.py --out runs/select-d75 --seeds 0-3   # a quick look
+    python tools/select_transfer.py --out runs/select-d75 --write-docs  # + docs/figures/
+
+``--write-docs`` copies the sensitivity figure to ``docs/figures/d75_sensitivity.png`` and
+the scores to ``docs/d75_selection.json`` of this checkout (docs/results.md shows the
+figure).
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from terl.analysis.inspect import lock_ins  # noqa: E402
 from terl.analysis.stats import t_interval  # noqa: E402
 from terl.analysis.verdicts import table1  # noqa: E402
 from terl.experiments.protocols import parse_seeds  # noqa: E402
+from terl.experiments.reproduce import SENSITIVITY_FIGURE  # noqa: E402
 from terl.experiments.sweep import Sweep, grid_file_variants, run_sweeps  # noqa: E402
 
 GRID = Path(__file__).with_name("transfer_candidates.toml")
@@ -129,6 +135,8 @@ def main():
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--seeds", default="0-9")
     parser.add_argument("--workers", type=int)
+    parser.add_argument("--write-docs", action="store_true",
+                        help="also copy the sensitivity figure and the scores into docs/")
     args = parser.parse_args()
     seeds = parse_seeds(args.seeds)
     sweeps = [(Sweep(test, VARIANTS, "reproduce", tuple(seeds), MODELS, None, (), BASELINE),
@@ -145,6 +153,11 @@ def main():
               f"Fig. 5 {s['fig5']}")
     print(f"ranking (admissible, best first): {order}")
     sensitivity_figure(scores, args.out / "sensitivity.png")
+    if args.write_docs:
+        import shutil
+        docs = Path(__file__).resolve().parents[1] / "docs"
+        shutil.copy(args.out / "sensitivity.png", docs / "figures" / SENSITIVITY_FIGURE)
+        shutil.copy(args.out / "selection.json", docs / "d75_selection.json")
     (args.out / "selection.json").write_text(json.dumps(
         {"seeds": list(seeds), "scores": scores, "ranking": order}, indent=2))
 

@@ -280,8 +280,8 @@ class ICubConfig(_Section):
                             "3 numbers", _three)
     sphere_B: tuple = param((-0.407, 0.023, 0.148), "target sphere B centre [m] (decision 63)",
                             "3 numbers", _three)
-    sphere_C: tuple = param((-0.419, 0.125, 0.120), "target sphere C centre [m] (decision 63)",
-                            "3 numbers", _three)
+    sphere_C: tuple = param((-0.448, 0.125, 0.205), "target sphere C centre [m] (decision 76: "
+                            "beside B's trained route)", "3 numbers", _three)
     sphere_radius: float = param(0.0175, "sphere radius [m] (diameter 3.5 cm)", "> 0", _positive)
     touch: str = param("palm", "what touches a sphere: 'palm' (a sphere of palm_radius at the "
                        "hand frame) or 'hand_mesh' (the hand and wrist collision hulls, which "
