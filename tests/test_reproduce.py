@@ -42,7 +42,7 @@ def test_report_has_every_section_and_inline_figures(tiny_reproduction):
     for name in EXPERIMENTS:
         assert f"### {name}" in text and f"<summary>{name}</summary>" in text
     html = (out / "report" / "report.html").read_text()
-    pngs = len(list((out / "report").glob("fig*.png")))
+    pngs = len(list((out / "report").glob("*.png")))  # fig*.png and first_task.png
     assert pngs >= 10 and html.count("data:image/png;base64,") == pngs
     assert "data:image/gif;base64," in html
     results = (out / "docs" / "results.md").read_text()
