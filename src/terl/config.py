@@ -326,7 +326,7 @@ class GymConfig(_Section):
 #: nothing else.  ``reproduce`` is also the agent defaults.
 _PAPER = {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
           "eq16_posterior": "h_t-1", "freeze_scope": "current_task", "recruit_copy": False,
-          "baseline_rate": "one", "failure_clock": False, "gating_distance": "unit"}
+          "baseline_rate": "one", "failure_clock": False}
 PRESETS: dict[str, dict[str, Any]] = {
     "reproduce": {key: AgentConfig.__dataclass_fields__[key].default for key in _PAPER},
     "paper": _PAPER,
