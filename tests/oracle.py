@@ -1,6 +1,6 @@
 """Independent reference ("oracle") of the TERL agent and the planar 2-DoF arm.
 
-Transcribed from the paper (eqs. 1-25), SPEC.md §1-§4 and docs/decisions.md rows 1-12.
+Transcribed from the paper (eqs. 1-25), docs/spec.md §1-§4 and docs/decisions.md D1-D12.
 Plain, slow, dense NumPy; every quantity recomputed from its equation.
 """
 import numpy as np
@@ -43,7 +43,7 @@ def _limits(arm):
 def arm_step(arm, theta, dtheta, action):
     """One control step: desired posture from the action, one RK4 step with PD inside, joint limits."""
     lo, hi = _limits(arm)
-    des = lo + np.clip(np.asarray(action, float), 0.0, 1.0) * (hi - lo)  # SPEC §1 action -> desired angles
+    des = lo + np.clip(np.asarray(action, float), 0.0, 1.0) * (hi - lo)  # docs/spec.md §1 action -> desired angles
 
     def deriv(th, dth):
         q = arm["K_p"] * (des - th) - arm["K_d"] * dth                   # eq. 25, every RK4 sub-stage
@@ -56,7 +56,7 @@ def arm_step(arm, theta, dtheta, action):
     k4 = deriv(th + dt * k3[0], dth + dt * k3[1])
     th = th + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
     dth = dth + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-    low, high = th < lo, th > hi                                         # SPEC §1 joint limits
+    low, high = th < lo, th > hi                                         # docs/spec.md §1 joint limits
     th = np.where(low, lo, np.where(high, hi, th))
     dth = np.where(low, np.maximum(dth, 0.0), np.where(high, np.minimum(dth, 0.0), dth))
     return th, dth
@@ -95,7 +95,7 @@ def run_trial(agent, arm, target, radius, timeout, task, learning, rng_env):
 
 # ----------------------------------------------------------------------------- agent pieces
 def features(theta, grid):
-    """eq. 1, dense, in degrees, unsquared distance, truncated (decision 12)."""
+    """eq. 1, dense, in degrees, unsquared distance, truncated (D12)."""
     lo, hi, n = np.degrees(grid["low"]), np.degrees(grid["high"]), grid["n_per_dim"]
     axes = [lo[i] + np.arange(n) * (hi[i] - lo[i]) / (n - 1) for i in range(len(lo))]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(lo))  # dim 0 slowest
@@ -113,14 +113,14 @@ def softmax_prior(w_row, kappa):
 
 
 def posterior(lik, prior):
-    """eqs. 15 / 20 (decision 10: fall back to the prior when the sum is exactly 0)."""
+    """eqs. 15 / 20 (D10: fall back to the prior when the sum is exactly 0)."""
     num = lik * prior
     s = num.sum()
     return prior.copy() if s == 0.0 else num / s
 
 
 def learning_responsibility(g, frozen, tie_rank, zeta, ranks, exclude_frozen):
-    """eq. 17 with decisions 6-7: ranks by decreasing g, ties by tie_rank; top `ranks` learn."""
+    """eq. 17 with D6-D7: ranks by decreasing g, ties by tie_rank; top `ranks` learn."""
     order = np.lexsort((tie_rank, -g))                                   # primary -g, then tie_rank
     if exclude_frozen:
         order = order[~frozen[order]]
@@ -147,8 +147,8 @@ class OracleAgent:
             setattr(self, k, np.array(params[k], dtype=int if k == "tie_rank" else float))
         self.E, self.J = self.W_A.shape[0], self.W_A.shape[1]
         self.trained = np.zeros(n_tasks, bool)
-        self.failure_rate = np.zeros(n_tasks)                            # decision 39b: phi_k = 0
-        self.failure_run = np.zeros(n_tasks)                             # decision 71: no run yet
+        self.failure_rate = np.zeros(n_tasks)                            # D39b: phi_k = 0
+        self.failure_run = np.zeros(n_tasks)                             # D71: no run yet
         self.aN = np.zeros(self.J)
         self.record = {}
 
@@ -173,16 +173,16 @@ class OracleAgent:
         n = np.array([c["epsilon"] * (2 * self.rng.random() - 1) for _ in range(self.J)])
         self.aN = self.aN + c["tau"] * (-self.aN + n)                    # eq. 23
         if c["noise"] == "centred":
-            a = aA + (1 - self.u) * self.aN                              # SPEC §3.2
+            a = aA + (1 - self.u) * self.aN                              # docs/spec.md §3.2
         else:
             a = self.u * aA + (1 - self.u) * self.aN                     # eq. 7
-        return np.clip(a, 0.0, 1.0)                                      # decision 5: executed = clipped
+        return np.clip(a, 0.0, 1.0)                                      # D5: executed = clipped
 
     def start(self, theta, task, learning):
         c = self.c
         self.task, self.learning, self.t = task, learning, 0
         self.frozen_A, self.frozen_C = np.zeros(self.E, bool), np.zeros(self.E, bool)
-        if self.gated and c["freeze_scope"] == "other_tasks":            # SPEC §3.4, decision 8
+        if self.gated and c["freeze_scope"] == "other_tasks":            # docs/spec.md §3.4, D8
             for k in range(self.K):
                 if k != task and self.trained[k]:
                     gA, gC = self.priors(k)
@@ -191,17 +191,17 @@ class OracleAgent:
         if learning:
             self.trained[task] = True
         if c["noise_reset"]:
-            self.aN = np.zeros(self.J)                                   # decision 4
+            self.aN = np.zeros(self.J)                                   # D4
         fw = self._forward(theta)
-        self.h_A_prev = fw["g_A"].copy()                                 # decision 2: h_0 = g_0
-        self.u = c["v"]                                                  # decision 3: u_0 = v
+        self.h_A_prev = fw["g_A"].copy()                                 # D2: h_0 = g_0
+        self.u = c["v"]                                                  # D3: u_0 = v
         a = self._act(fw["a_A"])
         self.record = dict(fw, a=a.copy(), delta=0.0, td_E=np.zeros(self.E), h_A=None, h_C=None,
                            g_LA=None, g_LC=None, u=self.u)               # eqs. 12-13: delta_0 = 0
         return a.copy()
 
     def _recruit(self, W, b, WG, frozen):
-        """Decision 37: a task settled (prior > threshold) on an expert frozen for another task
+        """D37: a task settled (prior > threshold) on an expert frozen for another task
         learns on a copy of it in the free expert least used by the other trained tasks."""
         g = softmax_prior(WG[self.task], self.c["kappa"])
         best = int(np.argmax(g))
@@ -224,7 +224,7 @@ class OracleAgent:
         terminal = ended or (timed_out and not c["bootstrap_timeout"])
         fw = {k: prev[k] for k in ("f", "g_A", "g_C", "a_E", "a_A", "v_E", "v")}
         if not ended:
-            fw = self._forward(theta)                                    # decision 1: weights as they stand
+            fw = self._forward(theta)                                    # D1: weights as they stand
         if terminal:
             delta = r - prev["v"]                                        # eq. 12, t = T
             td_E = r - prev["v_E"]                                       # eq. 13, t = T
@@ -252,24 +252,24 @@ class OracleAgent:
                 gLC = learning_responsibility(gC1, self.frozen_C, tie, c["zeta"], c["learning_ranks"], excl)  # eq. 17
             else:                                                        # SIM / EXP: fixed prior
                 share = 1.0 if c["baseline_rate"] == "one" else \
-                    1.0 / sum(c["zeta"] ** -r for r in range(c["learning_ranks"]))  # decision 38
+                    1.0 / sum(c["zeta"] ** -r for r in range(c["learning_ranks"]))  # D38
                 gLA, gLC = share * gA1, share * gC1
             m = (a1[None, :] - aE1) * aE1 * (1 - aE1)                    # eq. 18, m_{ej}
             step_A = c["eta_actor"] * delta * gLA[:, None] * m           # (E, J)
             self.W_A += step_A[:, :, None] * f1[None, None, :]           # eq. 18
             if c["learn_actor_bias"]:
-                self.b_A += step_A                                       # eq. 18, feature 1 (SPEC §3.1)
+                self.b_A += step_A                                       # eq. 18, feature 1 (docs/spec.md §3.1)
             step_C = c["eta_critic"] * td_E * gLC                        # (E,)
             self.W_C += step_C[:, None] * f1[None, :]                    # eq. 22
             if c["learn_critic_bias"]:
                 self.b_C += step_C                                       # eq. 22, feature 1
-        failed = timed_out if not ended else r <= 0                      # decision 37: a failed trial
+        failed = timed_out if not ended else r <= 0                      # D37: a failed trial
         self.copied = []
         if self.learning and (ended or timed_out):
             phi = self.failure_rate[self.task]
-            phi = phi + c["failure_memory"] * (float(failed) - phi)      # decision 39b
+            phi = phi + c["failure_memory"] * (float(failed) - phi)      # D39b
             self.failure_rate[self.task] = phi
-            if c.get("failure_clock"):                                   # decision 71
+            if c.get("failure_clock"):                                   # D71
                 run = self.failure_run[self.task] + self.t if ended and r <= 0 else 0.0
                 self.failure_run[self.task] = min(run, c["exploitation_steps"])
             if self.gated and c["recruit_copy"] and failed and phi > c["recruit_failure_rate"]:
@@ -279,8 +279,8 @@ class OracleAgent:
         if not (ended or timed_out):
             M = c["exploitation_steps"]
             if c.get("failure_exploration"):
-                M = M * (1 - self.failure_rate[self.task])                # decision 62: M (1 - phi_k)
-            if c.get("failure_clock") and self.learning:                 # decision 71: the run's
+                M = M * (1 - self.failure_rate[self.task])                # D62: M (1 - phi_k)
+            if c.get("failure_clock") and self.learning:                 # D71: the run's
                 M = max(M - self.failure_run[self.task], 0)              # steps already spent
             self.u = c["v"] if self.t <= M else self.u * (1 - c["beta"])  # Sec. 2.3.8
             a = self._act(fw["a_A"])

@@ -18,7 +18,7 @@ def snapshot(agent, e):
     return W_A[e].copy(), agent.b_A[e].copy(), W_C[e].copy(), agent.b_C[e].copy()
 
 
-def test_frozen_expert_weights_do_not_change():  # SPEC §3.4
+def test_frozen_expert_weights_do_not_change():  # docs/spec.md §3.4
     lane = Lane(short(["TERL"]), "TERL", 0)
     lane.agent.W_AG[0, 3] = lane.agent.W_CG[0, 3] = 1.0  # prior of expert 3 for task 0 ~ 1
     lane.agent.trained[0] = True
@@ -39,7 +39,7 @@ def test_literal_freezing_stops_the_current_tasks_main_expert():  # Sec. 2.3.7 a
         np.testing.assert_array_equal(old, new)
 
 
-def test_exp_task_copies_do_not_interfere():  # SPEC §4
+def test_exp_task_copies_do_not_interfere():  # docs/spec.md §4
     lane = Lane(short(["EXP"]), "EXP", 0)
     copy_d = snapshot(lane.agent, 1)
     lane.trials(np.full(10, 0), learning=True)
@@ -122,7 +122,7 @@ def _settled(gating_row_best, E=6):
 
 
 @pytest.mark.parametrize("critic", [False, True])
-def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(critic):  # decision 37
+def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(critic):  # D37
     from terl.agents.terl import frozen_by_other_tasks, recruit_copy
 
     E, J, D = 6, 2, 5
@@ -146,7 +146,7 @@ def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(crit
     np.testing.assert_array_equal(gating[0], before_gating[0])  # other tasks' gating untouched
 
 
-def test_recruit_copy_needs_a_frozen_settled_expert():  # decision 37
+def test_recruit_copy_needs_a_frozen_settled_expert():  # D37
     from terl.agents.terl import recruit_copy
 
     E = 6
@@ -163,7 +163,7 @@ def test_recruit_copy_needs_a_frozen_settled_expert():  # decision 37
     assert recruit_copy(W, b, unsettled, trained, 1, 0.01, 0.9, frozen, g, usage, tmp) == (-1, -1)
 
 
-def test_recruit_copy_only_after_failed_trials_of_a_failing_task():  # decisions 37, 39b
+def test_recruit_copy_only_after_failed_trials_of_a_failing_task():  # D37, D39b
     """B (the same target as A) re-uses A's frozen expert. With a memory of one trial its
     timeouts copy that expert, its successes never do; with the default failure rate (B
     succeeds in most trials) it keeps using A's expert itself (Fig. 5a)."""

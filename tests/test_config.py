@@ -16,7 +16,7 @@ def test_presets_differ_exactly_in_the_documented_switches():
     assert reproduce.agent.learn_critic_bias is False and paper.agent.learn_critic_bias is False
 
 
-def test_recruit_copy_needs_other_task_freezing():  # decision 37
+def test_recruit_copy_needs_other_task_freezing():  # D37
     with pytest.raises(ConfigError, match="agent.recruit_copy = true is not allowed with "
                                           "agent.freeze_scope = 'current_task'"):
         make_config("same", overrides=["agent.freeze_scope='current_task'"])

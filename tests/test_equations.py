@@ -75,7 +75,7 @@ def test_learning_responsibility_ties_and_freezing():
     assert np.argmax(out) == 1 and out[2] == 0.0  # tie order decides; rank 4 gets 0
     frozen = np.array([False, True, False, False, False])
     T.learning_responsibility(g, frozen, tie, 6.0, 4, True, out)
-    assert out[1] == 0.0 and np.argmax(out) == 3 and out[2] > 0  # SPEC §3.4: left out of ranks
+    assert out[1] == 0.0 and np.argmax(out) == 3 and out[2] > 0  # docs/spec.md §3.4
     T.learning_responsibility(g, frozen, tie, 6.0, 4, False, out)
     assert out[1] == 0.0 and out[3] == pytest.approx(1 / 6 / sum(6.0 ** -r for r in range(4)))
 
@@ -100,7 +100,7 @@ def test_executed_action_eq7_and_centred_noise():
     a_A, a_N, out = np.array([0.6, 0.2]), np.array([0.4, -0.5]), np.zeros(2)
     T.executed_action(a_A, a_N, 0.9, False, out)  # eq. 7
     np.testing.assert_allclose(out, [0.9 * 0.6 + 0.1 * 0.4, max(0.9 * 0.2 - 0.05, 0)])
-    T.executed_action(a_A, a_N, 0.9, True, out)  # SPEC §3.2
+    T.executed_action(a_A, a_N, 0.9, True, out)  # docs/spec.md §3.2
     np.testing.assert_allclose(out, [0.64, 0.15])
     T.executed_action(a_A, np.array([9.0, -9.0]), 0.0, True, out)
     np.testing.assert_allclose(out, [1.0, 0.0])  # clipped to [0, 1]

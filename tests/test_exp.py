@@ -1,4 +1,4 @@
-"""The compiled engine's ``exp`` (decision 70) against glibc's.
+"""The compiled engine's ``exp`` (D70) against glibc's.
 
 ``tests/data/glibc_exp.npz`` holds 4,100 inputs (the engine's range [-30, 0], the whole
 finite range, results that overflow, that are subnormal or 0, tiny inputs, +-0, +-inf,

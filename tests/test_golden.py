@@ -1,5 +1,5 @@
 """The `paper` preset is frozen: a short lane of every model gives the results recorded
-from the code before the multi-task mechanisms (decisions 37-39b; commit 3ee5bbe).
+from the code before the multi-task mechanisms (D37-D39b; commit 3ee5bbe).
 
 ``tests/data/paper_preset_golden.json`` holds, per model, the reaching time of each trial
 of SCHEDULE and every 97th entry of each final weight array.  Regenerate it only for a

@@ -29,7 +29,7 @@ def test_model_builds_from_the_installed_packages_with_four_joints(scene):
     np.testing.assert_allclose(ranges["r_elbow"], [5.5, 106.0])
     ctrl = np.degrees(model.actuator_ctrlrange)
     np.testing.assert_allclose(ctrl, [[-80, -15], [10, 110], [-10, 75], [20, 85]], atol=1e-9)
-    assert model.opt.timestep == 0.002  # decision 67: SPEC §7's gains / 16
+    assert model.opt.timestep == 0.002  # D67: docs/spec.md §7's gains / 16
     np.testing.assert_array_equal(model.actuator_gainprm[:, 0], [1.25, 1.25, 0.625, 0.5])
 
 
@@ -196,7 +196,7 @@ def test_the_config_timeout_truncates_the_icub_env():
     assert ends[-1] == (False, True) and not any(any(e) for e in ends[:-1])
 
 
-def test_the_lean_learning_model_moves_as_the_full_model():  # decision 64
+def test_the_lean_learning_model_moves_as_the_full_model():  # D64
     import mujoco
     icub = Config().icub
     lean, full = build_model(icub, cache=False), build_model(icub, cache=False, visual=True)
@@ -247,7 +247,7 @@ def test_the_default_scene_puts_the_obstacle_in_the_way_of_two_distinct_targets(
 
 
 def test_a_pd_move_can_ignore_the_spheres_on_its_way(scene):
-    """The scene search places A on the hand path of a PD move (decision 63, round 2): that
+    """The scene search places A on the hand path of a PD move (D63, round 2): that
     path must not end where some other scene's sphere happens to be touched."""
     from terl.analysis.icub_scene import pd_move
 
@@ -261,14 +261,14 @@ def test_a_pd_move_can_ignore_the_spheres_on_its_way(scene):
     np.testing.assert_array_equal(full[:len(stopped)], stopped)
 
 
-def test_the_default_gains_move_the_hand_at_a_plausible_speed():  # decision 67
+def test_the_default_gains_move_the_hand_at_a_plausible_speed():  # D67
     from terl.analysis.icub_scene import move_dynamics
 
     d = move_dynamics(Config())
     assert 0.2 < d["peak_hand_speed_m_s"] < 1.0 and 0.5 < d["settle_1cm_s"] < 2.0
 
 
-def test_the_icub_protocols_M_follows_its_movement_time():  # decision 72, Sec. 2.3.8
+def test_the_icub_protocols_M_follows_its_movement_time():  # D72, Sec. 2.3.8
     from terl import make_config
     from terl.analysis.movement import (icub_movement_steps, planar_movement_steps,
                                         scaled_exploitation_steps)
@@ -290,7 +290,7 @@ def test_a_trace_of_the_wrong_width_is_refused():
         lane.trials(np.array([0]), True, trace=np.zeros((5, 16)))
 
 
-def test_the_3d_protocol_keeps_its_preset_label_with_its_agent_fields():  # decision 66
+def test_the_3d_protocol_keeps_its_preset_label_with_its_agent_fields():  # D66
     from terl import make_config
     assert make_config("icub").agent.learn_actor_bias is False
     assert make_config("icub").preset == "reproduce"
@@ -299,7 +299,7 @@ def test_the_3d_protocol_keeps_its_preset_label_with_its_agent_fields():  # deci
     assert make_config("similar").agent.learn_actor_bias is True
 
 
-def test_the_compiled_plant_turns_mujocos_profiling_clock_off():  # decision 69
+def test_the_compiled_plant_turns_mujocos_profiling_clock_off():  # D69
     """c_api() clears mjcb_time (the bindings' clock, read at every timer of mj_step); a
     step then measures no duration (the dynamics are the other tests' business)."""
     import ctypes

@@ -1,7 +1,7 @@
 """The compiled agent and trial loop against an independent oracle (tests/oracle.py).
 
 ``oracle.py`` is a plain, dense NumPy transcription of eqs. 1-25, Sec. 2.3.7-2.3.8,
-SPEC §1-§4 and docs/decisions.md, written from those texts without reading the
+docs/spec.md §1-§4 and docs/decisions.md, written from those texts without reading the
 package's code; it imports nothing from ``terl``.  Its parameters come straight
 from the config fields (not from the package's kernel parameters), so a switch
 that the package maps wrongly (e.g. ``reproduce`` running eq. 16 with h_{t-1})
@@ -78,11 +78,11 @@ def oracle_inputs(config):
     return arm, grid, dict(vars(config.agent))
 
 
-#: decision 37's harness: task 1 starts settled (prior ~0.98) on expert 2, which task 0
+#: D37's harness: task 1 starts settled (prior ~0.98) on expert 2, which task 0
 #: freezes, so that a failed trial of task 1 makes a copy (with recruit_copy on)
-#: (decision 39b: a failure rate with memory 0.4 passes 0.5 at the second failure, 0.7 at
+#: (D39b: a failure rate with memory 0.4 passes 0.5 at the second failure, 0.7 at
 #: the third)
-#: (the last one adds decision 62, whose M shrinks with the same failure rate)
+#: (the last one adds D62, whose M shrinks with the same failure rate)
 SETTLED_VARIANTS = [("reproduce", ("agent.failure_memory=1.0",)),
                     ("reproduce", ("agent.failure_memory=0.4",)),
                     ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.7")),
@@ -156,7 +156,7 @@ def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent, obs
     the iCub's obstacle), unless the target was reached first.
 
     Returns the outcome, whether any expert was frozen (Sec. 2.3.7) in the trial and
-    whether a copy was made at its end (decision 37).
+    whether a copy was made at its end (D37).
     """
     arm, buf = lane.plant.arm, lane.buf
     tx, ty = config.targets[config.tasks[task]]
@@ -190,11 +190,11 @@ def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent, obs
 
 
 def same_copies(lane, oracle) -> bool:
-    """The trial's failure rates (decision 39b) and copies (decision 37) agree; True if a copy
+    """The trial's failure rates (D39b) and copies (D37) agree; True if a copy
     was made."""
     buf = lane.buf
-    close(lane.agent.failure_rate, oracle.failure_rate, "failure rates (decision 39b)", "end")
-    close(lane.agent.failure_steps, oracle.failure_run, "failure runs (decision 71)", "end")
+    close(lane.agent.failure_rate, oracle.failure_rate, "failure rates (D39b)", "end")
+    close(lane.agent.failure_steps, oracle.failure_run, "failure runs (D71)", "end")
     ours = [(int(buf.copied[i]), int(buf.copied[i + 1])) for i in (0, 2) if buf.copied[i] >= 0]
     assert sorted(ours) == sorted(oracle.copied), (ours, oracle.copied)
     return bool(ours)
@@ -208,13 +208,13 @@ def lockstep_schedule(config, lane, oracle):
 
 @pytest.mark.parametrize("variant", SETTLED_VARIANTS, ids=variant_id)
 @pytest.mark.parametrize("model", MODELS)
-def test_recruited_copies_match_the_oracle(model, variant):  # decision 37
+def test_recruited_copies_match_the_oracle(model, variant):  # D37
     config, lane, oracle, _ = setup(model, variant, settled=True)
     outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
     assert any(copied) == (config.agent.recruit_copy and model in ("TERL", "TERLs")), outcomes
 
 
-def test_the_failure_rate_delays_the_copy():  # decision 39b
+def test_the_failure_rate_delays_the_copy():  # D39b
     first_copy = []
     for variant in SETTLED_VARIANTS[:3]:
         config, lane, oracle, _ = setup("TERL", variant, settled=True)
@@ -224,7 +224,7 @@ def test_the_failure_rate_delays_the_copy():  # decision 39b
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_the_failure_clock_matches_the_oracle(model):  # decision 71
+def test_the_failure_clock_matches_the_oracle(model):  # D71
     config, lane, oracle, _ = setup(model, ("reproduce", ()))
     rng_env, rng_agent = np.random.default_rng(1), np.random.default_rng(0)
     M = config.agent.exploitation_steps  # 20 in the harness
@@ -234,7 +234,7 @@ def test_the_failure_clock_matches_the_oracle(model):  # decision 71
     for task, learning, obstacle_at in schedule:
         outcome, _, _ = lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent,
                                        obstacle_at)
-        if task == 0 and learning:  # decision 71, written out: 8 steps more, at most M, or 0
+        if task == 0 and learning:  # D71, written out: 8 steps more, at most M, or 0
             run = min(run + 8, M) if outcome == "obstacle" else 0.0
         runs.append((outcome, float(lane.agent.failure_steps[0])))
         assert runs[-1][1] == run, runs

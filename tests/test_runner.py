@@ -134,7 +134,7 @@ def test_resuming_a_run_started_by_other_code_is_refused(tiny_config, tmp_path):
 
 
 def test_agent_files_of_the_expert_major_layout_still_load(tiny_config, tmp_path):
-    """Lane agent files written before the feature-major weights (decision 60) hold W_A as
+    """Lane agent files written before the feature-major weights (D60) hold W_A as
     (E, J, D) and W_C as (E, D); Lane.trained transposes them."""
     small = apply_overrides(tiny_config, ["experiment.seeds=[0]", "experiment.models=['TERL']"])
     run_experiment(small, tmp_path, workers=1, progress=False)

@@ -1,6 +1,6 @@
 """Where the trained policies of an iCub run go: frozen trials of each lane's final agent.
 
-A learning trial's reward mixes the policy with its exploration (with decision 71's clock,
+A learning trial's reward mixes the policy with its exploration (with D71's clock,
 a task that keeps failing explores from the first step of every trial); a frozen trial
 (no learning; the exploitation phase up to M, then the schedule's rising noise) shows where
 the policy itself takes the hand.  For every lane of RUN_DIR, runs ``--trials`` frozen

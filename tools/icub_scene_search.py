@@ -1,4 +1,4 @@
-"""Find the iCub scene (spheres A, B, C) by the rule of decisions.md row 63: score candidate
+"""Find the iCub scene (spheres A, B, C) by the rule of docs/decisions.md D63: score candidate
 sphere positions on the scene properties 1-4 of issue 9, with geometry, PD moves and short
 EXP runs on the search seeds (100-102, never the evaluation seeds 0-19).
 
@@ -11,12 +11,12 @@ round 1, the issue's starting point and ``--candidates`` perturbations of it (ea
 centre moved by up to ``--spread`` per axis, a fixed generator); round 2
 (``--constructed``), B and C at the hand positions of interior postures 25 deg apart, A on
 the PD path to B at 40-70% of its length; round 3 (``--near-target``), the same with A at
-70-90%; round 4 (``--near-trained``, dropped: see decision 63), C near the posture at which
+70-90%; round 4 (``--near-trained``, dropped: see D63), C near the posture at which
 a trained EXP touches B; round 5 (``--behind``), C = B rotated about the axis from the start
 hand position through A; round 6 (``--beside``), C beside the hand path of a trained EXP to
 B.  All with the ``[icub]`` defaults otherwise (gains, touch model, timeout) and the
 ``icub`` protocol's agent.  The rule, fixed before the candidates ran (two changes on the
-way are recorded in decision 63):
+way are recorded in D63):
 
 1. geometry (every candidate): all spheres reachable; |B - C| > 2 (sphere + palm radius)
    + ``BC_MARGIN``, so no posture touches both; the PD move from the start posture to the
@@ -63,7 +63,7 @@ def candidates(n: int, spread: float, seed: int = 0) -> list[dict]:
 
 def constructed(n: int, seed: int = 1, separation_deg: float = 25.0,
                 along=(0.4, 0.7)) -> list[dict]:
-    """Round 2 (decision 63): B at the hand position of a posture q_B drawn from the middle
+    """Round 2 (D63): B at the hand position of a posture q_B drawn from the middle
     half of the action box, C at that of q_B + ``separation_deg`` in a random direction
     (kept within the middle 70%), A on the hand path of the PD move from the start posture
     to q_B, at a random 40-70% of its length; kept if A is more than a touch diameter + 1 cm
@@ -114,7 +114,7 @@ def trained_posture(spheres: dict, seed: int = SEARCH_SEEDS[0], trials: int = 25
 
 
 def near_trained(n: int, base: dict, seed: int = 3, separation_deg: float = 20.0) -> list[dict]:
-    """Round 4 (decision 63): A and B of ``base`` (round 1's best B); C at the hand position
+    """Round 4 (D63): A and B of ``base`` (round 1's best B); C at the hand position
     of a posture ``separation_deg`` from the posture at which a trained EXP touches B, in a
     random direction, within the middle 80% of the action box."""
     from terl import Config
@@ -141,7 +141,7 @@ def near_trained(n: int, base: dict, seed: int = 3, separation_deg: float = 20.0
 
 def behind_obstacle(base: dict, angles_deg=(45, -45, 60, -60, 90, -90, 120, -120, 150, -150,
                                              180), scale: float = 1.0) -> list[dict]:
-    """Round 5 (decision 63): A and B of ``base``; C = A + ``scale`` R (B - A), R the
+    """Round 5 (D63): A and B of ``base``; C = A + ``scale`` R (B - A), R the
     rotation by each angle about the axis from the start hand position through A, so that C
     lies behind A as seen from the start, as B does, at (``scale`` x) B's distance from A."""
     from terl import Config
@@ -177,7 +177,7 @@ def trained_path(spheres: dict, seed: int = SEARCH_SEEDS[0], trials: int = 2000)
 
 def beside_path(base: dict, fractions=(0.5, 0.6, 0.7, 0.8), clearance: float = 0.02,
                 turns=(0, 90, 180, 270)) -> list[dict]:
-    """Round 6 (decision 63): A and B of ``base``; C beside the hand path by which a trained
+    """Round 6 (D63): A and B of ``base``; C beside the hand path by which a trained
     EXP reaches B: at each ``fraction`` of its length, offset perpendicular to the path
     (each of ``turns`` about it) so that C's touch zone keeps ``clearance`` from the path.
     A learner that reuses B's movement then passes C closely; B is not on the way to C."""
@@ -222,7 +222,7 @@ def geometry(spheres: dict) -> dict:
 
 
 #: rule 1's margin beyond two touch radii for |B - C| [m]: 1 cm in rounds 1-4; from round 5
-#: none, the exact condition for "no posture touches both" with the palm touch (decision 63)
+#: none, the exact condition for "no posture touches both" with the palm touch (D63)
 BC_MARGIN = 0.0
 
 

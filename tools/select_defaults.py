@@ -26,8 +26,8 @@ from terl.experiments.store import load_results
 from terl.experiments.protocols import parse_seeds
 
 EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved")
-#: candidate -> the --set overrides on top of `reproduce`; R0-R3: row 39 (a copy after any
-#: failed trial, failure_memory = 1), R4: row 39b
+#: candidate -> the --set overrides on top of `reproduce`; R0-R3: D39 (a copy after any
+#: failed trial, failure_memory = 1), R4: D39b
 CANDIDATES = {
     "R0": ("agent.recruit_copy=false", "agent.baseline_rate='one'", "agent.failure_memory=1.0"),
     "R1": ("agent.recruit_copy=true", "agent.baseline_rate='one'", "agent.failure_memory=1.0"),
@@ -71,7 +71,7 @@ def score(tables) -> dict:
 
 
 def choose(scores: dict) -> str | None:
-    """The rule of decisions.md rows 39 and 39b: admissible (Table 1 matches and the Fig. 5
+    """The rule of docs/decisions.md D39 and D39b: admissible (Table 1 matches and the Fig. 5
     claims that hold for R0 hold), most targets, then the lower TERL mean, then fewer
     switches on."""
     held_by_r0 = {k for k, v in scores["R0"]["fig5"].items() if v}

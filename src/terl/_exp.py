@@ -1,4 +1,4 @@
-"""``exp`` for the compiled engine: glibc's ``exp``, bit for bit, inlined (decision 70).
+"""``exp`` for the compiled engine: glibc's ``exp``, bit for bit, inlined (D70).
 
 The compiled code called ``math.exp`` through Numba's helper, the PLT and glibc's
 compatibility wrapper: about 110 calls per planar step, a quarter of the step, none of

@@ -37,7 +37,7 @@ def jit(function=None, *, inline=False, nrt=True):
     (and reference counting of every array) would otherwise cost more than the
     arithmetic of a step.
 
-    ``nrt=False`` compiles without Numba's reference-counting runtime (decision 68): for
+    ``nrt=False`` compiles without Numba's reference-counting runtime (D68): for
     the compiled trial loops, which only read and write arrays their caller owns.  Inlined
     code still binds every array of the agent's tuples to new variables, and each binding
     was an atomic increment and decrement: ~40 % of a planar step.  Without the runtime

@@ -215,7 +215,7 @@ class TERL:
 
     def start(self, obs, task: int) -> np.ndarray:
         """Begin a trial of ``task`` (0-based) at observation ``obs``; returns the first
-        action (eq. 7 / SPEC §3.2 with u_0 = v). No learning happens at t = 0."""
+        action (eq. 7 / docs/spec.md §3.2 with u_0 = v). No learning happens at t = 0."""
         if not (isinstance(task, (int, np.integer)) and 0 <= task < self.n_tasks):
             raise ValueError(f"task {task!r} is not allowed: use 0 .. {self.n_tasks - 1}")
         self.task, self.t, self.cur = int(task), 0, 0
@@ -235,7 +235,7 @@ class TERL:
 
     def step(self, obs, reward: float, terminated: bool, truncated: bool):
         """The transition to ``obs`` with ``reward``: TD error (eqs. 12-13) and, if
-        ``learning``, every update (eqs. 14-22, Sec. 2.3.7, decision 37). Returns the next
+        ``learning``, every update (eqs. 14-22, Sec. 2.3.7, D37). Returns the next
         action, or None once ``terminated`` or ``truncated`` ended the trial."""
         if self.task is None:
             raise RuntimeError("step() before start(): begin each trial with agent.start(obs, task)")
@@ -371,7 +371,7 @@ class TERL:
         D = agent.grid.n_features
         shapes = {"W_A": (D, E, J), "W_C": (D, E)}
         saved = {k: arrays[f"state.{k}"] for k in AgentState._fields if f"state.{k}" in arrays}
-        saved.setdefault("failure_steps", np.zeros(agent.n_tasks))  # saved before decision 71
+        saved.setdefault("failure_steps", np.zeros(agent.n_tasks))  # saved before D71
         agent.state = AgentState(**{k: adopt_saved(k, saved[k], shapes.get(k, ()))
                                     for k in AgentState._fields})
         agent.buf = make_scratch(E, agent.grid, J)

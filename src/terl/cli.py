@@ -114,7 +114,7 @@ def main():
 @allow_code_change_option
 def run(experiment, seeds, models, preset, overrides, config_file, out, trials_per_task, workers,
         executor, address, no_progress, allow_code_change):
-    """Run one experiment of the paper (SPEC §5) and report it.
+    """Run one experiment of the paper (docs/spec.md §5) and report it.
 
     Each model x seed is one lane; lanes run in parallel and are saved as
     soon as they finish (DIR/lanes/*.parquet), next to DIR/config.toml and
@@ -259,7 +259,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
 @allow_code_change_option
 def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs, workers,
            executor, address, no_progress, allow_code_change):
-    """Each switch (SPEC §3, decisions 37-39b) and the paper preset against `reproduce`,
+    """Each switch (docs/spec.md §3, D37-D39b) and the paper preset against `reproduce`,
     same seeds.
 
     Writes OUT/ablation.md, .csv and .json: per switch and two-task test, TERL's

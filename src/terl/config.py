@@ -1,12 +1,12 @@
 """Typed, frozen configuration: one object that is also the TOML file and the CLI.
 
-Sections: ``experiment`` (protocol, seeds, models), ``arm`` (eqs. 24-25, SPEC §1),
+Sections: ``experiment`` (protocol, seeds, models), ``arm`` (eqs. 24-25, docs/spec.md §1),
 ``targets`` (name -> (x, y) in metres), ``features`` (eq. 1) and ``agent``
-(Table 2 and the switches of SPEC §0/§3).  Every field carries its doc, its
+(Table 2 and the switches of docs/spec.md §0/§3).  Every field carries its doc, its
 default and what values are allowed; bad values raise :class:`ConfigError`
 naming the field, the value and what is allowed, before any work starts.
 
-Presets (SPEC §0): ``reproduce`` (the default; the four changes of SPEC §3)
+Presets (docs/spec.md §0): ``reproduce`` (the default; the four changes of docs/spec.md §3)
 and ``paper`` (every equation as printed).  A preset sets only the fields that
 define it (:data:`PRESETS`); every other field keeps its value.  A config whose
 defining fields match no preset is labelled ``custom``.
@@ -111,7 +111,7 @@ def _coerce(section, f, value):
 
 @dataclass(frozen=True)
 class ArmConfig(_Section):
-    """Planar 2-DoF arm (Sec. 3.2, eqs. 24-25, SPEC §1). SI units."""
+    """Planar 2-DoF arm (Sec. 3.2, eqs. 24-25, docs/spec.md §1). SI units."""
 
     _name = "arm"
     M_s: float = param(0.9, "upper-arm mass M_s [kg] (unused by eq. 24)", "> 0", _positive)
@@ -141,7 +141,7 @@ class ArmConfig(_Section):
 
 @dataclass(frozen=True)
 class FeatureConfig(_Section):
-    """State features, eq. 1 (SPEC §2)."""
+    """State features, eq. 1 (docs/spec.md §2)."""
 
     _name = "features"
     grid_size: int = param(21, "centres per joint (D = grid_size^2; Table 2: 21)", ">= 2",
@@ -158,7 +158,7 @@ class FeatureConfig(_Section):
 
 @dataclass(frozen=True)
 class AgentConfig(_Section):
-    """TERL hyperparameters (Table 2) and every SPEC §3 switch. Defaults: ``reproduce``."""
+    """TERL hyperparameters (Table 2) and every docs/spec.md §3 switch. Defaults: ``reproduce``."""
 
     _name = "agent"
     n_experts: int = param(10, "E, experts in the actor and in the critic (TERL/TERLs)",
@@ -171,8 +171,8 @@ class AgentConfig(_Section):
     eta_critic_gating: float = param(1.0, "eta^CG, eq. 21", ">= 0", _non_negative)
     eta_actor: float = param(1.2, "eta^A, eq. 18", ">= 0", _non_negative)
     eta_critic: float = param(0.012, "eta^C, eq. 22", ">= 0", _non_negative)
-    epsilon: float = param(10.0, "noise amplitude epsilon, eq. 23 (paper: 20; SPEC §3.2: 10)",
-                           ">= 0", _non_negative)
+    epsilon: float = param(10.0, "noise amplitude epsilon, eq. 23 (paper: 20; docs/spec.md "
+                           "§3.2: 10)", ">= 0", _non_negative)
     tau: float = param(0.01, "noise filter constant tau, eq. 23", "in (0, 1)", _unit_interval_open)
     exploitation_steps: int = param(100, "M, last step of the exploitation phase (Sec. 2.3.8)",
                                     ">= 0", _non_negative)
@@ -185,17 +185,17 @@ class AgentConfig(_Section):
                                 ">= 1", lambda x: x >= 1)
     freeze_threshold: float = param(0.9, "prior above which an expert's learning rate is 0 "
                                     "(Sec. 2.3.7)", "in (0, 1]", lambda x: 0 < x <= 1)
-    noise: str = param("centred", "executed action: 'centred' a = a^A + (1-u) a^N (SPEC §3.2) "
-                       "or 'eq7' a = u a^A + (1-u) a^N (as printed)", choices=("centred", "eq7"))
+    noise: str = param("centred", "executed action: 'centred' a = a^A + (1-u) a^N "
+                       "(docs/spec.md §3.2) or 'eq7' a = u a^A + (1-u) a^N (as printed)", choices=("centred", "eq7"))
     learn_actor_bias: bool = param(True, "train the actor bias with eq. 18, feature = 1 "
-                                   "(SPEC §3.1; printed eq. 18 has no bias update)")
+                                   "(docs/spec.md §3.1; printed eq. 18 has no bias update)")
     learn_critic_bias: bool = param(False, "train the critic bias with eq. 22, feature = 1 "
                                     "(off in both presets, as printed)")
-    eq16_posterior: str = param("h_t", "posterior in eq. 16: 'h_t' (SPEC §3.3) or 'h_t-1' "
+    eq16_posterior: str = param("h_t", "posterior in eq. 16: 'h_t' (docs/spec.md §3.3) or 'h_t-1' "
                                 "(as printed)", choices=("h_t", "h_t-1"))
     freeze_scope: str = param("other_tasks", "Sec. 2.3.7 freezing keyed on the prior of "
                               "'other_tasks' (already trained; frozen experts leave the eq. 17 "
-                              "ranking, SPEC §3.4) or of the 'current_task' (literal)",
+                              "ranking, docs/spec.md §3.4) or of the 'current_task' (literal)",
                               choices=("other_tasks", "current_task"))
     bootstrap_timeout: bool = param(False, "v_T = v(s_T) at timeout instead of 0 (eqs. 12-13 "
                                     "set 0)")
@@ -204,29 +204,29 @@ class AgentConfig(_Section):
                                "of its trials (recruit_failure_rate), a task whose prior "
                                "concentrates (> freeze_threshold) on an expert frozen for another "
                                "task copies it into the free expert least used by other tasks "
-                               "and learns on the copy (decision 37; needs freeze_scope "
+                               "and learns on the copy (D37; needs freeze_scope "
                                "'other_tasks')")
     failure_memory: float = param(0.1, "lambda of each task's running failure rate phi over its "
                                   "learning trials, phi <- phi + lambda (failed - phi) "
-                                  "(decision 39b; 1 = the last trial only)", "in (0, 1]",
+                                  "(D39b; 1 = the last trial only)", "in (0, 1]",
                                   lambda x: 0 < x <= 1)
     failure_exploration: bool = param(False, "each task's exploitation phase shrinks with its "
                                       "failure rate phi: u_t = v only for t <= M (1 - phi), so "
                                       "the exploration phase of Sec. 2.3.8 starts early in the "
                                       "trials of a task that keeps failing, short trials "
-                                      "included (decision 62)")
+                                      "included (D62)")
     failure_clock: bool = param(True, "the clock of Sec. 2.3.8's exploitation phase runs on "
                                 "across a task's learning trials that end by an event without "
                                 "reward (an obstacle, another target): the next trial starts "
                                 "as many steps into the schedule as that run of trials lasted, "
-                                "at most M (decision 71; no effect where trials end only on "
+                                "at most M (D71; no effect where trials end only on "
                                 "success or timeout, as in 2D)")
     recruit_failure_rate: float = param(0.5, "recruit_copy acts only while the task's failure "
-                                        "rate phi exceeds this (decision 39b)", "in [0, 1)",
+                                        "rate phi exceeds this (D39b)", "in [0, 1)",
                                         lambda x: 0 <= x < 1)
     baseline_rate: str = param("main_expert", "g^L of SIM's and EXP's one expert per task: 'one' or "
                                "'main_expert', eq. 17's rank-0 share as TERL's main expert "
-                               "(0.834; decision 38)", choices=("one", "main_expert"))
+                               "(0.834; D38)", choices=("one", "main_expert"))
     actor_weight_init: float = param(0.2, "TERL/SIM/EXP actor weights ~ U[-x, x]", ">= 0",
                                      _non_negative)
     actor_bias_init: float = param(0.1, "TERL/SIM/EXP actor biases ~ U[-x, x]", ">= 0",
@@ -252,7 +252,7 @@ def _three(x):
 
 @dataclass(frozen=True)
 class ICubConfig(_Section):
-    """The iCub right arm in MuJoCo (Sec. 3.5, SPEC §7). Robot root frame: x backward,
+    """The iCub right arm in MuJoCo (Sec. 3.5, docs/spec.md §7). Robot root frame: x backward,
     y right, z up [m]; angles in degrees; joints J0-J3 = shoulder pitch, roll, yaw, elbow."""
 
     _name = "icub"
@@ -265,16 +265,16 @@ class ICubConfig(_Section):
     start_posture_deg: tuple = param((-90.0, 100.0, 90.0, 6.0), "J0-J3 at every trial start "
                                      "(Sec. 3.5)", "4 numbers", _four)
     kp: tuple = param((1.25, 1.25, 0.625, 0.5), "PD position gains of J0-J3 [N m/rad] "
-                      "(critically damped; decision 67)", "4 numbers > 0",
+                      "(critically damped; D67)", "4 numbers > 0",
                       lambda x: _four(x) and min(x) > 0)
     timestep: float = param(0.002, "MuJoCo time step [s]", "in (0, 0.01]", lambda x: 0 < x <= 0.01)
     substeps: int = param(5, "MuJoCo steps per control step (5 x 2 ms = the paper's 10 ms)",
                           ">= 1", lambda x: x >= 1)
-    sphere_A: tuple = param((-0.413, 0.191, 0.185), "obstacle sphere A centre [m] (decision 63)",
+    sphere_A: tuple = param((-0.413, 0.191, 0.185), "obstacle sphere A centre [m] (D63)",
                             "3 numbers", _three)
-    sphere_B: tuple = param((-0.407, 0.023, 0.148), "target sphere B centre [m] (decision 63)",
+    sphere_B: tuple = param((-0.407, 0.023, 0.148), "target sphere B centre [m] (D63)",
                             "3 numbers", _three)
-    sphere_C: tuple = param((-0.419, 0.125, 0.120), "target sphere C centre [m] (decision 63)",
+    sphere_C: tuple = param((-0.419, 0.125, 0.120), "target sphere C centre [m] (D63)",
                             "3 numbers", _three)
     sphere_radius: float = param(0.0175, "sphere radius [m] (diameter 3.5 cm)", "> 0", _positive)
     touch: str = param("palm", "what touches a sphere: 'palm' (a sphere of palm_radius at the "
@@ -316,7 +316,7 @@ class GymConfig(_Section):
                               f"{len(self.feature_low)} and {len(self.feature_high)}")
 
 
-#: Preset name -> the agent fields that define it (SPEC §0, §3): a preset sets these and
+#: Preset name -> the agent fields that define it (docs/spec.md §0, §3): a preset sets these and
 #: nothing else.  ``reproduce`` is also the agent defaults.
 _PAPER = {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
           "eq16_posterior": "h_t-1", "freeze_scope": "current_task", "recruit_copy": False,
@@ -330,7 +330,7 @@ CUSTOM = "custom"
 
 
 #: Agent fields an experiment's protocol sets for every preset, like Table 2's 3D column
-#: (decision 66); a config of that experiment with them keeps its preset's label.
+#: (D66); a config of that experiment with them keeps its preset's label.
 PROTOCOL_AGENT_FIELDS: dict[str, dict[str, Any]] = {"icub": {"learn_actor_bias": False}}
 
 
@@ -358,7 +358,7 @@ def _seed_list(seeds):
 
 @dataclass(frozen=True)
 class ExperimentConfig(_Section):
-    """Which tasks, in which order, for how many trials, models and seeds (SPEC §5)."""
+    """Which tasks, in which order, for how many trials, models and seeds (docs/spec.md §5)."""
 
     _name = "experiment"
     name: str = param("similar", "experiment name (a protocol: same, similar, different, "
@@ -383,9 +383,9 @@ class ExperimentConfig(_Section):
                          "distinct whole numbers >= 0", _seed_list)
 
 
-#: SPEC §1: the four-target tests (A = B: same mapping; C-D 8.1 cm; A-D 28 cm).
+#: docs/spec.md §1: the four-target tests (A = B: same mapping; C-D 8.1 cm; A-D 28 cm).
 FOUR_TARGETS = {"A": (0.35, 0.01), "B": (0.35, 0.01), "C": (0.39, 0.31), "D": (0.46, 0.27)}
-#: SPEC §1: the six-target test (Fig. 6), clusters {A, C, E} and {B, D, F}.
+#: docs/spec.md §1: the six-target test (Fig. 6), clusters {A, C, E} and {B, D, F}.
 SIX_TARGETS = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.41, 0.045), "D": (0.39, 0.30),
                "E": (0.35, 0.08), "F": (0.40, 0.23)}
 
@@ -577,7 +577,7 @@ def field_docs() -> list[tuple[str, str, str]]:
             if f.metadata.get("choices"):
                 doc += f"; one of {', '.join(f.metadata['choices'])}"
             rows.append((f"{name}.{f.name}", repr(_plain(f.default)), doc))
-    rows.append(("targets.NAME", "A..D of SPEC §1", "target centre [x, y] in metres (shoulder frame)"))
+    rows.append(("targets.NAME", "A..D of docs/spec.md §1", "target centre [x, y] in metres (shoulder frame)"))
     rows.append(("preset", "'reproduce'", f"label of the preset-defining agent fields: one of "
                  f"{', '.join(PRESETS)}, or {CUSTOM} when they match no preset (set "
                  f"automatically)"))

@@ -1,7 +1,7 @@
 """The random streams of a (seed, model): one place for how they derive from the seed.
 
 Every stream is a ``numpy.random.Generator`` on its own ``SeedSequence(seed, spawn_key)``
-(docs/decisions.md, row 15), so streams never overlap and each depends only on what it
+(docs/decisions.md D15), so streams never overlap and each depends only on what it
 names.  The experiment lanes and the public :class:`terl.TERL` agent draw from the same
 streams: an agent built with the same seed and model as a lane starts from the same
 weights and makes the same noise draws.
@@ -20,7 +20,7 @@ def env_generator(seed: int) -> np.random.Generator:
 
 
 def agent_generator(seed: int, model: str) -> np.random.Generator:
-    """The agent's initialisation and exploration noise (eqs. 23, SPEC §3)."""
+    """The agent's initialisation and exploration noise (eqs. 23, docs/spec.md §3)."""
     if model not in MODELS:
         raise ValueError(f"model {model!r} is not allowed: choose one of {', '.join(MODELS)}")
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, MODELS.index(model))))

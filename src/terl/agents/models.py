@@ -1,4 +1,4 @@
-"""TERL, TERLs and the baselines SIM and EXP (Secs. 3.1, 3.3; SPEC §3-§4).
+"""TERL, TERLs and the baselines SIM and EXP (Secs. 3.1, 3.3; docs/spec.md §3-§4).
 
 All four share the functions of :mod:`terl.agents.terl`; they differ in the
 number of experts, in how the experts are chosen per task, and in the
@@ -61,7 +61,7 @@ def n_experts(model: str, cfg: AgentConfig, n_tasks: int) -> int:
 
 def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_features: int,
                   rng: np.random.Generator) -> AgentState:
-    """Fresh parameters of ``model`` drawn from ``rng`` (Sec. 3.2, 3.3; SPEC §3)."""
+    """Fresh parameters of ``model`` drawn from ``rng`` (Sec. 3.2, 3.3; docs/spec.md §3)."""
     if model not in MODELS:
         raise ValueError(f"model {model!r} is not allowed: choose one of {', '.join(MODELS)}")
     E = n_experts(model, cfg, n_tasks)
@@ -72,7 +72,7 @@ def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_f
         W_A = rng.uniform(-cfg.actor_weight_init, cfg.actor_weight_init, (E, n_joints, n_features))
         b_A = rng.uniform(-cfg.actor_bias_init, cfg.actor_bias_init, (E, n_joints))
     W_A = np.ascontiguousarray(W_A.transpose(2, 0, 1))  # stored feature-major (AgentState)
-    # SPEC §3: ties of eq. 17 are broken by a fixed random permutation per task.
+    # docs/spec.md §3: ties of eq. 17 are broken by a fixed random permutation per task.
     tie_rank = np.stack([rng.permutation(E) for _ in range(n_tasks)]).astype(np.int64)
     expert_of_task = (np.arange(n_tasks) if model == "EXP" else np.zeros(n_tasks)).astype(np.int64)
     return AgentState(W_A=W_A, b_A=b_A, W_C=np.zeros((n_features, E)), b_C=np.zeros(E),
@@ -82,13 +82,13 @@ def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_f
                       failure_steps=np.zeros(n_tasks))
 
 
-#: the axis order that turns a field saved expert-major (before decision 60) feature-major
+#: the axis order that turns a field saved expert-major (before D60) feature-major
 _LEGACY_ORDER = {"W_A": (2, 0, 1), "W_C": (1, 0)}
 
 
 def adopt_saved(name: str, value: np.ndarray, shape: tuple) -> np.ndarray:
     """A saved :class:`AgentState` field in the current layout.  Agent files written before
-    the expert weights became feature-major (decision 60) hold ``W_A`` as (E, J, D) and
+    the expert weights became feature-major (D60) hold ``W_A`` as (E, J, D) and
     ``W_C`` as (E, D): those are transposed; any other shape is returned as it is (the
     caller's shape check names the mismatch)."""
     order = _LEGACY_ORDER.get(name)

@@ -30,7 +30,7 @@ from .features import features
 
 
 class AgentParams(NamedTuple):
-    """Hyperparameters (Table 2) and the switches of SPEC §0/§3, in kernel form."""
+    """Hyperparameters (Table 2) and the switches of docs/spec.md §0/§3, in kernel form."""
 
     kappa: float  #: soft-max temperature, eqs. 3 and 9
     sigma2_actor_gating: float  #: sigma_AG^2, eq. 14
@@ -48,19 +48,20 @@ class AgentParams(NamedTuple):
     zeta: float  #: eq. 17 coefficient
     learning_ranks: int  #: ranks below this learn (eq. 17 truncation)
     freeze_threshold: float  #: prior above which an expert stops learning (Sec. 2.3.7)
-    centred_noise: bool  #: True: a = a^A + (1-u) a^N (SPEC §3.2); False: eq. 7
+    centred_noise: bool  #: True: a = a^A + (1-u) a^N (docs/spec.md §3.2); False: eq. 7
     learn_actor_bias: bool  #: train b^A with eq. 18 (feature = 1)
     learn_critic_bias: bool  #: train b^C with eq. 22 (feature = 1)
-    eq16_current_posterior: bool  #: True: h_t in eq. 16 (SPEC §3.3); False: h_{t-1}
+    eq16_current_posterior: bool  #: True: h_t in eq. 16 (docs/spec.md §3.3); False: h_{t-1}
     freezing: bool  #: apply Sec. 2.3.7 at all (off for SIM/EXP)
-    freeze_other_tasks: bool  #: True: key on other trained tasks (SPEC §3.4); False: current task
+    #: True: key on other trained tasks (docs/spec.md §3.4); False: current task
+    freeze_other_tasks: bool
     gating_learned: bool  #: TERL gating (eqs. 2-3, 8-9, 14-17, 19-21); False: fixed per task
     bootstrap_timeout: bool  #: v_T = v(s_T) at timeout instead of 0
     noise_reset: bool  #: a^N = 0 at each trial start
-    recruit_copy: bool  #: a task settled on a frozen expert learns on a copy of it (decision 37)
-    failure_memory: float  #: lambda of each task's running failure rate (decision 39b)
-    failure_exploration: bool  #: M shrinks to M (1 - phi_k) for task k (decision 62)
-    failure_clock: bool  #: M shrinks by the task's run of failure-ended trials (decision 71)
+    recruit_copy: bool  #: a task settled on a frozen expert learns on a copy of it (D37)
+    failure_memory: float  #: lambda of each task's running failure rate (D39b)
+    failure_exploration: bool  #: M shrinks to M (1 - phi_k) for task k (D62)
+    failure_clock: bool  #: M shrinks by the task's run of failure-ended trials (D71)
     recruit_failure_rate: float  #: a copy needs the task's failure rate above this
     baseline_share: float  #: SIM/EXP g^L of their one expert: 1, or eq. 17's rank-0 share
     external_features: bool  #: the caller writes f_t into the buffers (a user feature map)
@@ -256,9 +257,9 @@ def exploitation_level(t, u_prev, v, beta, M):
 @jit(inline=True)
 def exploitation_steps(hp, agent, task, learning):
     """M of Sec. 2.3.8 for ``task``: hp.exploitation_steps; with the failure_exploration
-    switch M (1 - phi_k), phi_k the task's running failure rate (decision 62); with the
+    switch M (1 - phi_k), phi_k the task's running failure rate (D62); with the
     failure_clock switch, in learning trials, less the steps of the task's run of
-    failure-ended trials (decision 71)."""
+    failure-ended trials (D71)."""
     M = float(hp.exploitation_steps)
     if hp.failure_exploration:
         M = hp.exploitation_steps * (1.0 - agent.failure_rate[task])
@@ -269,7 +270,7 @@ def exploitation_steps(hp, agent, task, learning):
 
 @jit(inline=True)
 def update_failure_steps(steps, cut_short, t, M):
-    """Decision 71 at the end of a learning trial of t steps: a trial ``cut_short`` (failed
+    """D71 at the end of a learning trial of t steps: a trial ``cut_short`` (failed
     and ended by an event: the obstacle, the other target) adds t to its task's run (at
     most M); a success or a timeout ends the run."""
     if cut_short:
@@ -282,7 +283,7 @@ def executed_action(a_A, a_N, u, centred, out):
     """The executed action, clipped to [0, 1].
 
     ``centred=False`` is eq. 7, a = u a^A + (1 - u) a^N (zero-mean noise);
-    ``centred=True`` is SPEC §3.2, a = a^A + (1 - u) a^N (noise centred on a^A).
+    ``centred=True`` is docs/spec.md §3.2, a = a^A + (1 - u) a^N (noise centred on a^A).
     """
     for j in range(a_A.shape[0]):
         if centred:
@@ -353,7 +354,7 @@ def learning_responsibility(g, frozen, tie_rank, zeta, n_ranks, exclude_frozen, 
 
     r_e is the rank of g_e in decreasing order (0 = highest); equal priors are
     ordered by ``tie_rank``.  Frozen experts (Sec. 2.3.7) get 0; with
-    ``exclude_frozen`` they also leave the rank order (SPEC §3.4).
+    ``exclude_frozen`` they also leave the rank order (docs/spec.md §3.4).
     """
     n_experts = g.shape[0]
     n_ranked = 0
@@ -388,7 +389,8 @@ def learning_responsibility(g, frozen, tie_rank, zeta, n_ranks, exclude_frozen, 
 
 @jit
 def frozen_by_other_tasks(gating, trained, task, kappa, threshold, tmp, out):
-    """Sec. 2.3.7 as SPEC §3.4: frozen if the prior for another trained task > threshold."""
+    """Sec. 2.3.7 as docs/spec.md §3.4: frozen if the prior for another trained task
+    > threshold."""
     out[:] = False
     for k in range(gating.shape[0]):
         if k == task or not trained[k]:
@@ -408,14 +410,14 @@ def frozen_by_current_task(g, threshold, out):
 
 @jit
 def recruit_copy(W, b, gating, trained, task, kappa, threshold, frozen, g, usage, tmp):
-    """Decision 37: if ``task``'s prior concentrates (> threshold) on an expert frozen for
+    """D37: if ``task``'s prior concentrates (> threshold) on an expert frozen for
     another task, copy that expert into the free expert least used by the other trained
     tasks and give the task's gating weight to the copy, which then learns.
 
     The frozen expert keeps serving its own task (no overwriting); the task keeps the
     skill it selected (transfer) and refines it on the copy.  ``W``, ``b`` are an actor's
     or critic's expert weights and biases, ``gating`` its gating weights (K, E), ``frozen``
-    the trial's mask (Sec. 2.3.7, SPEC §3.4).  Returns (source, copy), or (-1, -1).
+    the trial's mask (Sec. 2.3.7, docs/spec.md §3.4).  Returns (source, copy), or (-1, -1).
     """
     prior(gating[task], kappa, g)
     best = 0
@@ -452,7 +454,7 @@ def actor_expert_update(W_A, b_A, rate, g_L, a, a_E, index, value, nnz, learn_bi
     """Eq. 18: w^A_ejd += eta^A delta_t g^L_e m_ejd, m_ejd = (a_j - a_ej) a_ej (1 - a_ej) f_d.
 
     ``rate`` is eta^A delta_t; all quantities but delta_t are those of t - 1.
-    With ``learn_bias`` the bias learns by the same rule with f = 1 (SPEC §3.1).
+    With ``learn_bias`` the bias learns by the same rule with f = 1 (docs/spec.md §3.1).
     """
     for e in range(b_A.shape[0]):
         if g_L[e] == 0.0:
@@ -534,7 +536,7 @@ def learn(agent, hp, task, buf, prev, cur, delta):
                                 exclude, buf.g_LA)
         learning_responsibility(g_C, buf.frozen_C, tie_rank, hp.zeta, hp.learning_ranks,
                                 exclude, buf.g_LC)
-    else:  # SIM/EXP: their one expert per task, at g^L = hp.baseline_share (decision 38)
+    else:  # SIM/EXP: their one expert per task, at g^L = hp.baseline_share (D38)
         for e in range(buf.g_LA.shape[0]):
             buf.g_LA[e] = hp.baseline_share * g_A[e]
             buf.g_LC[e] = hp.baseline_share * g_C[e]
@@ -566,14 +568,14 @@ def begin_trial(agent, hp, task, learning, buf):
 
 @jit
 def update_failure_rate(rate, failed, memory):
-    """Decision 39b: phi_k <- phi_k + lambda (failed - phi_k) at the end of a learning trial."""
+    """D39b: phi_k <- phi_k + lambda (failed - phi_k) at the end of a learning trial."""
     return rate + memory * ((1.0 if failed else 0.0) - rate)
 
 
 @jit(inline=True)
 def recruit_after_failure(agent, hp, task, buf):
-    """Decision 37 at the end of a failed learning trial of a task that fails most of its
-    trials (decision 39b): a task whose prior concentrates on an expert frozen for another
+    """D37 at the end of a failed learning trial of a task that fails most of its
+    trials (D39b): a task whose prior concentrates on an expert frozen for another
     task learns from then on on a copy of it."""
     buf.copied[0], buf.copied[1] = recruit_copy(
         agent.W_A, agent.b_A, agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold,

@@ -8,7 +8,7 @@ t-test rejects equality at alpha = 0.05 (:func:`comparison`).  Expert-use claims
 of Fig. 5 count the seeds that show the pattern, with a one-sided binomial test
 against the chance of the pattern under a uniformly random choice of expert
 (:func:`expert_use`); they hold when most seeds show it and the test rejects
-chance.  Definitions of every measure: docs/decisions.md, row 40.
+chance.  Definitions of every measure: docs/decisions.md D40.
 """
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ def fig5_patterns(table: pa.Table, model: str = "TERL") -> list[dict]:
 
 def _reuses(row) -> str:
     """'same' (the first task's main expert), 'copy' (one of its background copies, or a
-    recruited copy of its main expert, decision 37) or 'new' (any other expert)."""
+    recruited copy of its main expert, D37) or 'new' (any other expert)."""
     if row["second_main"] == row["first_main"]:
         return "same"
     if row["second_main"] in row["first_background"] or row["second_copied_from"] == row["first_main"]:
@@ -285,7 +285,7 @@ def claims_markdown(claims: list[dict]) -> str:
     held = sum(c["holds"] for c in claims)
     lines += ["", f"{held} of {len(claims)} claims hold. Comparisons hold when the mean is lower "
               f"and Welch's p < {ALPHA}; expert-use claims when most seeds show the pattern and "
-              f"a binomial test rejects chance (decision 40)."]
+              f"a binomial test rejects chance (docs/decisions.md D40)."]
     return "\n".join(lines) + "\n"
 
 

@@ -1,6 +1,6 @@
 """Measurements of an iCub scene (issue 9's scene properties 1, 2 and 4): geometry of the
 touch postures and of the paths to them, and the dynamics of a PD move; shared by
-``tools/icub_scene_search.py`` (the scene search, decision 63), the report of an iCub run
+``tools/icub_scene_search.py`` (the scene search, D63), the report of an iCub run
 and the tests.  Everything is in the robot root frame [m] and in degrees for postures."""
 
 from __future__ import annotations

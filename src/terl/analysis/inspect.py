@@ -3,7 +3,7 @@
 From a stored lane file alone (nothing is re-run): per trial of the task, the reaching
 time, the actor and critic priors (eqs. 3, 9), which experts were frozen (Sec. 2.3.7)
 and for which other task, which experts learned (eq. 17's g^L) and the copies of
-decision 37.  A lock-in — the task's main expert frozen for another task while the
+D37.  A lock-in — the task's main expert frozen for another task while the
 task keeps failing — is named in the summary.
 
 Which task froze an expert is read from the records: a task's gating row changes only
@@ -215,6 +215,6 @@ def plot_history(history: TaskHistory, path: Path, window: int = 10) -> Path:
             for ax in axes:
                 ax.axvline(i, color="tab:red", lw=0.6, ls="--")
     axes[2].set_xlabel(f"trial of task {history.task} (× frozen that trial; dashed: a copy, "
-                       f"decision 37)")
+                       f"D37)")
     axes[0].set_title(f"{history.model} seed {history.seed}, task {history.task}")
     return save(fig, path)

@@ -1,4 +1,4 @@
-"""Transfer metrics per task (SPEC §6): first/last 50, AUC, jumpstart, forward transfer,
+"""Transfer metrics per task (docs/spec.md §6): first/last 50, AUC, jumpstart, forward transfer,
 forgetting — each with a 95% BCa bootstrap confidence interval over seeds
 (:func:`terl.analysis.stats.bootstrap_interval`).
 
@@ -53,7 +53,7 @@ def task_metrics(table: pa.Table, timeout: int) -> list[dict]:
     """One row per (model, block, task) of the learning phase, with every metric and CI.
 
     Jumpstart and forward transfer are paired by seed with EXP's lane for the
-    same block (all models of a seed share start postures, decision 15).
+    same block (all models of a seed share start postures, D15).
     """
     learn = curves(table)
     before, after = curves(table, "before"), curves(table, "after")

@@ -1,10 +1,10 @@
 """How long the arms take to move, and the exploitation phase M that follows from it
-(decision 72).
+(D72).
 
 Sec. 2.3.8: "M should be set to a value equal or higher than the time assumed to be
 sufficient to solve the task".  Table 2 sets M = 100 for the planar arm, whose typical move
 (:func:`planar_movement_steps`) settles in about 58 steps.  Our iCub arm moves like the
-iCub's position control (decision 67) and a typical move from its start posture
+iCub's position control (D67) and a typical move from its start posture
 (:func:`icub_movement_steps`) takes about 125 steps, so M = 100 would end the exploitation
 phase before the arm can get anywhere.  The 3D protocol keeps Table 2's ratio of M to the
 typical movement time (:func:`scaled_exploitation_steps`).
@@ -12,7 +12,7 @@ typical movement time (:func:`scaled_exploitation_steps`).
 A movement's time is the number of control steps after which the hand stays within
 ``tolerance`` of where it is at the trial's timeout, for a constant action drawn uniformly
 from [0, 1]^J: from a uniform random posture on the planar arm (its trials start there,
-SPEC §1), from the start posture on the iCub (Sec. 3.5)."""
+docs/spec.md §1), from the start posture on the iCub (Sec. 3.5)."""
 
 from __future__ import annotations
 
@@ -76,5 +76,5 @@ def _icub_movement_steps(icub, moves: int, seed: int) -> float:
 
 def scaled_exploitation_steps(m_planar: int, planar_steps: float, icub_steps: float) -> int:
     """The iCub's M: Table 2's planar M scaled by the ratio of the arms' movement times,
-    rounded to 10 steps (decision 72)."""
+    rounded to 10 steps (D72)."""
     return int(10 * round(m_planar * icub_steps / planar_steps / 10))

@@ -165,7 +165,7 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
               f"M = {config.agent.exploitation_steps} (Table 2's {planar_m} × {icub_steps:.0f} / "
               f"{planar_steps:.0f} = "
               f"{scaled_exploitation_steps(planar_m, planar_steps, icub_steps)}, "
-              f"decision 72) |"]
+              f"docs/decisions.md D72) |"]
     parts = ["### Scene properties", "", "\n".join(lines), ""]
     c_first = {m: v[:, :500].mean(axis=1) for (m, b, t), v in rewards.items() if t == "C"}
     if {"TERL", "EXP"} <= set(c_first):
@@ -240,7 +240,7 @@ def holdout_markdown(holdout: dict) -> str:
     parts = [f"## Held-out seeds {seeds[0]}–{seeds[-1]}" if list(seeds) == list(
         range(seeds[0], seeds[-1] + 1)) else f"## Held-out seeds {', '.join(map(str, seeds))}",
         "", "The same 2D experiments and preset on seeds that were never used to choose a "
-        "default (docs/decisions.md, row 39): Table 1 and the claims, by the same rules.", ""]
+        "default (docs/decisions.md D39): Table 1 and the claims, by the same rules.", ""]
     if holdout["cells"]:
         parts += ["### Table 1", "", verdicts_markdown(holdout["cells"]), ""]
     parts += ["### Claims", "", claims_markdown(holdout["claims"]), ""]

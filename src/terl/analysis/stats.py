@@ -4,7 +4,7 @@
   over seeds with a Student t 95% interval (:func:`t_interval`, :func:`t_band`), Welch's
   t-test for learning speed (:func:`welch`), the paired t-test for forgetting
   (:func:`paired`), all from ``scipy.stats``.
-* **Metrics without a normality assumption** (SPEC §6 transfer metrics, the ablation,
+* **Metrics without a normality assumption** (docs/spec.md §6 transfer metrics, the ablation,
   Fig. 9, the iCub table): the mean with a BCa bootstrap 95% interval
   (``scipy.stats.bootstrap``; :func:`bootstrap_interval`).
 * **Aggregates across tasks and variants** (``terl sweep``): the interquartile mean with

@@ -13,7 +13,7 @@ import pyarrow.compute as pc
 from ..config import MODELS
 from .stats import t_interval
 
-WINDOW = 50  #: trials averaged for "first" and "last" (SPEC §5)
+WINDOW = 50  #: trials averaged for "first" and "last" (docs/spec.md §5)
 
 
 def model_order(models) -> list[str]:

@@ -34,7 +34,7 @@ class TrialRecords(NamedTuple):
     critic_frozen: np.ndarray  #: (n, E) bool
     actor_learning: np.ndarray  #: (n, E) actor g^L of the trial's last learning step (eq. 17)
     critic_learning: np.ndarray  #: (n, E) critic g^L
-    copied: np.ndarray  #: (n, 4) int, the trial's copies (decision 37): actor from, to, critic ...
+    copied: np.ndarray  #: (n, 4) int, the trial's copies (D37): actor from, to, critic ...
 
 
 def trial_records(n: int, n_experts: int) -> TrialRecords:

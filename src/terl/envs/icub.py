@@ -1,4 +1,4 @@
-"""The iCub right arm reaching around an obstacle (Sec. 3.5, SPEC §7), built in MuJoCo.
+"""The iCub right arm reaching around an obstacle (Sec. 3.5, docs/spec.md §7), built in MuJoCo.
 
 The model is built at run time from the pinned ``icub-models`` URDF and the
 pinned ``mujoco`` package — no copy of the robot is kept in this project:
@@ -335,7 +335,7 @@ def mujoco_library() -> ctypes.CDLL:
 def c_api() -> CApi:
     """:class:`CApi` from :func:`mujoco_library`.
 
-    Also turns MuJoCo's profiling timers off in this process (decision 69): the Python
+    Also turns MuJoCo's profiling timers off in this process (D69): the Python
     bindings set ``mjcb_time``, and reading the clock at every timer of ``mj_step`` was
     ~15 % of an iCub control step.  The timers only fill ``MjData.timer``, which terl never
     reads; the dynamics do not change.  ``mujoco.set_mjcb_time`` sets a clock again.

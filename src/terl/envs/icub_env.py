@@ -52,7 +52,7 @@ class ICubReachEnv(gym.Env):
     ``task``, ``render_mode`` (``"rgb_array"`` or None).
 
     ## Version History
-    * v0: first version (SPEC §7).
+    * v0: first version (docs/spec.md §7).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100,

@@ -1,4 +1,4 @@
-"""Planar 2-DoF dynamic arm of the TERL paper (Sec. 3.2, eqs. 24-25; SPEC §1).
+"""Planar 2-DoF dynamic arm of the TERL paper (Sec. 3.2, eqs. 24-25; docs/spec.md §1).
 
 Pure functions over explicit scalar state ``(theta_s, theta_e, dtheta_s,
 dtheta_e)`` (radians, radians/second) and an :class:`ArmParams` record of the
@@ -98,7 +98,7 @@ def state_derivative(arm, theta_s, theta_e, dtheta_s, dtheta_e, des_s, des_e):
 def rk4_step(arm, theta_s, theta_e, dtheta_s, dtheta_e, des_s, des_e, dt):
     """One classical 4th-order Runge-Kutta step of length ``dt``.
 
-    The PD torque (eq. 25) is re-evaluated inside every sub-stage (SPEC §1).
+    The PD torque (eq. 25) is re-evaluated inside every sub-stage (docs/spec.md §1).
     """
     k1 = state_derivative(arm, theta_s, theta_e, dtheta_s, dtheta_e, des_s, des_e)
     k2 = state_derivative(arm, theta_s + 0.5 * dt * k1[0], theta_e + 0.5 * dt * k1[1],
@@ -155,7 +155,7 @@ def hand_position(arm, theta_s, theta_e):
 
 @jit
 def target_reached(arm, theta_s, theta_e, target_x, target_y, radius):
-    """True when the hand is within ``radius`` of the target centre (SPEC §1)."""
+    """True when the hand is within ``radius`` of the target centre (docs/spec.md §1)."""
     x, y = hand_position(arm, theta_s, theta_e)
     return (x - target_x) ** 2 + (y - target_y) ** 2 <= radius * radius
 

@@ -55,11 +55,11 @@ class PlanarArmReachEnv(gym.Env):
 
     ## Arguments
     ``config``: a :class:`terl.config.Config` (arm constants, targets; default
-    the four targets of SPEC §1); ``task``: default task; ``render_mode``:
+    the four targets of docs/spec.md §1); ``task``: default task; ``render_mode``:
     ``"rgb_array"`` or ``None``.
 
     ## Version History
-    * v0: first version (SPEC §1).
+    * v0: first version (docs/spec.md §1).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100,

@@ -1,4 +1,4 @@
-"""One lane: one model, one seed, the whole sequential protocol (SPEC §5).
+"""One lane: one model, one seed, the whole sequential protocol (docs/spec.md §5).
 
 A lane learns the tasks of ``experiment.tasks`` in order; after each task it
 runs the forgetting test of Fig. 4: ``forgetting_trials`` trials of every task

@@ -1,4 +1,4 @@
-"""The paper's sequential tests on the planar arm (Sec. 3.2; SPEC §5)."""
+"""The paper's sequential tests on the planar arm (Sec. 3.2; docs/spec.md §5)."""
 
 from __future__ import annotations
 
@@ -45,8 +45,8 @@ PROTOCOLS = {
     "icub": Protocol("icub", ("B", "C"), (5000, 5000), "Fig. 11-14",
                      "iCub right arm: reach B then C around obstacle A, TERL vs EXP",
                      models=("TERL", "EXP"), plant="icub",
-                     # Table 2's 3D column; decisions 65 (tolerance), 66 (no actor bias) and
-                     # 72 (M for this arm's movement time, terl.analysis.movement)
+                     # Table 2's 3D column; D65 (tolerance), D66 (no actor bias) and
+                     # D72 (M for this arm's movement time, terl.analysis.movement)
                      overrides=("features.grid_size=8", "features.tolerance=1e-8",
                                 "agent.sigma2_actor_gating=0.3", "agent.sigma2_critic_gating=0.3",
                                 "agent.eta_actor=2.0", "agent.eta_critic=0.2",

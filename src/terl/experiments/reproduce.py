@@ -1,4 +1,5 @@
-"""`terl reproduce`: every 2D experiment of the paper, one pool, one report (SPEC §5-§6)."""
+"""`terl reproduce`: every 2D experiment of the paper, one pool, one report
+(docs/spec.md §5-§6)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from pathlib import Path
 from .protocols import make_config, trial_overrides
 from .runner import run_many
 
-#: The committed seed list of every reproduction (10 seeds, SPEC §5).
+#: The committed seed list of every reproduction (10 seeds, docs/spec.md §5).
 PAPER_SEEDS = tuple(range(10))
 EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved", "icub")
 
