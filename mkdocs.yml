@@ -24,6 +24,7 @@ nav:
   - Experiments and reproduction: experiments.md
   - The iCub arm: icub.md
   - Sweeps and clusters: sweeps.md
+  - Configuration and command line: reference.md
   - Results:
       - Reproduction: results.md
       - Ablation: ablation.md
@@ -41,6 +42,9 @@ nav:
       - Analysis: api/analysis.md
       - Command line: api/cli.md
   - Changelog: changelog.md
+
+hooks:
+  - docs/_ext/reference_tables.py
 
 markdown_extensions:
   - admonition
