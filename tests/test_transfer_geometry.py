@@ -15,7 +15,7 @@ SHOULDER, ELBOW = (math.radians(-100), math.radians(30)), (0.0, math.radians(160
 
 
 def reference_posture(x, y):
-    """Positive-elbow inverse kinematics, in [0, 1] action units (SPEC §1's ranges)."""
+    """Positive-elbow inverse kinematics, in [0, 1] action units (docs/spec.md §1)."""
     e = math.acos((x * x + y * y - L_S ** 2 - L_E ** 2) / (2 * L_S * L_E))
     s = math.atan2(y, x) - math.atan2(L_E * math.sin(e), L_S + L_E * math.cos(e))
     return ((s - SHOULDER[0]) / (SHOULDER[1] - SHOULDER[0]), e / ELBOW[1])

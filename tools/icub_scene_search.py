@@ -1,10 +1,10 @@
-"""Find the iCub scene (spheres A, B, C) by the rule of decisions.md row 63: score candidate
+"""Find the iCub scene (spheres A, B, C) by the rule of docs/decisions.md D63: score candidate
 sphere positions on the scene properties 1-4 of issue 9, with geometry, PD moves and short
 EXP runs on the search seeds (100-102, never the evaluation seeds 0-19).
 
     python tools/icub_scene_search.py --out runs/scene-search --candidates 24 \
         --constructed 16 --near-target 16 --behind --beside       # the search as run
-    python tools/icub_scene_search.py --out runs/scene-search --transfer   # decision 76
+    python tools/icub_scene_search.py --out runs/scene-search --transfer   # D76
 
 Candidates, in rounds (every row is kept in ``OUT/candidates.json``; rerunning resumes, and
 scores the learning rules again where the agent or terl's source changed):
@@ -12,14 +12,14 @@ round 1, the issue's starting point and ``--candidates`` perturbations of it (ea
 centre moved by up to ``--spread`` per axis, a fixed generator); round 2
 (``--constructed``), B and C at the hand positions of interior postures 25 deg apart, A on
 the PD path to B at 40-70% of its length; round 3 (``--near-target``), the same with A at
-70-90%; round 4 (``--near-trained``, dropped: see decision 63), C near the posture at which
+70-90%; round 4 (``--near-trained``, dropped: see D63), C near the posture at which
 a trained EXP touches B; round 5 (``--behind``), C = B rotated about the axis from the start
 hand position through A; round 6 (``--beside``), C beside the hand path of a trained EXP to
-B; round 7 (``--transfer``, decision 76, by its own rule in ``transfer_search``), C beside
+B; round 7 (``--transfer``, D76, by its own rule in ``transfer_search``), C beside
 B's trained route of the current scene, closest first.  All with the ``[icub]`` defaults
 otherwise (gains, touch model, timeout) and the
 ``icub`` protocol's agent.  The rule, fixed before the candidates ran (two changes on the
-way are recorded in decision 63):
+way are recorded in D63):
 
 1. geometry (every candidate): all spheres reachable; |B - C| > 2 (sphere + palm radius)
    + ``BC_MARGIN``, so no posture touches both; the PD move from the start posture to the
@@ -66,7 +66,7 @@ def candidates(n: int, spread: float, seed: int = 0) -> list[dict]:
 
 def constructed(n: int, seed: int = 1, separation_deg: float = 25.0,
                 along=(0.4, 0.7)) -> list[dict]:
-    """Round 2 (decision 63): B at the hand position of a posture q_B drawn from the middle
+    """Round 2 (D63): B at the hand position of a posture q_B drawn from the middle
     half of the action box, C at that of q_B + ``separation_deg`` in a random direction
     (kept within the middle 70%), A on the hand path of the PD move from the start posture
     to q_B, at a random 40-70% of its length; kept if A is more than a touch diameter + 1 cm
@@ -117,7 +117,7 @@ def trained_posture(spheres: dict, seed: int = SEARCH_SEEDS[0], trials: int = 25
 
 
 def near_trained(n: int, base: dict, seed: int = 3, separation_deg: float = 20.0) -> list[dict]:
-    """Round 4 (decision 63): A and B of ``base`` (round 1's best B); C at the hand position
+    """Round 4 (D63): A and B of ``base`` (round 1's best B); C at the hand position
     of a posture ``separation_deg`` from the posture at which a trained EXP touches B, in a
     random direction, within the middle 80% of the action box."""
     from terl import Config
@@ -144,7 +144,7 @@ def near_trained(n: int, base: dict, seed: int = 3, separation_deg: float = 20.0
 
 def behind_obstacle(base: dict, angles_deg=(45, -45, 60, -60, 90, -90, 120, -120, 150, -150,
                                              180), scale: float = 1.0) -> list[dict]:
-    """Round 5 (decision 63): A and B of ``base``; C = A + ``scale`` R (B - A), R the
+    """Round 5 (D63): A and B of ``base``; C = A + ``scale`` R (B - A), R the
     rotation by each angle about the axis from the start hand position through A, so that C
     lies behind A as seen from the start, as B does, at (``scale`` x) B's distance from A."""
     from terl import Config
@@ -180,7 +180,7 @@ def trained_path(spheres: dict, seed: int = SEARCH_SEEDS[0], trials: int = 2000)
 
 def beside_path(base: dict, fractions=(0.5, 0.6, 0.7, 0.8), clearance: float = 0.02,
                 turns=(0, 90, 180, 270)) -> list[dict]:
-    """Round 6 (decision 63): A and B of ``base``; C beside the hand path by which a trained
+    """Round 6 (D63): A and B of ``base``; C beside the hand path by which a trained
     EXP reaches B: at each ``fraction`` of its length, offset perpendicular to the path
     (each of ``turns`` about it) so that C's touch zone keeps ``clearance`` from the path.
     A learner that reuses B's movement then passes C closely; B is not on the way to C."""
@@ -203,15 +203,15 @@ def beside_path(base: dict, fractions=(0.5, 0.6, 0.7, 0.8), clearance: float = 0
     return out
 
 
-#: decision 76 (round 7): where along B's trained route, and C's touch-zone clearances from it
+#: D76 (round 7): where along B's trained route, and C's touch-zone clearances from it
 TRANSFER_FRACTIONS = (0.6, 0.7, 0.8)
 TRANSFER_CLEARANCES = (0.005, 0.0075, 0.01, 0.015)
 TRANSFER_TURNS = tuple(range(0, 360, 45))
 
 
 def transfer_candidates(base: dict) -> list[dict]:
-    """Round 7 (decision 76): A and B of ``base``; C beside B's trained route (round 6's
-    construction) at every fraction, direction and touch-zone clearance of decision 76,
+    """Round 7 (D76): A and B of ``base``; C beside B's trained route (round 6's
+    construction) at every fraction, direction and touch-zone clearance of D76,
     each row tagged with its clearance."""
     out = []
     for clearance in TRANSFER_CLEARANCES:
@@ -276,7 +276,7 @@ def geometry(spheres: dict) -> dict:
 
 
 #: rule 1's margin beyond two touch radii for |B - C| [m]: 1 cm in rounds 1-4; from round 5
-#: none, the exact condition for "no posture touches both" with the palm touch (decision 63)
+#: none, the exact condition for "no posture touches both" with the palm touch (D63)
 BC_MARGIN = 0.0
 
 
@@ -333,7 +333,7 @@ def solve_trial(spheres: dict, trials: int) -> dict:
     out = {"solved_B": solved_at(rewards[:n]), "solved_C": solved_at(rewards[n:])}
     out["confirm_pass"] = all(s is not None and s >= 800 for s in out["solved_B"]) and \
         all(s is not None for s in out["solved_C"])
-    # decision 76: the share of B's last 1000 learning trials that end on C (outcome code)
+    # D76: the share of B's last 1000 learning trials that end on C (outcome code)
     from terl.engine.planar import OUTCOMES
     last_b = np.concatenate([o[-1000:] for _, o in learned[:n]])
     out["B_ends_on_C"] = float(np.mean(last_b == OUTCOMES.index("other")))
@@ -355,7 +355,7 @@ def dynamics(spheres: dict) -> dict:
 
 
 def transfer_search(out: Path, screen_trials: int, confirm_trials: int) -> dict | None:
-    """Round 7, decision 76's rule: C beside B's trained route of the D63 scene, the
+    """Round 7, D76's rule: C beside B's trained route of the D63 scene, the
     smallest clearance first; returns the chosen row (every scored row is kept in
     ``OUT/transfer_candidates.json``; rerunning resumes)."""
     from terl import Config
@@ -428,7 +428,7 @@ def main():
                         help="round 3: this many constructed candidates with A at 70-90%% of "
                              "the path to B (after round 2's)")
     parser.add_argument("--transfer", action="store_true",
-                        help="round 7 alone (decision 76): C beside B's trained route of the "
+                        help="round 7 alone (D76): C beside B's trained route of the "
                              "current scene, by its own rule")
     parser.add_argument("--screen-trials", type=int, default=100)
     parser.add_argument("--confirm-trials", type=int, default=5000)
@@ -436,7 +436,7 @@ def main():
     args.out.mkdir(parents=True, exist_ok=True)
     if args.transfer:
         chosen = transfer_search(args.out, args.screen_trials, args.confirm_trials)
-        print("no candidate passes decision 76's rule" if chosen is None else
+        print("no candidate passes D76's rule" if chosen is None else
               f"chosen: candidate {chosen['candidate']}: {chosen['spheres']}\n" +
               json.dumps({k: chosen[k] for k in ("geometry", "screen", "confirm", "dynamics")},
                          indent=1))

@@ -155,7 +155,7 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
               f"M = {config.agent.exploitation_steps} (Table 2's {planar_m} × {icub_steps:.0f} / "
               f"{planar_steps:.0f} = "
               f"{scaled_exploitation_steps(planar_m, planar_steps, icub_steps)}, "
-              f"decision 72) |"]
+              f"docs/decisions.md D72) |"]
     parts = ["### Scene properties", "", "\n".join(lines), ""]
     c_first = {m: v[:, :500].mean(axis=1) for (m, b, t), v in rewards.items() if t == "C"}
     if {"TERL", "EXP"} <= set(c_first):
