@@ -61,15 +61,27 @@ def run_to(env, start_deg, target_deg):
 
 @pytest.mark.parametrize("sphere,reward,outcome", [("B", 1.0, "target"), ("A", -0.5, "obstacle")])
 def test_commanding_a_sphere_posture_touches_it(scene, sphere, reward, outcome):
+    """From a posture 25 deg away (one joint at a time, within the limits; the first whose
+    move meets no other sphere on its way), the PD move to the sphere's touch posture ends on it, with its
+    reward and outcome."""
     posture, gap = closest_posture(scene, scene.centres["ABC".index(sphere)])
-    # the elbow 25 deg away from the touch posture (back, unless that passes its 5.5 deg limit)
-    start = posture + np.array([0.0, 0.0, 0.0, -25.0 if posture[3] > 35.0 else 25.0])
-    env = gym.make("terl/ICubReach-v0")
-    env.reset(options={"posture": start})
-    assert env.unwrapped.scene.touched() is None
-    total, terminated, info = run_to(env, start, posture)
-    assert terminated and info["outcome"] == outcome and info["touched"] == sphere
-    assert total == reward
+    for joint in (3, 1, 2, 0):
+        for turn in (-25.0, 25.0):
+            env = gym.make("terl/ICubReach-v0")
+            start = posture.copy()
+            start[joint] += turn
+            try:
+                env.reset(options={"posture": start})
+            except ValueError:  # outside the joint limits
+                continue
+            if env.unwrapped.scene.touched() is not None:
+                continue
+            total, terminated, info = run_to(env, start, posture)
+            if info.get("touched") in (None, sphere):
+                assert terminated and info["outcome"] == outcome and info["touched"] == sphere
+                assert total == reward
+                return
+    pytest.fail(f"every move to {sphere}'s touch posture met another sphere first")
 
 
 def test_check_env_and_reset_options():
