@@ -85,7 +85,7 @@ def oracle_inputs(config):
 #: the third)
 #: (the last one adds D62, whose M shrinks with the same failure rate)
 SETTLED_VARIANTS = [("reproduce", ("agent.failure_memory=1.0",)),
-                    ("reproduce", ("agent.failure_memory=0.4",)),
+                    ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.5")),
                     ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.7")),
                     ("reproduce", ("agent.recruit_copy=false",)),
                     ("reproduce", ("agent.recruit_copy=false", "agent.failure_exploration=true"))]
