@@ -37,6 +37,11 @@ class PlanarPlant:
     def validate(config: Config) -> None:
         """Nothing beyond the config's own checks (targets within reach)."""
 
+    @classmethod
+    def sizes(cls, config: Config) -> tuple[int, int]:
+        """(inputs of eq. 1's grid, actions): the joints."""
+        return cls.n_joints, cls.n_joints
+
     def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
         if hand is not None:
             raise ValueError("hand trajectories are recorded for the iCub plant only")
@@ -64,6 +69,8 @@ class ICubPlant:
         """Build the model (variant, joint ranges) and check every sphere can be touched."""
         from ..envs.icub import ICubScene, check_spheres_reachable
         check_spheres_reachable(ICubScene(config.icub))
+
+    sizes = PlanarPlant.sizes
 
     def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
         from .icub import run_trials as run_icub_trials
@@ -103,6 +110,15 @@ class GymPlant:
             raise ConfigError(f"features.grid_size = {config.features.grid_size} over {len(low)} "
                               f"observation entries gives {n} features, more than "
                               f"{MAX_FEATURES}: lower features.grid_size or use fewer entries")
+
+    @staticmethod
+    def sizes(config: Config) -> tuple[int, int]:
+        """(observation entries of eq. 1's grid, action entries) of the env."""
+        env, _, low, _ = make_gym_env(config)
+        try:
+            return len(low), len(action_bounds(env.action_space)[0])
+        finally:
+            env.close()
 
     def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
         if hand is not None:

@@ -8,13 +8,15 @@ learned so far with all learning rates 0 and the noise schedule unchanged
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pyarrow as pa
 
 from ..agents.features import make_grid
-from ..agents.models import agent_params, initial_state
+from ..agents.models import agent_params, initial_state, n_experts
 from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK, NumericalError, make_scratch
-from ..config import Config
+from ..config import Config, ConfigError
 from ..engine.planar import OUTCOMES, trace_width, trial_records
 from ..engine.plants import PLANTS
 from ..seeding import agent_generator, env_generator, forgetting_test_generators, \
@@ -175,3 +177,71 @@ def lane_trial_count(config: Config) -> int:
         learned = learned if task in learned else [*learned, task]
         total += n + exp.forgetting_trials * len(learned)
     return total
+
+
+#: the environment variable that sets :func:`memory_limit` (bytes, or a size such as 64G)
+MEMORY_LIMIT_VARIABLE = "TERL_MEMORY_LIMIT"
+#: bytes a lane holds per trial (its records as Python lists, then as a table), plus per
+#: expert: the estimate of :func:`lane_memory`
+RECORD_BYTES, RECORD_BYTES_PER_EXPERT = 1000, 250
+_UNITS = {"": 1, "K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30, "T": 2 ** 40}
+
+
+def memory_limit() -> tuple[int, str]:
+    """(bytes, where from) a lane may use: ``TERL_MEMORY_LIMIT`` (bytes, or with a K, M, G
+    or T suffix), else half this machine's physical memory."""
+    raw = os.environ.get(MEMORY_LIMIT_VARIABLE, "").strip()
+    if not raw:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2, \
+            f"half this machine's memory; {MEMORY_LIMIT_VARIABLE}=SIZE (e.g. 64G) changes it"
+    text = raw.upper().removesuffix("B")
+    unit = text[-1] if text[-1] in "KMGT" else ""
+    try:
+        return int(float(text.removesuffix(unit)) * _UNITS[unit]), f"{MEMORY_LIMIT_VARIABLE}={raw}"
+    except ValueError:
+        raise ConfigError(f"{MEMORY_LIMIT_VARIABLE} = {raw!r} is not allowed: give bytes or a "
+                          f"size such as 500M or 64G") from None
+
+
+def lane_memory(config: Config, model: str, n_inputs: int, n_actions: int) -> dict:
+    """An estimate of the bytes one lane holds: its weights and eq. 1's buffers (8-byte
+    values: actor D x E x J, critic D x E, two D-long feature buffers of 16 bytes) and its
+    records (:data:`RECORD_BYTES` + :data:`RECORD_BYTES_PER_EXPERT` x E per trial)."""
+    D = config.features.grid_size ** n_inputs
+    E = n_experts(model, config.agent, len(config.tasks))
+    trials = lane_trial_count(config)
+    return {"weights": 8 * D * E * (n_actions + 1) + 32 * D,
+            "records": trials * (RECORD_BYTES + RECORD_BYTES_PER_EXPERT * E),
+            "D": D, "E": E, "trials": trials}
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KB", "MB", "GB", "TB", "PB"):
+        if n < 1024 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+
+
+def check_lane_memory(config: Config) -> None:
+    """Refuse, before any allocation, a config whose largest lane would need more memory
+    than :func:`memory_limit`; the error names the fields that make it large, the
+    estimate (:func:`lane_memory`) and the limit."""
+    n_inputs, n_actions = PLANTS[config.experiment.plant].sizes(config)
+    limit, source = memory_limit()
+    for model in config.experiment.models:
+        need = lane_memory(config, model, n_inputs, n_actions)
+        total = need["weights"] + need["records"]
+        if total <= limit:
+            continue
+        experts = f"agent.n_experts = {need['E']}" if model in ("TERL", "TERLs") else \
+            f"{need['E']} expert(s)"
+        weights = (f"weights {_size(need['weights'])} (features.grid_size = "
+                   f"{config.features.grid_size}: {need['D']} features x {experts} x "
+                   f"{n_actions + 1})")
+        records = (f"records {_size(need['records'])} (experiment.trials_per_task = "
+                   f"{list(config.experiment.trials_per_task)}: {need['trials']} trials x "
+                   f"{experts})")
+        parts = (weights, records) if need["weights"] >= need["records"] else (records, weights)
+        raise ConfigError(f"a {model} lane of this config needs about {_size(total)} of "
+                          f"memory, more than the limit of {_size(limit)} ({source}): "
+                          f"{parts[0]}, {parts[1]}")

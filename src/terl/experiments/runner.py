@@ -6,7 +6,11 @@ bit-identical whether it runs alone, in-process, beside other lanes in a worker
 process or as a Ray task on another machine.  Each lane file is written as soon as
 the lane finishes; rerunning into the same directory skips finished lanes, whichever
 executor ran them.  A lane that fails is reported (run directory, model, seed) and
-the others go on; :class:`LaneErrors` is raised at the end.
+the others go on; :class:`LaneErrors` is raised at the end.  Faults (docs/faults.md):
+a run directory has one writer at a time (its lock); a damaged lane file is recomputed
+on resume; a disk that cannot be written stops the run (:class:`StorageError`); SIGINT
+and SIGTERM stop it (:class:`Interrupted`); a config whose lanes would not fit in
+memory is refused before any work (:func:`check_lane_memory`).
 
 Executors (:data:`EXECUTORS`): ``local``, a process pool on this machine (the default,
 no extra dependency), and ``ray``, one Ray task per lane (``num_cpus=1``, retried on
@@ -19,8 +23,12 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue as queue_module
+import signal
+import threading
 import time
+import warnings
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,9 +39,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
 from ..agents.models import n_experts
 from ..config import Config, ConfigError
 from ..engine.plants import PLANTS
-from .lane import lane_trial_count, run_lane_with_agent
-from .store import agent_path, lane_path, load_results, now, prepare_run_dir, \
-    previous_lane_seconds, write_agent, write_lane, write_metadata
+from .lane import check_lane_memory, lane_trial_count, run_lane_with_agent
+from .store import CorruptLaneError, StorageError, directory_lock, lane_path, load_results, \
+    now, prepare_run_dir, previous_lane_seconds, unchecked_lanes_warning, verify_lane, \
+    write_finished_lane, write_metadata
 
 
 EXECUTORS = ("local", "ray")
@@ -67,6 +76,34 @@ def import_ray():
     return ray
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM stopped a run; its finished lanes are kept.  ``exit_status``: the
+    shell's 128 + signal number (130, 143)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum, self.exit_status = signum, 128 + signum
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+@contextmanager
+def stop_on_signals():
+    """SIGINT and SIGTERM raise :class:`Interrupted` while the block runs (in the main
+    thread; elsewhere signals cannot be handled and nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, _raise_interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 class LaneErrors(RuntimeError):
     """Some lanes failed; finished lanes are saved.  ``errors`` lists the messages."""
 
@@ -81,6 +118,7 @@ _progress_queue = None
 def _init_worker(progress_queue):
     global _progress_queue
     _progress_queue = progress_queue
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C: the parent stops us
 
 
 def _run_and_store(config: Config, model: str, seed: int, out_dir: Path | None, report):
@@ -88,8 +126,7 @@ def _run_and_store(config: Config, model: str, seed: int, out_dir: Path | None, 
     start = time.perf_counter()
     table, agent = run_lane_with_agent(config, model, seed, progress=report)
     if out_dir is not None:
-        write_agent(agent, agent_path(out_dir, model, seed))  # before the lane file: a
-        write_lane(table, lane_path(out_dir, model, seed))   # finished lane has both
+        write_finished_lane(out_dir, model, seed, table, agent)
         table = None
     return table, time.perf_counter() - start
 
@@ -147,9 +184,43 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
     (trials and lanes done, ETA).  ``labels`` name each run in failure messages [default:
     its directory, else its experiment].  ``workers``: parallel lanes of the local
     executor, the CPUs of a local Ray instance [default: cores]."""
+    check_runs([config for config, _ in runs], executor, address)
+    with ExitStack() as locks, stop_on_signals():
+        for _, out_dir in runs:
+            if out_dir is not None:
+                locks.enter_context(directory_lock(Path(out_dir)))
+        return _run_locked(runs, workers, progress, label, allow_code_change, executor,
+                           address, labels)
+
+
+def check_runs(configs, executor: str = "local", address: str | None = None) -> None:
+    """Before any work: the executor, what the configs alone cannot check (the plant's
+    validation) and whether a lane fits in memory."""
     check_executor(executor, address)
-    for config, _ in runs:  # before any work: what the config alone cannot check
+    for config in configs:
         PLANTS[config.experiment.plant].validate(config)
+        check_lane_memory(config)
+
+
+def finished_lanes(run_dir: Path, lanes) -> list[str]:
+    """The keys (``MODEL__seedN``) of ``lanes`` whose files are intact; a damaged one is
+    named in a warning and left to run again (docs/faults.md)."""
+    done, unchecked = [], 0
+    for model, seed in lanes:
+        path = lane_path(run_dir, model, seed)
+        if not path.exists():
+            continue
+        try:
+            unchecked += not verify_lane(path)
+        except CorruptLaneError as err:
+            warnings.warn(f"{err}. Recomputing it now", stacklevel=2)
+            continue
+        done.append(f"{model}__seed{seed}")
+    unchecked_lanes_warning(run_dir, unchecked)
+    return done
+
+
+def _run_locked(runs, workers, progress, label, allow_code_change, executor, address, labels):
     jobs = []
     for i, (config, out_dir) in enumerate(runs):
         run_dir = Path(out_dir) if out_dir is not None else None
@@ -159,7 +230,7 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
         lanes = [(m, s) for m in config.experiment.models for s in config.experiment.seeds]
         if job.run_dir is not None:
             prepare_run_dir(job.run_dir, config, allow_code_change)
-            job.done = [f"{m}__seed{s}" for m, s in lanes if lane_path(job.run_dir, m, s).exists()]
+            job.done = finished_lanes(job.run_dir, lanes)
             job.seconds = {k: v for k, v in previous_lane_seconds(job.run_dir).items()
                            if k in job.done}
         job.todo = [(m, s) for m, s in lanes if f"{m}__seed{s}" not in job.done]
@@ -208,6 +279,8 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
                     try:
                         result = _run_and_store(job.config, model, seed, job.run_dir,
                                                 lambda n: bar.advance(task, n))
+                    except StorageError:  # no other lane could be stored either
+                        raise
                     except Exception as err:  # reported; the other lanes go on
                         failed(job, model, seed, err)
                         continue
@@ -271,12 +344,16 @@ def _run_pool(jobs, workers, bar, task, finished, failed):
                     job, model, seed = futures[future]
                     try:
                         result = future.result()
+                    except StorageError:  # no other lane could be stored either
+                        raise
                     except Exception as err:  # reported; the other lanes go on
                         failed(job, model, seed, err)
                         continue
                     finished(job, model, seed, result)
-        except BaseException:
+        except BaseException:  # a signal, a disk that cannot be written: stop every lane
             pool.shutdown(wait=False, cancel_futures=True)
+            for process in pool._processes.values():  # (Python 3.14: pool.terminate_workers())
+                process.terminate()
             raise
     drain()
 
@@ -294,6 +371,11 @@ def _run_ray(jobs, workers, address, bar, task, finished, failed):
                      include_dashboard=False, logging_level="WARNING")
         except (ConnectionError, RuntimeError) as err:
             raise ExecutorError(f"cannot start or reach Ray (address {address!r}): {err}") from None
+    with stop_on_signals():  # ray.init replaced the SIGTERM handler with its own
+        _run_ray_tasks(ray, jobs, bar, task, finished, failed, started_here)
+
+
+def _run_ray_tasks(ray, jobs, bar, task, finished, failed, started_here):
     lane = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES)(_lane_job)
     refs = {}
     try:
@@ -307,6 +389,8 @@ def _run_ray(jobs, workers, address, bar, task, finished, failed):
                 try:
                     result = ray.get(ref)
                 except ray.exceptions.RayTaskError as err:  # the lane's own exception
+                    if isinstance(err.cause, StorageError):  # no other lane could be stored
+                        raise err.cause from None
                     failed(job, model, seed, err.cause if err.cause is not None else err)
                     continue
                 except ray.exceptions.RayError as err:  # worker lost beyond the retries

@@ -8,21 +8,32 @@ Layout of a run directory::
                            (with the wall seconds of each lane run in this session)
     lanes/MODEL__seedN.parquet   per-trial records of one lane (schema below)
     lanes/MODEL__seedN.agent.npz the lane's final agent parameters (AgentState fields)
+    lanes/MODEL__seedN.sha256    the sha256 of both, as `sha256sum` writes them
+    .terl.lock             the directory's write lock (its holder's pid and host)
     summary.csv, *.png     written by `terl report`
 
-A lane file appears only complete: it is written under a temporary name and
-renamed into place (atomic on POSIX), so a half-written file is never taken for
-a finished lane.
+Every file appears only complete (:func:`atomic_write`: a temporary name, fsync, an
+atomic rename; the temporary file is removed if writing fails), so a half-written
+file is never taken for a finished lane.  A lane is finished when its Parquet file
+exists; it is written last, after its agent file and checksums, and resume and
+:func:`load_results` check it against them (:func:`verify_lane`; docs/faults.md).
+One process at a time writes a run directory (:func:`directory_lock`).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import fcntl
+import hashlib
+import io
 import json
 import os
 import platform
+import socket
 import subprocess
 import warnings
+import zipfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import pyarrow as pa
@@ -88,22 +99,138 @@ def agent_path(run_dir: Path, model: str, seed: int) -> Path:
     return Path(run_dir) / "lanes" / f"{model}__seed{seed}.agent.npz"
 
 
-def write_agent(agent, path: Path) -> None:
-    """Save the final agent parameters atomically (``numpy.savez``, one array per field)."""
+def checksum_path(lane_file: Path) -> Path:
+    """``lanes/MODEL__seedN.sha256`` beside ``lanes/MODEL__seedN.parquet``."""
+    return Path(lane_file).with_suffix(".sha256")
+
+
+#: the names of every temporary file of :func:`atomic_write` (``.NAME.PID.tmp``)
+TEMPORARY = ".*.tmp*"
+
+
+class StorageError(RuntimeError):
+    """A file of the store could not be written (disk full, read-only, quota, I/O error);
+    the message names the file and the system's reason.  Files written before are intact."""
+
+
+class CorruptLaneError(ConfigError):
+    """A finished lane's file is not what was written (truncated, altered, unreadable)."""
+
+
+class AgentFileError(ValueError):
+    """A file that is not an agent file terl wrote (object arrays, not an .npz)."""
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` whole or not at all: a temporary file beside it, fsync,
+    an atomic rename.  If writing fails the temporary file is removed and a
+    :class:`StorageError` names ``path``; an older ``path`` is left as it was."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise StorageError(f"cannot write {path}: {err.strerror or err}") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def parquet_bytes(table: pa.Table) -> bytes:
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return sink.getvalue().to_pybytes()
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def write_finished_lane(run_dir: Path, model: str, seed: int, table: pa.Table, agent) -> None:
+    """Store a finished lane: its agent file (``numpy.savez``, one array per AgentState
+    field), the sha256 of both files, then its Parquet file, which marks it finished."""
     import numpy as np
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.npz")
-    np.savez(tmp, **agent._asdict())
-    os.replace(tmp, path)
+    lane_file, agent_file = lane_path(run_dir, model, seed), agent_path(run_dir, model, seed)
+    buffer = io.BytesIO()
+    np.savez(buffer, **agent._asdict())
+    agent_data, lane_data = buffer.getvalue(), parquet_bytes(table)
+    lane_file.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(agent_file, agent_data)
+    atomic_write(checksum_path(lane_file), "".join(
+        f"{_sha256(data)}  {path.name}\n"
+        for data, path in ((lane_data, lane_file), (agent_data, agent_file))).encode())
+    atomic_write(lane_file, lane_data)
+
+
+def verify_lane(lane_file: Path) -> bool:
+    """Check a finished lane's files against the sha256 recorded when they were written
+    (:class:`CorruptLaneError` names the damaged file and the fix).  A lane file without
+    checksums (written before they existed) is accepted if it reads as a lane (the
+    schema's Parquet file): returns False for it, True for a checked lane."""
+    lane_file = Path(lane_file)
+    sums = checksum_path(lane_file)
+    if not sums.exists():
+        _read_lane(lane_file)
+        return False
+    for line in sums.read_text().splitlines():
+        digest, name = line.split("  ", 1)
+        path = lane_file.parent / name
+        if not path.exists():
+            raise _damaged(path, "it is missing")
+        if _sha256(path.read_bytes()) != digest:
+            raise _damaged(path, f"its sha256 differs from the one recorded in {sums.name} "
+                                 f"when it was written (truncated or altered)")
+    return True
+
+
+def _damaged(path: Path, reason: str) -> CorruptLaneError:
+    run_dir = path.parent.parent
+    return CorruptLaneError(
+        f"lane file {path} is damaged: {reason}. Rerun the command that wrote it (e.g. "
+        f"`terl run --config {run_dir / 'config.toml'} --out {run_dir}`, or the same "
+        f"`terl sweep`): resuming recomputes damaged lanes")
+
+
+def _read_lane(lane_file: Path) -> pa.Table:
+    try:
+        return pq.read_table(lane_file, schema=SCHEMA)
+    except (pa.ArrowInvalid, OSError) as err:
+        raise _damaged(lane_file, f"it cannot be read as a lane's Parquet file ({err})") from None
+
+
+def unchecked_lanes_warning(run_dir: Path, count: int) -> None:
+    """Docs/faults.md's decision on lane files written before checksums: used, with this
+    warning."""
+    if count:
+        warnings.warn(f"{count} lane file(s) of {str(run_dir)!r} have no checksum (written "
+                      f"before terl recorded them): they are checked only by reading them as "
+                      f"Parquet", stacklevel=3)
+
+
+def read_npz(path) -> dict:
+    """The arrays of an ``.npz`` file, loaded without pickle (``allow_pickle=False``): a
+    file with object arrays, which only pickle loads (and which could run code), or that
+    is no ``.npz`` at all, is refused with :class:`AgentFileError`."""
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise AgentFileError(f"{path} is not an agent file written by terl: {err} (terl "
+                             f"writes numeric arrays only and never loads pickled data)") \
+            from None
 
 
 def load_agent(run_dir: Path, model: str, seed: int) -> dict:
     """The saved final parameters of a lane, {field: array}."""
-    import numpy as np
-
-    with np.load(agent_path(run_dir, model, seed)) as data:
-        return {key: data[key] for key in data.files}
+    return read_npz(agent_path(run_dir, model, seed))
 
 
 def load_agent_into(state, run_dir: Path, model: str, seed: int) -> None:
@@ -120,24 +247,73 @@ def load_agent_into(state, run_dir: Path, model: str, seed: int) -> None:
         target[...] = value
 
 
-def write_lane(table: pa.Table, path: Path) -> None:
-    """Write a lane file atomically: temporary file, fsync, rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, tmp)
-    with open(tmp, "rb") as handle:
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-
-
 def load_results(run_dir: str | Path) -> pa.Table:
-    """All finished lanes of a run directory as one table (sorted by model, seed)."""
+    """All finished lanes of a run directory as one table (sorted by model, seed), each
+    checked first (:func:`verify_lane`)."""
     run_dir = Path(run_dir)
     files = sorted((run_dir / "lanes").glob("*.parquet")) if (run_dir / "lanes").is_dir() else []
     if not files:
         raise FileNotFoundError(f"{str(run_dir)!r} holds no finished lane "
                                 f"(expected files lanes/*.parquet written by `terl run`)")
-    return pa.concat_tables([pq.read_table(f, schema=SCHEMA) for f in files])
+    unchecked = sum(not verify_lane(f) for f in files)
+    unchecked_lanes_warning(run_dir, unchecked)
+    return pa.concat_tables([_read_lane(f) for f in files])
+
+
+class DirectoryInUseError(ConfigError):
+    """Another process holds a directory's write lock."""
+
+
+class NotWritableError(ConfigError):
+    """An output directory that cannot be written (read-only, full, no permission)."""
+
+
+#: the lock file of a run or sweep directory
+LOCK_FILE = ".terl.lock"
+
+
+@contextmanager
+def directory_lock(directory: Path):
+    """Hold ``directory``'s write lock (``flock`` on ``.terl.lock``, which names the holder's
+    pid and host) while the block runs; a second holder is refused with
+    :class:`DirectoryInUseError`.  The operating system releases the lock when its holder
+    ends, killed or not, so no crash leaves it stuck.  Creating the lock is the first
+    write into the directory: a read-only or full one is refused here
+    (:class:`NotWritableError`), before any work."""
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        fd = os.open(directory / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as err:
+        raise NotWritableError(f"cannot write to {str(directory)!r}: {err.strerror}; choose a "
+                               f"writable --out") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 4096, 0).decode(errors="replace").strip() or "starting"
+            raise DirectoryInUseError(
+                f"{str(directory)!r} is in use by another terl process ({holder}): one "
+                f"process at a time writes a directory. Wait for it to end (its finished "
+                f"lanes are kept; rerunning then resumes), or choose another --out") from None
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()} on host {socket.gethostname()}, since "
+                          f"{now()}\n".encode(), 0)
+        except OSError as err:
+            raise NotWritableError(f"cannot write to {str(directory)!r}: {err.strerror}; "
+                                   f"choose a writable --out") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def remove_temporaries(run_dir: Path) -> None:
+    """Remove what an interrupted writer left (temporary files of :func:`atomic_write`);
+    called with the directory's lock held."""
+    for folder in (run_dir, run_dir / "lanes"):
+        for path in folder.glob(TEMPORARY):
+            path.unlink(missing_ok=True)
 
 
 def git_revision() -> str:
@@ -165,6 +341,7 @@ def prepare_run_dir(run_dir: Path, config: Config, allow_code_change: bool = Fal
     unless ``allow_code_change``: its finished lanes would mix two versions of the code.
     """
     run_dir.mkdir(parents=True, exist_ok=True)
+    remove_temporaries(run_dir)
     saved = run_dir / "config.toml"
     if saved.exists():
         previous = Config.from_toml(saved)
@@ -182,9 +359,7 @@ def prepare_run_dir(run_dir: Path, config: Config, allow_code_change: bool = Fal
                           f"with source {source_hash()} (--allow-code-change): lanes finished "
                           f"before keep the results of the older code", stacklevel=2)
     else:
-        tmp = saved.with_name(".config.toml.tmp")
-        tmp.write_text(config.to_toml())
-        os.replace(tmp, saved)
+        atomic_write(saved, config.to_toml().encode())
 
 
 def write_metadata(run_dir: Path, config: Config, started: str, finished: str | None,
@@ -211,9 +386,7 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
         "lanes_done": sorted(lanes_done), "errors": errors,
         "lane_seconds": dict(sorted((lane_seconds or {}).items())),
     }
-    tmp = run_dir / ".run.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=2))
-    os.replace(tmp, run_dir / "run.json")
+    atomic_write(run_dir / "run.json", json.dumps(meta, indent=2).encode())
 
 
 def _recorded(run_dir: Path, key: str):

@@ -31,26 +31,24 @@ variants.
 from __future__ import annotations
 
 import itertools
-import os
 import re
 import tomllib
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 import tomli_w
 
-from ..config import SECTIONS, Config, ConfigError
+from ..config import SECTIONS, Config, ConfigError, check_path_part
 from .protocols import PROTOCOLS, make_config, trial_overrides
-from .runner import LaneErrors, run_many
-from .store import load_results
+from .runner import LaneErrors, check_runs, run_many
+from .store import atomic_write, directory_lock, load_results, parquet_bytes
 
 SWEEP_FILE = "sweep.toml"
 VARIANTS_DIR = "variants"
 FIELD_SECTIONS = (*SECTIONS, "targets")
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._=+,-]*$")
 
 
 class SweepChangedError(ConfigError):
@@ -106,9 +104,7 @@ class Sweep:
         if duplicated:
             raise ConfigError(f"variant name(s) {', '.join(duplicated)} appear more than once")
         for name in names:
-            if not _NAME.match(name) or name in (".", ".."):
-                raise ConfigError(f"variant name {name!r} is not allowed: use letters, digits "
-                                  f"and . _ = + , - (it names a directory)")
+            check_path_part(name, "variant name")
         if self.baseline is not None and self.baseline not in names:
             raise ConfigError(f"baseline {self.baseline!r} is not a variant: choose one of "
                               f"{', '.join(names)}")
@@ -353,9 +349,7 @@ def prepare_sweep_dir(out: Path, sweep: Sweep) -> None:
             raise SweepChangedError(
                 f"{str(out)!r} holds a different sweep ({'; '.join(changed)}). A sweep "
                 f"directory may only gain variants; choose another --out")
-    tmp = path.with_name(f".{SWEEP_FILE}.{os.getpid()}.tmp")
-    tmp.write_text(sweep.to_toml())
-    os.replace(tmp, path)
+    atomic_write(path, sweep.to_toml().encode())
 
 
 def sweep_runs(sweep: Sweep, out: Path) -> list[tuple[Config, Path, str]]:
@@ -370,20 +364,21 @@ def run_sweeps(sweeps, workers=None, progress=True, executor="local", address=No
     sweep's ``sweep.parquet`` (and summary) even when lanes failed, then raise
     :class:`terl.experiments.runner.LaneErrors` if any did.  Returns {out: {variant:
     table}}."""
-    runs = []
-    for sweep, out in sweeps:
-        prepare_sweep_dir(Path(out), sweep)
-        runs += [(sweep, *run) for run in sweep_runs(sweep, Path(out))]
+    runs = [(sweep, *run) for sweep, out in sweeps for run in sweep_runs(sweep, Path(out))]
+    check_runs([c for _, c, _, _ in runs], executor, address)  # before the first write
     errors: list[str] = []
-    try:
-        run_many([(c, d) for _, c, d, _ in runs], workers, progress, label=label,
-                 allow_code_change=allow_code_change, executor=executor, address=address,
-                 labels=[f"{s.experiment} {name}" for s, _, _, name in runs])
-    except LaneErrors as err:
-        errors = err.errors
-    results = {}
-    for sweep, out in sweeps:
-        results[Path(out)] = write_sweep_outputs(Path(out), summary=summary)
+    with ExitStack() as locks:
+        for sweep, out in sweeps:
+            locks.enter_context(directory_lock(Path(out)))
+            prepare_sweep_dir(Path(out), sweep)
+        try:
+            run_many([(c, d) for _, c, d, _ in runs], workers, progress, label=label,
+                     allow_code_change=allow_code_change, executor=executor, address=address,
+                     labels=[f"{s.experiment} {name}" for s, _, _, name in runs])
+        except LaneErrors as err:
+            errors = err.errors
+        results = {Path(out): write_sweep_outputs(Path(out), summary=summary)
+                   for _, out in sweeps}
     if errors:
         raise LaneErrors(errors)
     return results
@@ -411,10 +406,7 @@ def write_sweep_outputs(out: Path, summary: bool = True) -> dict[str, pa.Table]:
     sweep = Sweep.from_toml(path)
     tables = sweep_tables(out, sweep)
     if tables:
-        combined = sweep_table(sweep, tables)
-        tmp = out / f".sweep.parquet.{os.getpid()}.tmp"
-        pq.write_table(combined, tmp)
-        os.replace(tmp, out / "sweep.parquet")
+        atomic_write(out / "sweep.parquet", parquet_bytes(sweep_table(sweep, tables)))
     if summary:
         from ..analysis.sweep import write_summary
         write_summary(out, sweep, tables)
