@@ -52,7 +52,7 @@ def test_help_documents_every_config_field():
 
 @pytest.mark.parametrize("args,message", [
     (["run", "bogus"], "'bogus' is not one of 'different', 'icub', 'interleaved'"),
-    (["run", "same", "--out", "/dev/null/x"], "cannot write the run directory '/dev/null/x'"),
+    (["run", "same", "--out", "/dev/null/x"], "cannot write to '/dev/null/x'"),
     (["run", "same", "--models", "SIM,DQN"], "--models contains 'DQN'"),
     (["run", "same", "--preset", "literal"], "Invalid value for '--preset'"),
     (["run", "same", "--set", "agent.zeta=0.5"], "agent.zeta = 0.5 is not allowed: must be > 1"),

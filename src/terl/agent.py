@@ -29,6 +29,7 @@ is the timeout T' (v_T = 0 too, unless ``bootstrap_timeout``).
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 from pathlib import Path
 from typing import Callable
@@ -328,11 +329,13 @@ class TERL:
         arrays = {f"state.{k}": v for k, v in self.state._asdict().items()}
         arrays.update({f"buf.{k}": v for k, v in self.buf._asdict().items()})
         arrays.update({f"grid.{k}": np.asarray(v) for k, v in self.grid._asdict().items()})
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp.npz")
-        np.savez(tmp, meta=np.array(json.dumps(meta)), action_low=self.action_low,
+        from .experiments.store import atomic_write
+
+        buffer = io.BytesIO()
+        np.savez(buffer, meta=np.array(json.dumps(meta)), action_low=self.action_low,
                  action_high=self.action_high, **arrays)
-        tmp.replace(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, buffer.getvalue())
         return path
 
     @classmethod
@@ -340,10 +343,13 @@ class TERL:
              feature_map: Callable | None = None) -> "TERL":
         """The agent saved at ``path`` (the ``.npz`` written by :meth:`save`); it continues
         exactly where it was saved.  An agent built with ``inputs`` or a ``feature_map``
-        needs it again; ``observation_space`` is not stored (None after loading)."""
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            arrays = {k: data[k].copy() for k in data.files if k != "meta"}
+        needs it again; ``observation_space`` is not stored (None after loading).  The file
+        is read without pickle; one with object arrays is refused
+        (:class:`terl.experiments.store.AgentFileError`)."""
+        from .experiments.store import read_npz
+
+        arrays = read_npz(path)  # without pickle: object arrays are refused
+        meta = json.loads(str(arrays.pop("meta")))
         for name, given in (("feature_map", feature_map), ("inputs", inputs)):
             if meta["inputs"] == name and given is None:
                 raise ValueError(f"{path} was saved by an agent with {name}=...: pass it to "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import shlex
 import sys
 from pathlib import Path
 
@@ -64,6 +65,35 @@ def lane_failures(console, err, out) -> None:
     sys.exit(1)
 
 
+def resume_command() -> str:
+    """This command line, which resumes the run it started."""
+    return "terl " + shlex.join(sys.argv[1:])
+
+
+def run_lanes(console, out, work):
+    """``work()`` (a run of lanes into ``out``) with docs/faults.md's exits: a bad config,
+    a directory in use or not writable, a damaged lane: exit 2 with the message; failed
+    lanes: each named, exit 1; a disk that cannot be written: the message, exit 1;
+    SIGINT / SIGTERM: how to resume, exit 130 / 143.  Finished lanes are kept."""
+    from .experiments.runner import Interrupted, LaneErrors
+    from .experiments.store import StorageError
+
+    try:
+        return work()
+    except (ConfigError, ICubModelError) as err:
+        raise click.UsageError(str(err)) from None
+    except LaneErrors as err:
+        lane_failures(console, err, out)
+    except StorageError as err:
+        raise click.ClickException(f"{err}. Finished lanes are kept in {out}; make room (or "
+                                   f"fix the disk), then resume with the same command: "
+                                   f"{resume_command()}") from None
+    except Interrupted as err:
+        click.echo(f"interrupted ({err}): finished lanes are kept in {out}; to resume, run "
+                   f"the same command: {resume_command()}", err=True)
+        sys.exit(err.exit_status)
+
+
 def write_docs_option(what: str):
     return click.option("--write-docs", is_flag=True,
                         help=f"also write {what} of the terl source checkout this runs from")
@@ -121,7 +151,7 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
     DIR/run.json.  The summary table and figures are written at the end.
     """
     from .analysis.report import report
-    from .experiments.runner import LaneErrors, run_experiment
+    from .experiments.runner import run_experiment
 
     console = Console(stderr=False)
     try:
@@ -141,22 +171,14 @@ def run(experiment, seeds, models, preset, overrides, config_file, out, trials_p
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
     out = Path(out) if out else default_out(config)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise click.UsageError(f"cannot write the run directory '{out}': {err.strerror}") from None
     for line in conflicts:
         console.print(f"[yellow]note:[/] {line}")
     console.print(f"[bold]{config.experiment.name}[/] preset={config.preset} "
                   f"models={','.join(config.experiment.models)} "
                   f"seeds={len(config.experiment.seeds)} -> {out}")
-    try:
-        run_experiment(config, out, workers=workers, progress=not no_progress,
-                       allow_code_change=allow_code_change, executor=executor, address=address)
-    except (ConfigError, ICubModelError) as err:
-        raise click.UsageError(str(err)) from None
-    except LaneErrors as err:
-        lane_failures(console, err, out)
+    run_lanes(console, out, lambda: run_experiment(
+        config, out, workers=workers, progress=not no_progress,
+        allow_code_change=allow_code_change, executor=executor, address=address))
     paths = report(out, console)
     console.print(f"figures: {paths['curves']}, {paths['forgetting_plot']}")
 
@@ -223,12 +245,9 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
         raise click.UsageError(str(err)) from None
     results_md = _markdown_target(write_docs, results_md, "results.md")
     command = "terl reproduce " + " ".join(sys.argv[2:])
-    try:
-        result = R.reproduce(out, experiments, seed_list, preset, overrides, workers,
-                             not no_progress, command.strip(), results_md, trials_per_task,
-                             allow_code_change, held)
-    except (ConfigError, ICubModelError) as err:
-        raise click.UsageError(str(err)) from None
+    result = run_lanes(console, out, lambda: R.reproduce(
+        out, experiments, seed_list, preset, overrides, workers, not no_progress,
+        command.strip(), results_md, trials_per_task, allow_code_change, held))
     for cell in result["cells"]:
         colour = {True: "green", False: "red", None: "default"}[cell["match"]]
         mark = f"[{colour}]{match_mark(cell)}[/]"
@@ -269,7 +288,7 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
     (OUT/TEST/variants/NAME/) over the variants of terl/experiments/ablation.toml.
     """
     from .experiments.ablation import TESTS, ablate as run_ablation, ablation_sweeps
-    from .experiments.runner import LaneErrors, check_executor
+    from .experiments.runner import check_executor
 
     try:
         seed_list = _seeds_or_default(seeds)
@@ -279,13 +298,9 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
     except ConfigError as err:
         raise click.UsageError(str(err)) from None
     results_md = _markdown_target(write_docs, results_md, "ablation.md")
-    try:
-        result = run_ablation(out, seed_list, tests, workers, not no_progress, trials_per_task,
-                              overrides, allow_code_change, executor, address)
-    except ConfigError as err:
-        raise click.UsageError(str(err)) from None
-    except LaneErrors as err:
-        lane_failures(Console(), err, out)
+    result = run_lanes(Console(), out, lambda: run_ablation(
+        out, seed_list, tests, workers, not no_progress, trials_per_task, overrides,
+        allow_code_change, executor, address))
     if results_md is not None:
         Path(results_md).write_text("> This file is generated by `terl ablate`; do not edit it "
                                     "by hand.\n\n" + result["markdown"])
@@ -338,7 +353,7 @@ def sweep(experiment, config_file, grid, grid_file, seeds, models, preset, overr
     that fails is reported with its variant and seed; the others go on, and the exit
     status is 1.
     """
-    from .experiments.runner import LaneErrors, check_executor
+    from .experiments.runner import check_executor
     from .experiments.sweep import make_sweep, run_sweeps
 
     console = Console()
@@ -357,13 +372,8 @@ def sweep(experiment, config_file, grid, grid_file, seeds, models, preset, overr
     console.print(f"[bold]sweep {plan.experiment}[/] {len(plan.variants)} variants x "
                   f"{len(next(iter(plan.configs().values())).experiment.seeds)} seeds, "
                   f"executor {executor} -> {out}")
-    try:
-        run_sweeps([(plan, out)], workers, not no_progress, executor, address,
-                   allow_code_change)
-    except ConfigError as err:
-        raise click.UsageError(str(err)) from None
-    except LaneErrors as err:
-        lane_failures(console, err, out)
+    run_lanes(console, out, lambda: run_sweeps([(plan, out)], workers, not no_progress,
+                                               executor, address, allow_code_change))
     _print_sweep_summary(console, out)
 
 
@@ -395,7 +405,7 @@ def report_command(run_dir, window):
         return
     try:
         paths = report(run_dir, console, window)
-    except FileNotFoundError as err:
+    except (FileNotFoundError, ConfigError) as err:  # no lane, a damaged lane file
         raise click.UsageError(str(err)) from None
     console.print(f"written: {', '.join(str(p) for p in paths.values())}")
 

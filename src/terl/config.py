@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +29,22 @@ from .envs.planar_arm import inverse_kinematics
 
 class ConfigError(ValueError):
     """A configuration value that is not allowed; the message says which and why."""
+
+
+#: a name that becomes a file or directory name (experiment, task, sweep variant): no
+#: '/', no '..', not absolute, no NUL, so it cannot leave the directory it is written in
+PATH_PART = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=+,-]*")
+PATH_PART_ALLOWED = ("letters, digits and . _ = + , - starting with a letter or digit (it "
+                     "names a file or directory)")
+
+
+def is_path_part(name) -> bool:
+    return isinstance(name, str) and PATH_PART.fullmatch(name) is not None
+
+
+def check_path_part(name, what: str) -> None:
+    if not is_path_part(name):
+        raise ConfigError(f"{what} {name!r} is not allowed: use {PATH_PART_ALLOWED}")
 
 
 def param(default, doc: str, allowed: str | None = None, check=None, choices=None):
@@ -362,7 +379,7 @@ class ExperimentConfig(_Section):
 
     _name = "experiment"
     name: str = param("similar", "experiment name (a protocol: same, similar, different, "
-                      "six-tasks, interleaved)")
+                      "six-tasks, interleaved)", PATH_PART_ALLOWED, is_path_part)
     plant: str = param("planar", "the arm: 'planar' (Sec. 3.2), 'icub' (Sec. 3.5; tasks B "
                        "and C, the [icub] section) or 'gym' (any Gymnasium environment, the "
                        "[gym] section)", choices=("planar", "icub", "gym"))
@@ -370,7 +387,8 @@ class ExperimentConfig(_Section):
                           "'interleaved': one block whose trials each draw a task uniformly",
                           choices=("sequential", "interleaved"))
     tasks: tuple = param(("C", "D"), "task (target) names, in order",
-                         "a non-empty list of target names", lambda x: len(x) >= 1)
+                         f"a non-empty list of target names, each of {PATH_PART_ALLOWED}",
+                         lambda x: len(x) >= 1 and all(map(is_path_part, x)))
     trials_per_task: tuple = param((400, 400), "learning trials of each task (interleaved: "
                                    "one entry, the total number of trials)",
                                    "a list of whole numbers >= 1",
@@ -415,6 +433,7 @@ class Config:
                                                         self.experiment.name))
         targets = {}
         for name, xy in self.targets.items():
+            check_path_part(name, "target name")
             if isinstance(xy, (str, bytes)) or len(xy) != 2 or not all(map(_is_number, xy)):
                 raise ConfigError(f"targets.{name} = {xy!r} is not allowed: must be [x, y] in metres")
             targets[name] = (float(xy[0]), float(xy[1]))
