@@ -351,8 +351,9 @@ def _run_pool(jobs, workers, bar, task, finished, failed):
                         continue
                     finished(job, model, seed, result)
         except BaseException:  # a signal, a disk that cannot be written: stop every lane
+            workers = list(pool._processes.values())  # (Python 3.14: pool.terminate_workers())
             pool.shutdown(wait=False, cancel_futures=True)
-            for process in pool._processes.values():  # (Python 3.14: pool.terminate_workers())
+            for process in workers:
                 process.terminate()
             raise
     drain()
