@@ -18,12 +18,12 @@ reaching time) and, when two fields were swept as a product, ``heatmap.png``.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 
+from ..experiments.store import atomic_write
 from .stats import iqm_interval, probability_of_improvement
 from .summary import WINDOW, curves, model_order
 
@@ -219,8 +219,8 @@ def write_summary(out: Path, sweep, tables: dict[str, pa.Table]) -> dict:
     matrices = {name: score_matrices(table) for name, table in tables.items()}
     rows = summary_rows(sweep, matrices)
     paths = {"json": out / "summary.json", "markdown": out / "summary.md"}
-    _atomic_write(paths["json"], json.dumps(rows, indent=2, default=_plain))
-    _atomic_write(paths["markdown"], summary_markdown(sweep, rows))
+    atomic_write(paths["json"], json.dumps(rows, indent=2, default=_plain).encode())
+    atomic_write(paths["markdown"], summary_markdown(sweep, rows).encode())
     paths["plot"] = plot_summary(sweep, rows, out / "summary.png")
     profile = plot_profiles(sweep, matrices, out / "profile.png")
     if profile is not None:
@@ -233,9 +233,3 @@ def write_summary(out: Path, sweep, tables: dict[str, pa.Table]) -> dict:
 
 def _plain(value):
     return value.tolist() if isinstance(value, np.ndarray) else str(value)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)

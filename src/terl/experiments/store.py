@@ -178,9 +178,11 @@ def verify_lane(lane_file: Path) -> bool:
     if not sums.exists():
         _read_lane(lane_file)
         return False
-    for line in sums.read_text().splitlines():
-        digest, name = line.split("  ", 1)
+    for line in sums.read_bytes().decode(errors="replace").splitlines():
+        digest, _, name = line.partition("  ")
         path = lane_file.parent / name
+        if not name or name != path.name:  # a damaged checksum file
+            raise _damaged(sums, f"its line {line!r} is not 'SHA256  FILE'")
         if not path.exists():
             raise _damaged(path, "it is missing")
         if _sha256(path.read_bytes()) != digest:
@@ -308,10 +310,10 @@ def directory_lock(directory: Path):
         os.close(fd)
 
 
-def remove_temporaries(run_dir: Path) -> None:
-    """Remove what an interrupted writer left (temporary files of :func:`atomic_write`);
-    called with the directory's lock held."""
-    for folder in (run_dir, run_dir / "lanes"):
+def remove_temporaries(directory: Path) -> None:
+    """Remove what an interrupted writer left in a run or sweep directory (temporary files
+    of :func:`atomic_write`); called with the directory's lock held."""
+    for folder in (directory, directory / "lanes"):
         for path in folder.glob(TEMPORARY):
             path.unlink(missing_ok=True)
 

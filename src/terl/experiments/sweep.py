@@ -44,7 +44,8 @@ import tomli_w
 from ..config import SECTIONS, Config, ConfigError, check_path_part
 from .protocols import PROTOCOLS, make_config, trial_overrides
 from .runner import LaneErrors, check_runs, run_many
-from .store import atomic_write, directory_lock, load_results, parquet_bytes
+from .store import atomic_write, directory_lock, load_results, parquet_bytes, \
+    remove_temporaries
 
 SWEEP_FILE = "sweep.toml"
 VARIANTS_DIR = "variants"
@@ -333,8 +334,10 @@ def variant_dir(out: Path, name: str) -> Path:
 
 def prepare_sweep_dir(out: Path, sweep: Sweep) -> None:
     """Write ``sweep.toml``, or check that the directory's sweep is this one or a subset of
-    its variants with the same settings (then it is extended)."""
+    its variants with the same settings (then it is extended).  Called with the directory's
+    lock held: temporary files a killed writer left are removed."""
     out.mkdir(parents=True, exist_ok=True)
+    remove_temporaries(out)
     path = out / SWEEP_FILE
     if path.exists():
         previous = Sweep.from_toml(path)
