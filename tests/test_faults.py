@@ -20,6 +20,7 @@ import pytest
 
 import terl.experiments.runner as runner
 from terl import TERL, ConfigError, load_results, make_config, run_experiment
+from terl.analysis.inspect import load_history
 from terl.config import Config
 from terl.experiments.lane import Lane
 from terl.experiments.store import TEMPORARY, AgentFileError, CorruptLaneError, \
@@ -464,3 +465,13 @@ def test_a_lost_ray_node_loses_no_lane(ray_cluster, local_sweep, tmp_path):
     stdout, stderr = driver.communicate()
     assert driver.returncode == 0, stderr
     assert_same_lanes(out, local_sweep)
+
+
+@pytest.mark.slow
+def test_inspect_refuses_an_escaping_task_and_a_damaged_lane(tiny_config, tmp_path):
+    run_experiment(tiny_config, tmp_path, workers=1, progress=False)
+    escaping = terl_cli("inspect", str(tmp_path), "--task", "../../escape")
+    assert escaping.returncode == 2 and "--task '../../escape' is not allowed" in escaping.stderr
+    flip_a_bit(lane_path(tmp_path, "TERL", 0))
+    with pytest.raises(CorruptLaneError, match="TERL__seed0.parquet is damaged"):
+        load_history(tmp_path, "TERL", 0, "C")

@@ -10,7 +10,8 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from .config import MODELS, PRESETS, Config, ConfigError, field_docs, preset_conflicts
+from .config import MODELS, PRESETS, Config, ConfigError, check_path_part, field_docs, \
+    preset_conflicts
 from .envs.icub import ICubModelError
 from .experiments.protocols import PROTOCOLS, make_config, parse_choices, parse_seeds, \
     trial_overrides
@@ -427,6 +428,7 @@ def inspect_command(run_dir, model, seed, task, every, plot_path, no_plot):
 
     console = Console()
     try:
+        check_path_part(task, "--task")  # it names the figure's file
         history = load_history(run_dir, model, seed, task)
     except (FileNotFoundError, ValueError) as err:
         raise click.UsageError(str(err)) from None

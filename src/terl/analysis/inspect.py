@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from ..experiments.store import lane_path
+from ..experiments.store import lane_path, verify_lane
 
 #: columns written since the lane files record freezing and learning (older runs lack them)
 DIAGNOSTIC_COLUMNS = ("actor_frozen", "critic_frozen", "actor_learning", "critic_learning",
@@ -58,6 +58,7 @@ def load_history(run_dir, model: str, seed: int, task: str,
         lanes = sorted(p.name.removesuffix(".parquet") for p in path.parent.glob("*.parquet"))
         raise FileNotFoundError(f"no lane {model} seed {seed} in {run_dir}: lanes there are "
                                 f"{', '.join(lanes) or 'none'}")
+    verify_lane(path)  # its checksums (docs/faults.md)
     data = pq.read_table(path).to_pydict()
     learn = [i for i, phase in enumerate(data["phase"]) if phase == "learn"]
     tasks = list(dict.fromkeys(data["task"][i] for i in learn))
