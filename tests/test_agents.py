@@ -165,8 +165,9 @@ def test_recruit_copy_needs_a_frozen_settled_expert():  # D37
 
 def test_recruit_copy_only_after_failed_trials_of_a_failing_task():  # D37, D39b
     """B (the same target as A) re-uses A's frozen expert. With a memory of one trial its
-    timeouts copy that expert, its successes never do; with the default failure rate (B
-    succeeds in most trials) it keeps using A's expert itself (Fig. 5a)."""
+    timeouts copy that expert, its successes never do; with D39b's gate (copies only while
+    more than half the trials fail; B succeeds in most) it keeps using A's expert itself
+    (Fig. 5a); with the default gate (D75) copies still follow failed trials only."""
     def task_b(*overrides):
         config = make_config("same", seeds=[1], models=["TERL"], overrides=list(overrides))
         lane = Lane(config, "TERL", 1)
@@ -177,6 +178,8 @@ def test_recruit_copy_only_after_failed_trials_of_a_failing_task():  # D37, D39b
     failed, copied, _ = task_b("agent.failure_memory=1.0")
     assert copied.any() and failed.any() and (~failed).any()
     assert not (copied & ~failed).any()
-    failed, copied, lane = task_b()
+    failed, copied, lane = task_b("agent.recruit_failure_rate=0.5")
     assert failed.any() and not copied.any()
     assert 0 < lane.agent.failure_rate[1] < lane.config.agent.recruit_failure_rate
+    failed, copied, _ = task_b()
+    assert not (copied & ~failed).any()

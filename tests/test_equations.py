@@ -30,11 +30,22 @@ def test_posterior_sums_to_one_and_moves_toward_the_closer_expert():  # eqs. 14-
     a = np.array([0.25, 0.3])  # executed action: closest to expert 0
     g = np.array([0.2, 0.5, 0.3])
     lik, h = np.zeros(3), np.zeros(3)
-    T.actor_likelihood(a, a_E, 0.5, lik)
+    T.actor_likelihood(a, a_E, 0.5, np.ones(2), lik)
     assert lik[0] == pytest.approx(math.exp(-(0.05 ** 2) / 1.0))
     T.posterior(lik, g, h)
     assert h.sum() == pytest.approx(1.0, abs=1e-12)
     assert h[0] > g[0] and h[1] < g[1]
+
+
+def test_eq14_in_the_plants_units_weights_each_entry_by_its_span():  # D75's gating_distance
+    a_E = np.array([[0.2, 0.3], [0.5, 0.1]])
+    a = np.array([0.25, 0.2])
+    span = np.array([math.radians(130.0), math.radians(160.0)])  # the planar joint box
+    lik = np.zeros(2)
+    T.actor_likelihood(a, a_E, 0.5, span ** 2, lik)
+    for e in range(2):  # ||a - a_e||^2 in radians of desired angle
+        sq = sum((span[j] * (a[j] - a_E[e, j])) ** 2 for j in range(2))
+        assert lik[e] == pytest.approx(math.exp(-sq / 1.0), rel=1e-12)
 
 
 def test_critic_posterior_favours_small_td_errors():  # eqs. 19-20

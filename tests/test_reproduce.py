@@ -78,7 +78,9 @@ def test_claims_json_and_report_section(tiny_reproduction):
     assert all(isinstance(c["holds"], bool) for c in claims)
     text = (out / "report" / "report.md").read_text()
     assert "## Claims of Secs. 3.2–3.4" in text
-    assert text.count("| fig5_") == 3 and f"of {len(claims)} claims hold" in text
+    planar = [c for c in claims if not c["claim"].startswith("icub_")]
+    assert text.count("| fig5_") == 3 and f"of {len(planar)} claims hold" in text
+    assert f"of {len(claims) - len(planar)} claims hold" in text  # the iCub's, Sec. 3.5
 
 
 def test_holdout_seeds_get_their_own_table1_and_claims(tmp_path):
@@ -151,10 +153,12 @@ def test_ablate_smoke(tmp_path):
                     "freezing on current task (no copies)", "no recruited copies (decision 37)",
                     "copies after any failed trial (decision 39b off)",
                     "baselines at g^L = 1 (decision 38)",
-                    "exploitation phase M (1 - phi) (decision 62 on)"):
+                    "exploitation phase M (1 - phi) (decision 62 on)",
+                    "copies only while most trials fail (D39b's gate, before D75)",
+                    "eq. 14 in the plant's units, radians (D75's K1 + K2)"):
         assert f"| {variant} | similar |" in text and f"| {variant} | interleaved |" in text
     rows = json.loads((tmp_path / "ablation.json").read_text())
-    assert len(rows) == 22  # 11 variants x 2 tests
+    assert len(rows) == 26  # 13 variants x 2 tests
     assert all("TERL_first50" in r and "SIM_forgetting" in r for r in rows if r["test"] == "similar")
     assert all("TERL_overall" in r and r["TERL_lock_ins"] >= 0 for r in rows
                if r["test"] == "interleaved")

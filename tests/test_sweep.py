@@ -9,7 +9,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-import ray
 
 import terl.experiments.runner as runner
 from terl.analysis import stats
@@ -94,7 +93,9 @@ def test_a_grid_file_gives_named_variants(tmp_path):
 
 
 def test_sweep_local_and_ray_give_identical_lanes(tmp_path, monkeypatch):
-    sweep = small_sweep()  # Ray is in the test extra: this test always runs
+    import ray  # the ray extra: only this test needs it (the test extra installs it)
+
+    sweep = small_sweep()
     run_sweeps([(sweep, tmp_path / "local")], workers=2, progress=False)
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray.init(num_cpus=2, include_dashboard=False)

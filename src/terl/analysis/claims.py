@@ -302,9 +302,13 @@ def icub_claims(table: pa.Table) -> list[dict]:
                                                         ("TERL", "B")))
     quote = ("Reward acquired by TRL and EXP during learning of Task C and showing the "
              "advantage of TRL over EXP due to its capacity for transfer")
-    first = comparison(-terl_c[:, :500].mean(axis=1), -exp_c[:, :500].mean(axis=1),
-                       "TERL", "EXP")
-    first["measure"] = "task C: first-500 mean reward, negated (lower is better)"
+    terl_first, exp_first = terl_c[:, :500].mean(axis=1), exp_c[:, :500].mean(axis=1)
+    t, p = welch(terl_first, exp_first)
+    first = {"test": "Welch t-test, TERL vs EXP", "t": finite_or_none(t),
+             "p_value": finite_or_none(p), "digits": 3,
+             "measure": "task C: first-500 mean reward (higher is better)",
+             "values": {"TERL": _summary(terl_first), "EXP": _summary(exp_first)},
+             "holds": bool(terl_first.mean() > exp_first.mean() and p < ALPHA)}
     out = [claim("icub_C_first500_TERL>EXP", "3.5", quote, first)]
     medians = {"TERL C": _median_solved(terl_c), "EXP C": _median_solved(exp_c),
                "TERL B": _median_solved(terl_b)}
@@ -381,7 +385,8 @@ def _p(c: dict) -> str:
 
 def _statistic(c: dict) -> str:
     if "values" in c and "rho" not in c:
-        parts = [f"{m} {v['mean']:.1f} [{v['low']:.1f}, {v['high']:.1f}]"
+        d = c.get("digits", 1)
+        parts = [f"{m} {v['mean']:.{d}f} [{v['low']:.{d}f}, {v['high']:.{d}f}]"
                  for m, v in c["values"].items()]
         return f"{c.get('measure', '')}: " + " vs ".join(parts)
     if "rho" in c:

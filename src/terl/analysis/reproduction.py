@@ -361,7 +361,7 @@ def build_markdown(tables, configs, cells, paths, command, title_note="", claims
                   "Each qualitative claim of the paper, its statistic over seeds and whether it "
                   "holds (`claims.json` has every value per seed).", "", claims_markdown(claims),
                   ""]
-    if compared and compared["claims"]:
+    if compared and compared.get("claims"):
         parts += [f"### Six tasks and interleaved on the text-read targets ({compared['targets']})",
                   "", "The same claims on the six targets read from the text (before D74), same "
                   "seeds and preset.", "",
