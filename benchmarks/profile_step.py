@@ -75,7 +75,8 @@ def _td(reps, hp, buf):
 @jit(nrt=False)
 def _gating(reps, agent, hp, task, buf):
     for _ in range(reps):
-        actor_likelihood(buf.a[1], buf.a_E[1], hp.sigma2_actor_gating, buf.likelihood)
+        actor_likelihood(buf.a[1], buf.a_E[1], hp.sigma2_actor_gating, hp.gating_scale,
+                         buf.likelihood)
         posterior(buf.likelihood, buf.g_A[1], buf.h_A[0])
         gating_update(agent.W_AG[task], 0.0, buf.h_A[0], buf.g_A[1])
         critic_likelihood(buf.td_E, hp.sigma2_critic_gating, buf.likelihood)
