@@ -163,7 +163,7 @@ def test_a_short_icub_run_executes_end_to_end(tmp_path):
 
 
 def test_solved_at_is_the_first_window_above_the_level():
-    from terl.analysis.reproduction import solved_at
+    from terl.analysis.claims import solved_at
     rewards = np.zeros((2, 400))
     rewards[0, 150:] = 1.0  # the first window above 0.8: trials 131-230 (81 ones), ending at 231
     assert solved_at(rewards) == [231, None]

@@ -323,7 +323,7 @@ def solve_trial(spheres: dict, trials: int) -> dict:
     (search seeds, fresh lanes, one process per core)."""
     import multiprocessing as mp
 
-    from terl.analysis.reproduction import solved_at
+    from terl.analysis.claims import solved_at
     from terl.experiments.runner import default_workers
     jobs = [(spheres, seed, k, trials) for k in (0, 1) for seed in SEARCH_SEEDS]
     with mp.get_context("spawn").Pool(min(len(jobs), default_workers())) as pool:
