@@ -24,6 +24,7 @@ nav:
   - Experiments and reproduction: experiments.md
   - The iCub arm: icub.md
   - Sweeps and clusters: sweeps.md
+  - Faults: faults.md
   - Configuration and command line: reference.md
   - Results:
       - Reproduction: results.md
