@@ -37,9 +37,10 @@ nav:
       - Public agent: api/agent.md
       - Configuration: api/config.md
       - Environments: api/envs.md
-      - Agent equations: api/agents.md
+      - Agent equations: api/kernel.md
       - Engine: api/engine.md
       - Experiments: api/experiments.md
+      - Studies: api/studies.md
       - Analysis: api/analysis.md
       - Command line: api/cli.md
   - Changelog: changelog.md

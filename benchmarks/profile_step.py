@@ -29,8 +29,8 @@ import numpy as np
 
 from terl import make_config
 from terl._jit import jit
-from terl.agents.features import features
-from terl.agents.terl import actor_expert_update, actor_likelihood, critic_expert_update, \
+from terl.kernel.features import features
+from terl.kernel.equations import actor_expert_update, actor_likelihood, critic_expert_update, \
     critic_likelihood, current_priors, executed_action, gating_update, learning_responsibility, \
     mix_actions, mix_values, noise_step, posterior, td_error, expert_actions, critic_values
 from terl.envs.planar_arm import arm_step, target_reached
@@ -66,7 +66,7 @@ def _forward(reps, agent, hp, task, buf):
 def _td(reps, hp, buf):
     total = 0.0
     for _ in range(reps):
-        total += td_error(5, False, 0.0, buf.v[0], buf.v[1], hp.gamma)
+        total += td_error(5, False, 0.0, buf.v_global[0], buf.v_global[1], hp.gamma)
         for e in range(buf.td_E.shape[0]):
             buf.td_E[e] = td_error(5, False, 0.0, buf.v_E[0, e], buf.v_E[1, e], hp.gamma)
     return total

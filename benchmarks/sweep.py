@@ -25,7 +25,7 @@ from pathlib import Path
 
 from terl.experiments.lane import run_lane
 from terl.experiments.runner import default_workers
-from terl.experiments.sweep import make_sweep, run_sweeps
+from terl.studies.sweep import make_sweep, run_sweeps
 
 TINY = dict(models=("EXP", "TERL"), trials_per_task=1,
             overrides=("experiment.forgetting_trials=1", "arm.timeout=50"))

@@ -45,8 +45,55 @@ def synthetic_table(experiment: str, blocks: dict):
 def paper_layout(agent, name: str):
     """An AgentState field in the paper's indexing: the feature-major expert weights as
     W^A (expert, joint, feature) and W^C (expert, feature); other fields as stored."""
-    from terl.agents.terl import expert_weights
+    from terl.kernel.equations import expert_weights
 
     W_A, W_C = expert_weights(agent)
     return {"W_A": W_A, "W_C": W_C}.get(name, getattr(agent, name))
 
+
+
+def cli(*args):
+    """``terl ARGS`` in this process (click's test runner), with ``returncode``, ``stdout`` and
+    ``stderr`` as from a subprocess: for the tests of messages and exit codes.  The
+    end-to-end tests run ``python -m terl.cli`` in a subprocess, as a user does."""
+    from types import SimpleNamespace
+
+    from click.testing import CliRunner
+
+    from terl.cli import main
+
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    return SimpleNamespace(returncode=result.exit_code, stdout=result.stdout,
+                           stderr=result.stderr)
+
+
+def pytest_configure(config):
+    """Under ``pytest -n N`` (N > 1): compile the trial loops before the workers start, side
+    by side in N processes (tests/warmup.py), so that no two workers compile the same loop.
+    A warm cache makes this a few seconds."""
+    import os
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    workers = getattr(config.option, "numprocesses", None) or 0
+    if os.environ.get("PYTEST_XDIST_WORKER") or os.environ.get("TERL_REFERENCE", "0") != "0" \
+            or not isinstance(workers, int) or workers < 2:
+        return
+    script = Path(__file__).with_name("warmup.py")
+    queue, running = ["icub", "planar", "agent"], []  # the longest first
+    while queue or running:
+        while queue and len(running) < workers:
+            running.append(subprocess.Popen([sys.executable, str(script), queue.pop(0)]))
+        time.sleep(0.2)
+        for part in [p for p in running if p.poll() is not None]:
+            if part.returncode:
+                raise RuntimeError(f"tests/warmup.py {part.args[-1]} failed: see its output above")
+            running.remove(part)
+
+
+def pytest_collection_modifyitems(items):
+    """The slow tests first (stable order otherwise): under ``pytest -n N`` the long ones
+    then start early and the short ones fill the workers' ends."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from terl import make_config
-from terl.agents.terl import expert_weights
+from terl.kernel.equations import expert_weights
 from terl.experiments.lane import Lane
 
 
@@ -123,7 +123,7 @@ def _settled(gating_row_best, E=6):
 
 @pytest.mark.parametrize("critic", [False, True])
 def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(critic):  # D37
-    from terl.agents.terl import frozen_by_other_tasks, recruit_copy
+    from terl.kernel.equations import frozen_by_other_tasks, recruit_copy
 
     E, J, D = 6, 2, 5
     rng = np.random.default_rng(0)
@@ -147,7 +147,7 @@ def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(crit
 
 
 def test_recruit_copy_needs_a_frozen_settled_expert():  # D37
-    from terl.agents.terl import recruit_copy
+    from terl.kernel.equations import recruit_copy
 
     E = 6
     W, b = np.ones((3, E)), np.ones(E)  # feature-major critic weights

@@ -181,6 +181,7 @@ def test_the_package_exports_the_api():
     assert terl.TERL is TERL and terl.train is train
 
 
+@pytest.mark.slow
 def test_the_reacher_example_runs_through_the_public_api(tmp_path):
     """examples/reacher_multitask.py on Gymnasium's Reacher-v5, a few trials per model (in its
     own process: Gymnasium's MuJoCo rendering module must not share one with our EGL one)."""
@@ -214,7 +215,7 @@ def test_from_run_loads_a_lanes_final_agent(tiny_config, tmp_path):
 
 
 def test_a_non_finite_value_stops_the_agent_with_its_name():
-    from terl.agents.terl import NumericalError
+    from terl.kernel.equations import NumericalError
 
     env = gym.make("terl/PlanarArmReach-v0")
     agent = TERL(env.observation_space, env.action_space, n_tasks=4, seed=0, eta_critic=1e308)

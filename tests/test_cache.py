@@ -1,9 +1,12 @@
 """Compiled code can never be stale: an edit anywhere in the package changes the results.
 
-Numba keys a cached function on its own file, and the planar trial loop
-(engine/planar.py) inlines the agent (agents/terl.py): before the cache was keyed
-on the whole package's source, editing the agent silently reran the old machine
-code.  This test edits a copy of the package as a user would and runs it twice.
+Numba keys a cached function on its own file, and compiled functions inline functions of
+other files: the planar trial loop (engine/planar.py) inlines the agent
+(kernel/equations.py).  Before the cache was keyed on the whole package's source, editing
+the agent silently reran the old machine code.  This test edits a copy of the package as
+a user would, on the smallest such pair (so that it compiles in seconds, not minutes):
+the planar arm's ``hand_position`` (envs/planar_arm.py) inlines ``forward_kinematics``
+(kinematics.py); the trial loop's inlining of the agent is the same mechanism.
 """
 
 import json
@@ -18,17 +21,13 @@ import pytest
 from terl._jit import REFERENCE
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "terl"
-#: a short lane in a fresh process: its reaching times, and the trial loop's cache stats
+#: in a fresh process: the compiled hand position of a posture, and its cache stats
 SCRIPT = """
 import json, terl
-from terl.engine.planar import run_trials
-from terl.experiments.lane import run_lane
-config = terl.make_config("same", seeds=[1], models=["TERL"],
-                          overrides=["experiment.trials_per_task=[20, 20]",
-                                     "experiment.forgetting_trials=0"])
-steps = run_lane(config, "TERL", 1).column("steps").to_pylist()
-stats = run_trials.stats
-print(json.dumps({"file": terl.__file__, "steps": steps,
+from terl.envs.planar_arm import arm_params, hand_position
+hand = hand_position(arm_params(terl.make_config("same")), 0.3, 1.2)
+stats = hand_position.stats
+print(json.dumps({"file": terl.__file__, "hand": list(hand),
                   "hits": sum(stats.cache_hits.values()),
                   "misses": sum(stats.cache_misses.values())}))
 """
@@ -45,18 +44,20 @@ def run_copy(root: Path) -> dict:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(REFERENCE, reason="the reference mode compiles nothing")
 def test_editing_the_agent_changes_the_next_runs_results(tmp_path):
     shutil.copytree(PACKAGE, tmp_path / "src" / "terl",
                     ignore=shutil.ignore_patterns("__pycache__"))
     first = run_copy(tmp_path)
     again = run_copy(tmp_path)
-    assert again["steps"] == first["steps"]
+    assert again["hand"] == first["hand"]
     assert again["hits"] >= 1 and again["misses"] == 0  # unchanged source: no recompilation
-    agent = tmp_path / "src" / "terl" / "agents" / "terl.py"
-    text = agent.read_text()
-    step = "c = rate * g_L[e] * (a[j] - a_E[e, j])"
-    assert text.count(step) == 1
-    agent.write_text(text.replace(step, "c = 0.5 * rate * g_L[e] * (a[j] - a_E[e, j])"))
-    edited = run_copy(tmp_path)  # halved actor step (eq. 18); nothing deleted by hand
-    assert edited["misses"] >= 1 and edited["steps"] != first["steps"]
+    inlined = tmp_path / "src" / "terl" / "kinematics.py"
+    text = inlined.read_text()
+    line = "x = L_s * math.cos(theta_s) + L_e * math.cos(theta_s + theta_e)"
+    assert text.count(line) == 1
+    inlined.write_text(text.replace(line, line.replace("x = ", "x = 0.5 * ")))
+    edited = run_copy(tmp_path)  # envs/planar_arm.py unchanged; nothing deleted by hand
+    assert edited["misses"] >= 1 and edited["hand"][0] != first["hand"][0]
+    assert edited["hand"][1] == first["hand"][1]

@@ -7,7 +7,7 @@ import pytest
 
 from terl import load_results
 
-from conftest import tables_equal
+from conftest import cli, tables_equal
 
 SMALL = ["--seeds", "2", "--models", "SIM,TERL", "--no-progress",
          "--set", "experiment.trials_per_task=[8, 8]", "--set", "experiment.forgetting_trials=3"]
@@ -17,6 +17,7 @@ def terl(*args):
     return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("experiment", ["same", "similar", "different"])
 def test_run_report_and_rerun_from_saved_config(experiment, tmp_path):
     out = tmp_path / "run"
@@ -36,6 +37,7 @@ def test_run_report_and_rerun_from_saved_config(experiment, tmp_path):
     assert tables_equal(load_results(out), load_results(tmp_path / "rerun"))
 
 
+@pytest.mark.slow
 def test_paper_preset_runs(tmp_path):
     result = terl("run", "same", "--preset", "paper", *SMALL, "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
@@ -44,7 +46,7 @@ def test_paper_preset_runs(tmp_path):
 
 def test_help_documents_every_config_field():
     from terl.config import field_docs
-    text = terl("run", "--help").stdout
+    text = cli("run", "--help").stdout
     for key, _, _ in field_docs():
         assert key in text, key
     assert "--preset" in text and "reproduce" in text and "paper" in text
@@ -61,10 +63,11 @@ def test_help_documents_every_config_field():
     (["report", "/nonexistent"], "does not exist"),
 ])
 def test_bad_input_fails_fast_with_a_clear_message(args, message):
-    result = terl(*args)
+    result = cli(*args)
     assert result.returncode == 2 and message in result.stderr, result.stderr
 
 
+@pytest.mark.slow
 def test_config_command_prints_a_loadable_toml(tmp_path):
     text = terl("config", "different", "--preset", "paper").stdout
     path = tmp_path / "c.toml"
@@ -74,6 +77,7 @@ def test_config_command_prints_a_loadable_toml(tmp_path):
     assert cfg.preset == "paper" and cfg.experiment.tasks == ("A", "D")
 
 
+@pytest.mark.slow
 def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
     my = tmp_path / "my.toml"
     my.write_text(terl("config", "similar", "--set", "agent.eta_actor=0.7",
@@ -89,6 +93,7 @@ def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
     assert saved.preset == "paper" and saved.agent.noise == "eq7"
 
 
+@pytest.mark.slow
 def test_a_set_that_changes_a_preset_field_is_saved_as_custom(tmp_path):
     result = terl("run", "same", *SMALL, "--set", "agent.eq16_posterior='h_t-1'",
                   "--out", str(tmp_path))

@@ -17,6 +17,7 @@ from lane_dump import dump
 HERE = Path(__file__).parent
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(REFERENCE, reason="this process already runs the reference")
 @pytest.mark.parametrize("preset,model", [("reproduce", "TERL"), ("paper", "TERL"),
                                           ("reproduce", "TERLs"), ("reproduce", "EXP"),
@@ -41,6 +42,7 @@ def test_same_seed_same_results_bit_for_bit(tiny_config):
     assert tables_equal(a, b)
 
 
+@pytest.mark.slow
 def test_lane_results_do_not_depend_on_other_lanes(tiny_config):
     from terl.config import apply_overrides
     together = run_experiment(tiny_config, workers=2, progress=False)

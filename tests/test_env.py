@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import terl  # noqa: F401  (registers the environment)
 from terl import make_config
-from terl.envs.planar_arm import inverse_kinematics
+from terl.kinematics import inverse_kinematics
 
 
 def test_check_env_passes():

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from terl.agents import terl as T
+from terl.kernel import equations as T
 
 
 def test_prior_is_softmax_and_sums_to_one(rng):  # eqs. 3 and 9
@@ -136,7 +136,7 @@ def test_expert_forward_and_mixture(rng):  # eqs. 4-6, 10-11
 
 
 def feature_major(W):
-    """The stored layout (terl.agents.terl.AgentState) of paper-indexed expert weights."""
+    """The stored layout (terl.kernel.equations.AgentState) of paper-indexed expert weights."""
     return np.ascontiguousarray(np.moveaxis(W, -1, 0))
 
 

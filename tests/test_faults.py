@@ -20,13 +20,13 @@ import pytest
 
 import terl.experiments.runner as runner
 from terl import TERL, ConfigError, load_results, make_config, run_experiment
-from terl.analysis.inspect import load_history
+from terl.analysis.history import load_history
 from terl.config import Config
 from terl.experiments.lane import Lane
 from terl.experiments.store import TEMPORARY, AgentFileError, CorruptLaneError, \
     DirectoryInUseError, NotWritableError, agent_path, checksum_path, directory_lock, \
     lane_path, verify_lane
-from terl.experiments.sweep import make_sweep, run_sweeps
+from terl.studies.sweep import make_sweep, run_sweeps
 
 from conftest import tables_equal
 from test_runner import ARGS, terl_cli
@@ -86,6 +86,7 @@ def flip_a_bit(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
+@pytest.mark.slow
 def test_damaged_lane_files_are_recomputed_on_resume(tiny_config, tmp_path):
     clean = run_experiment(tiny_config, tmp_path / "clean", workers=1, progress=False)
     out = tmp_path / "run"
@@ -435,6 +436,7 @@ def assert_same_lanes(out: Path, local_sweep) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray-cluster")  # one cluster (module fixture) for both
 def test_killing_the_ray_driver_resumes_only_the_missing_lanes(ray_cluster, local_sweep,
                                                                tmp_path):
     out = tmp_path / "sweep"
@@ -454,6 +456,7 @@ def test_killing_the_ray_driver_resumes_only_the_missing_lanes(ray_cluster, loca
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray-cluster")  # one cluster (module fixture) for both
 def test_a_lost_ray_node_loses_no_lane(ray_cluster, local_sweep, tmp_path):
     out = tmp_path / "sweep"
     node = ray_cluster["node"]

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from terl.agents.features import features, make_grid
+from terl.kernel.features import features, make_grid
 
 LOW = np.radians([-100.0, 0.0])
 HIGH = np.radians([30.0, 160.0])

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import terl
 from terl import TERL, make_config
 from terl.config import ConfigError
 from terl.engine.gym_loop import SEED_BOUND
@@ -80,6 +81,7 @@ def test_bad_gym_settings_are_refused_before_any_work(setting, message, tmp_path
         make_config("similar", overrides=['experiment.plant="gym"'])
 
 
+@pytest.mark.slow
 def test_terl_run_drives_reacher_an_env_we_did_not_write(tmp_path):
     """`terl run --config examples/reacher_gym.toml` on Gymnasium's Reacher-v5 (MuJoCo), a few
     trials, in its own process (Gymnasium's MuJoCo renderer must not share ours)."""
@@ -102,8 +104,9 @@ def test_terl_run_drives_reacher_an_env_we_did_not_write(tmp_path):
     assert (tmp_path / "curves.png").exists()
 
 
+@pytest.mark.slow
 def test_a_sweep_around_a_config_file_of_the_gym_plant(tmp_path):
-    from terl.experiments.sweep import Sweep, make_sweep, run_sweeps, variant_dir
+    from terl.studies.sweep import Sweep, make_sweep, run_sweeps, variant_dir
     from terl.experiments.store import load_results
 
     config = gym_config(0, "EXP", trials=(2, 2), extra=["agent.epsilon=20.0"])  # preset custom
@@ -118,3 +121,36 @@ def test_a_sweep_around_a_config_file_of_the_gym_plant(tmp_path):
     assert load_results(variant_dir(tmp_path / "sweep", "zeta=6")).num_rows == 2 * 4
     with pytest.raises(ConfigError, match="disagrees with the --config file"):
         make_sweep("same", grid=["agent.zeta=3"], config_file=path)
+
+
+class _EndsWithoutAName(gym.Env):
+    """Task C ends (terminated) at step 3 without naming an outcome; task D never ends, so
+    the timeout truncates it."""
+
+    observation_space = gym.spaces.Box(0.0, 1.0, (1,))
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,))
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.task, self.t = (options or {})["task"], 0
+        return np.array([0.5], np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return (np.array([0.5], np.float32), 0.0, self.task == "C" and self.t == 3, False, {})
+
+
+gym.register("terl-test/EndsWithoutAName-v0", entry_point=_EndsWithoutAName)
+
+
+def test_train_and_the_gym_lanes_label_trial_ends_alike():
+    """One trial loop, one outcome vocabulary: an unnamed termination is `other` and a
+    truncation `timeout`, in terl.train's rows and in a gym lane's records alike."""
+    config = make_config("similar", seeds=[0], models=["TERL"], overrides=[
+        'experiment.plant="gym"', 'gym.env_id="terl-test/EndsWithoutAName-v0"', "gym.timeout=5",
+        "experiment.trials_per_task=[2, 2]", "experiment.forgetting_trials=0"])
+    lane = run_lane(config, "TERL", 0).column("outcome").to_pylist()
+    env = gym.make("terl-test/EndsWithoutAName-v0", max_episode_steps=5)
+    agent = TERL(env.observation_space, env.action_space, n_tasks=2, seed=0)
+    table = terl.train(agent, env, tasks=["C", "D"], trials=[2, 2], progress=False)
+    assert lane == table.column("outcome").to_pylist() == ["other"] * 2 + ["timeout"] * 2

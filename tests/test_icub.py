@@ -15,6 +15,8 @@ from terl.config import apply_overrides
 from terl.envs.icub import ARM_JOINTS, ICubModelError, ICubScene, build_model, \
     check_spheres_reachable, closest_posture
 
+from conftest import cli
+
 
 @pytest.fixture(scope="module")
 def scene():
@@ -122,11 +124,13 @@ def render_in_subprocess(gl=None):
     return subprocess.run([sys.executable, "-c", RENDER], capture_output=True, text=True, env=env)
 
 
+@pytest.mark.slow
 def test_rendering_gives_a_frame_headless():  # MUJOCO_GL unset: terl picks EGL
     result = render_in_subprocess()
     assert result.returncode == 0 and "(120, 160, 3) True" in result.stdout, result.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gl", ["osmesa", "no-such-backend"])
 def test_a_broken_gl_backend_names_the_fix(gl):
     import ctypes.util
@@ -136,6 +140,7 @@ def test_a_broken_gl_backend_names_the_fix(gl):
     assert result.returncode != 0 and "set MUJOCO_GL=egl" in result.stderr, result.stderr
 
 
+@pytest.mark.slow
 def test_a_short_icub_run_executes_end_to_end(tmp_path):
     from terl import make_config, run_experiment
     from terl.analysis.report import report
@@ -169,6 +174,7 @@ def test_solved_at_is_the_first_window_above_the_level():
     assert solved_at(rewards) == [231, None]
 
 
+@pytest.mark.slow
 def test_an_icub_run_of_one_model_and_other_seeds_is_reported(tmp_path):
     """`terl run icub --models EXP` once crashed in the report (Fig. 14 wanted TERL seed 0)."""
     from terl import make_config, run_experiment
@@ -192,9 +198,8 @@ def test_an_icub_run_of_one_model_and_other_seeds_is_reported(tmp_path):
     ("icub.action_low_deg=[-100, 10, -10, 20]", "icub.action_low_deg[0] = -100.0 deg is not allowed"),
 ])
 def test_cli_rejects_bad_icub_settings_before_running(setting, message, tmp_path):
-    result = subprocess.run([sys.executable, "-m", "terl.cli", "run", "icub", "--seeds", "1",
-                             "--set", setting, "--out", str(tmp_path), "--no-progress"],
-                            capture_output=True, text=True)
+    result = cli("run", "icub", "--seeds", "1", "--set", setting, "--out", tmp_path,
+                 "--no-progress")
     assert result.returncode == 2 and message in result.stderr, result.stderr
     assert not (tmp_path / "lanes").exists()
 
@@ -227,7 +232,7 @@ def test_the_compiled_loop_steps_the_plant_as_the_env_does():
     actions through the Gymnasium env gives the trial's postures, step for step."""
     from terl import make_config
     from terl.experiments.lane import Lane
-    from terl.engine.planar import trace_width
+    from terl.engine.records import trace_width
 
     config = make_config("icub", seeds=[0], models=["EXP"], overrides=["icub.timeout=60"])
     lane = Lane(config, "EXP", 0)
@@ -244,6 +249,7 @@ def test_the_compiled_loop_steps_the_plant_as_the_env_does():
                                       trace[t, :4])
 
 
+@pytest.mark.slow
 def test_the_default_scene_puts_the_obstacle_in_the_way_of_two_distinct_targets():
     """Issue 9's property 1 and D76's rule 1, geometrically: the straight PD move to
     each target's touch posture hits A; no posture touches both targets, nor C and A."""
@@ -279,10 +285,11 @@ def test_the_default_gains_move_the_hand_at_a_plausible_speed():  # D67
     assert 0.2 < d["peak_hand_speed_m_s"] < 1.0 and 0.5 < d["settle_1cm_s"] < 2.0
 
 
+@pytest.mark.slow
 def test_the_icub_protocols_M_follows_its_movement_time():  # D72, Sec. 2.3.8
     from terl import make_config
-    from terl.analysis.movement import (icub_movement_steps, planar_movement_steps,
-                                        scaled_exploitation_steps)
+    from terl.analysis.icub_scene import icub_movement_steps
+    from terl.analysis.movement import planar_movement_steps, scaled_exploitation_steps
 
     planar, icub = make_config("similar"), make_config("icub")
     planar_steps, icub_steps = planar_movement_steps(planar), icub_movement_steps(icub)

@@ -134,7 +134,7 @@ def compare_step(lane, oracle, t, row, ended, learning, gated):
         close(buf.a_E[row], rec["a_E"], "expert actions (eq. 5)", t)
         close(buf.a_A, rec["a_A"], "actor action (eq. 6)", t)
         close(buf.v_E[row], rec["v_E"], "expert values (eq. 10)", t)
-        close(buf.v[row], rec["v"], "value (eq. 11)", t)
+        close(buf.v_global[row], rec["v"], "value (eq. 11)", t)
     close(buf.delta[0], rec["delta"], "TD error (eq. 12)", t)
     close(buf.td_E, rec["td_E"], "expert TD errors (eq. 13)", t)
     if rec["a"] is not None:

@@ -7,7 +7,9 @@ import sys
 import pytest
 
 from terl import load_results
-from terl.experiments.reproduce import EXPERIMENTS, reproduce
+from terl.studies.reproduce import EXPERIMENTS, reproduce
+
+from conftest import cli
 
 TINY = ["experiment.forgetting_trials=2", "arm.timeout=150", "icub.timeout=150"]
 
@@ -20,6 +22,8 @@ def tiny_reproduction(tmp_path_factory):
     return out, result
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_every_figure_is_written(tiny_reproduction):
     out, _ = tiny_reproduction
     for name in ("fig3", "fig4", "fig5", "fig7", "fig8", "fig9", "fig10", "fig12", "fig13",
@@ -29,6 +33,8 @@ def test_every_figure_is_written(tiny_reproduction):
     assert gif[:6] in (b"GIF89a", b"GIF87a") and len(gif) > 10_000
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_report_has_every_section_and_inline_figures(tiny_reproduction):
     out, result = tiny_reproduction
     text = (out / "report" / "report.md").read_text()
@@ -51,6 +57,8 @@ def test_report_has_every_section_and_inline_figures(tiny_reproduction):
     assert (out / "docs" / "figures" / "reproduce" / "fig3.png").exists()
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_verdicts_json_has_one_entry_per_table1_cell(tiny_reproduction):
     out, _ = tiny_reproduction
     cells = json.loads((out / "report" / "verdicts.json").read_text())
@@ -64,6 +72,8 @@ def test_verdicts_json_has_one_entry_per_table1_cell(tiny_reproduction):
     assert all(isinstance(c["match"], bool) for c in cells if c not in reference)
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_claims_json_and_report_section(tiny_reproduction):
     out, result = tiny_reproduction
     claims = json.loads((out / "report" / "claims.json").read_text())
@@ -83,6 +93,7 @@ def test_claims_json_and_report_section(tiny_reproduction):
     assert f"of {len(claims) - len(planar)} claims hold" in text  # the iCub's, Sec. 3.5
 
 
+@pytest.mark.slow
 def test_holdout_seeds_get_their_own_table1_and_claims(tmp_path):
     result = reproduce(tmp_path, experiments=("same",), seeds=(0, 1), overrides=TINY,
                        trials_per_task=6, progress=False, holdout_seeds=[(2, 3), (4, 5)])
@@ -99,6 +110,8 @@ def test_holdout_seeds_get_their_own_table1_and_claims(tmp_path):
     assert "| claim | seeds 0–1 | seeds 2–3 | seeds 4–5 |" in text
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_six_task_claims_on_both_target_sets_and_the_first_task_evidence(tiny_reproduction):
     out, result = tiny_reproduction
     report = out / "report"
@@ -126,6 +139,8 @@ def test_six_task_claims_on_both_target_sets_and_the_first_task_evidence(tiny_re
                     "icub_C_solved_TERL<TERL_B", "icub_TERL_learns_C"}
 
 
+@pytest.mark.slow
+@pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_reproduce_resumes_without_rerunning(tiny_reproduction):
     out, _ = tiny_reproduction
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/lanes/*.parquet")}
@@ -139,6 +154,7 @@ def terl(*args, cwd=None):
                           cwd=cwd)
 
 
+@pytest.mark.slow
 def test_ablate_smoke(tmp_path):
     elsewhere = tmp_path / "cwd"
     (elsewhere / "docs").mkdir(parents=True)  # a docs/ folder where the command runs
@@ -173,7 +189,7 @@ def test_ablate_smoke(tmp_path):
     (["reproduce", "--write-docs", "--results-md", "x.md"], "either --write-docs or --results-md"),
 ])
 def test_bad_input(args, message):
-    result = terl(*args)
+    result = cli(*args)
     assert result.returncode == 2 and message in result.stderr, result.stderr
 
 
@@ -185,6 +201,7 @@ def test_write_docs_targets_the_source_checkouts_docs():
 
 
 
+@pytest.mark.slow
 def test_snapshot_figures_are_the_same_beside_or_in_process(tmp_path, monkeypatch):
     """Fig. 7 and the GIF come out byte for byte the same whether a second process draws
     them (2+ cores) or this one (1 core); no planar config, no snapshot figures."""

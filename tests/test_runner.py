@@ -28,6 +28,7 @@ def terl_cli(*args, **kwargs):
                           text=True, **kwargs)
 
 
+@pytest.mark.slow
 def test_resume_after_kill_equals_uninterrupted_run(tmp_path):
     interrupted, clean = tmp_path / "interrupted", tmp_path / "clean"
     proc = subprocess.Popen([sys.executable, "-m", "terl.cli", *ARGS, "--out", str(interrupted)],

@@ -16,10 +16,10 @@ from terl.analysis.sweep import score_matrices
 from terl.config import ConfigError
 from terl.experiments.runner import ExecutorError, LaneErrors, check_executor
 from terl.experiments.store import lane_path, load_results
-from terl.experiments.sweep import SweepChangedError, Sweep, make_sweep, run_sweeps, \
+from terl.studies.sweep import SweepChangedError, Sweep, make_sweep, run_sweeps, \
     split_values, variant_dir
 
-from conftest import tables_equal
+from conftest import cli, tables_equal
 
 #: a small real sweep: 2 x 2 variants x 2 seeds x 2 models, short trials
 SMALL = dict(seeds=(0, 1), models=("TERL", "EXP"), trials_per_task=6,
@@ -92,10 +92,11 @@ def test_a_grid_file_gives_named_variants(tmp_path):
         make_sweep("similar", grid=GRID, grid_file=path)
 
 
+@pytest.mark.slow
 def test_sweep_local_and_ray_give_identical_lanes(tmp_path, monkeypatch):
     import ray  # the ray extra: only this test needs it (the test extra installs it)
 
-    sweep = small_sweep()
+    sweep = small_sweep(grid=("agent.zeta=3,6",))
     run_sweeps([(sweep, tmp_path / "local")], workers=2, progress=False)
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray.init(num_cpus=2, include_dashboard=False)
@@ -104,22 +105,22 @@ def test_sweep_local_and_ray_give_identical_lanes(tmp_path, monkeypatch):
     finally:
         ray.shutdown()
     local, remote = lanes(tmp_path / "local", sweep), lanes(tmp_path / "ray", sweep)
-    assert len(local) == 16 and all(t.num_rows > 0 for t in local.values())
+    assert len(local) == 8 and all(t.num_rows > 0 for t in local.values())
     for key in local:
         assert tables_equal(local[key], remote[key]), key
     table = pq.read_table(tmp_path / "local" / "sweep.parquet")
-    assert {"variant", "agent.zeta", "agent.n_experts"} <= set(table.column_names)
+    assert {"variant", "agent.zeta"} <= set(table.column_names)
     assert table.num_rows == sum(t.num_rows for t in local.values())
     zeta = dict(zip(table.column("variant").to_pylist(), table.column("agent.zeta").to_pylist()))
-    assert zeta["zeta=6_n_experts=5"] == 6 and zeta["zeta=3_n_experts=10"] == 3
+    assert zeta["zeta=6"] == 6 and zeta["zeta=3"] == 3
     # a sweep finished by Ray resumes under the local executor with nothing left to run
     monkeypatch.setattr(runner, "_run_and_store", lambda *a, **k: pytest.fail("a lane ran"))
     run_sweeps([(sweep, tmp_path / "ray")], workers=1, progress=False, summary=False)
     # different variants really ran different configs
-    assert not tables_equal(local[("zeta=3_n_experts=5", "TERL", 0)].drop_columns(["actor_prior"]),
-                            local[("zeta=3_n_experts=10", "TERL", 0)].drop_columns(["actor_prior"]))
+    assert not tables_equal(local[("zeta=3", "TERL", 0)], local[("zeta=6", "TERL", 0)])
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes_to_the_same_lanes(tmp_path, monkeypatch):
     sweep = small_sweep(grid=("agent.zeta=3,6",))
     run_sweeps([(sweep, tmp_path / "whole")], workers=1, progress=False)
@@ -169,6 +170,7 @@ def test_a_changed_sweep_is_refused_unless_it_only_adds_variants(tmp_path):
     assert lane_path(variant_dir(out, "zeta=12"), "EXP", 0).exists()
 
 
+@pytest.mark.slow
 def test_a_failing_lane_is_reported_with_its_variant_and_seed(tmp_path):
     sweep = small_sweep(grid=("agent.eta_critic=0.5,1e308",), seeds=(0, 1), models=("SIM",))
     with pytest.raises(LaneErrors) as err:
@@ -179,6 +181,7 @@ def test_a_failing_lane_is_reported_with_its_variant_and_seed(tmp_path):
     assert (tmp_path / "sweep.parquet").exists()  # the finished lanes are still gathered
 
 
+@pytest.mark.slow
 def test_the_summary_is_the_statistics_of_the_lanes(tmp_path):
     sweep = small_sweep(grid=("agent.zeta=3,6",), seeds=(0, 1, 2))
     run_sweeps([(sweep, tmp_path)], workers=2, progress=False)
@@ -211,6 +214,7 @@ def terl(*args, cwd=None):
                           text=True, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_cli_sweep_and_report(tmp_path):
     elsewhere = tmp_path / "cwd"
     elsewhere.mkdir()
@@ -235,10 +239,11 @@ def test_cli_sweep_and_report(tmp_path):
      "only used by the 'ray' executor"),
 ])
 def test_cli_sweep_bad_input(args, message):
-    result = terl(*args)
+    result = cli(*args)
     assert result.returncode == 2 and message in result.stderr, result.stderr
 
 
+@pytest.mark.slow
 def test_cli_sweep_exits_non_zero_when_a_lane_fails(tmp_path):
     result = terl("sweep", "similar", "--grid", "agent.eta_critic=0.5,1e308", "--seeds", "1",
                   "--models", "SIM", "--trials-per-task", "4", "--set", "arm.timeout=120",

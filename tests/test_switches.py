@@ -7,7 +7,7 @@ import pytest
 
 from terl import make_config
 from terl.config import AgentConfig
-from terl.engine.planar import OUTCOMES
+from terl.engine.records import OUTCOMES
 from terl.experiments.lane import Lane
 
 from test_oracle import SCHEDULE, WEIGHTS, setup

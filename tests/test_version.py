@@ -1,4 +1,4 @@
-"""The version is written once, as ``terl.__version__``; the installed metadata reads it
+"""The version is written once, in ``terl/_version.py`` (re-exported as ``terl.__version__``); the installed metadata reads it
 (pyproject's dynamic version) and CITATION.cff must repeat it."""
 
 import re
@@ -21,5 +21,5 @@ def test_citation_cff_has_the_package_version():
 
 def test_pyproject_reads_the_version_from_the_package():
     text = (ROOT / "pyproject.toml").read_text()
-    assert 'dynamic = ["version"]' in text and 'attr = "terl.__version__"' in text
+    assert 'dynamic = ["version"]' in text and 'attr = "terl._version.__version__"' in text
     assert not re.search(r'^version\s*=\s*"', text, re.M)  # no second literal

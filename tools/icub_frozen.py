@@ -24,7 +24,7 @@ def frozen_outcomes(config, run_dir: Path, model: str, seed: int, task: int,
                     trials: int) -> dict:
     """{outcome: (trials, median steps or None)} of ``trials`` frozen trials of ``task``, from
     a fresh lane holding the saved final agent (so each task's trials draw the same streams)."""
-    from terl.engine.planar import OUTCOMES
+    from terl.engine.records import OUTCOMES
     from terl.experiments.lane import Lane
 
     out = Lane.trained(config, run_dir, model, seed).trials(np.full(trials, task), False)

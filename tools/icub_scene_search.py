@@ -334,7 +334,7 @@ def solve_trial(spheres: dict, trials: int) -> dict:
     out["confirm_pass"] = all(s is not None and s >= 800 for s in out["solved_B"]) and \
         all(s is not None for s in out["solved_C"])
     # D76: the share of B's last 1000 learning trials that end on C (outcome code)
-    from terl.engine.planar import OUTCOMES
+    from terl.engine.records import OUTCOMES
     last_b = np.concatenate([o[-1000:] for _, o in learned[:n]])
     out["B_ends_on_C"] = float(np.mean(last_b == OUTCOMES.index("other")))
     return out

@@ -18,10 +18,10 @@ import json
 from pathlib import Path
 
 from terl.analysis.claims import fig5_claims, first50, overall_per_seed
-from terl.analysis.inspect import lock_ins
+from terl.analysis.history import lock_ins
 from terl.analysis.summary import curves
 from terl.analysis.verdicts import table1
-from terl.experiments.reproduce import reproduce
+from terl.studies.reproduce import reproduce
 from terl.experiments.store import load_results
 from terl.experiments.protocols import parse_seeds
 

@@ -29,12 +29,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from terl.analysis.claims import all_claims, fig5_claims, overall_per_seed  # noqa: E402
-from terl.analysis.inspect import lock_ins  # noqa: E402
+from terl.analysis.history import lock_ins  # noqa: E402
 from terl.analysis.stats import t_interval  # noqa: E402
 from terl.analysis.verdicts import table1  # noqa: E402
 from terl.experiments.protocols import parse_seeds  # noqa: E402
-from terl.experiments.reproduce import SENSITIVITY_FIGURE  # noqa: E402
-from terl.experiments.sweep import Sweep, grid_file_variants, run_sweeps  # noqa: E402
+from terl.studies.reproduce import SENSITIVITY_FIGURE  # noqa: E402
+from terl.studies.sweep import Sweep, grid_file_variants, run_sweeps  # noqa: E402
 
 GRID = Path(__file__).with_name("transfer_candidates.toml")
 TESTS = ("same", "similar", "different", "six-tasks", "interleaved")

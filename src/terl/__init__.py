@@ -16,7 +16,7 @@ The agent on any multi-task Gymnasium environment::
     table = train(agent, env, tasks=["C", "D"], trials=[400, 400])
 """
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 from .config import Config, ConfigError  # noqa: E402
 from .experiments.protocols import PROTOCOLS, make_config  # noqa: E402

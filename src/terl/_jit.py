@@ -6,7 +6,7 @@ it with Numba (``cache=True``, so the CLI and the tests pay for compilation
 once per machine and source version).  The cache directory is named by a hash
 of the whole package's source (:func:`terl._source.numba_cache_dir`): Numba
 alone keys a cached function on its own file, so a loop that inlines the agent
-would otherwise keep the old agent after ``agents/terl.py`` changed.  With the
+would otherwise keep the old agent after ``kernel/equations.py`` changed.  With the
 environment variable ``TERL_REFERENCE=1`` set before :mod:`terl` is imported,
 the decorator returns the function untouched: the very same code then runs as
 an (about 1000x slower) NumPy reference, which the tests compare against the

@@ -13,7 +13,7 @@
             break
 
 The agent runs the same compiled functions as the experiment lanes
-(:func:`terl.agents.terl.agent_start`, :func:`terl.agents.terl.agent_step`); its
+(:func:`terl.kernel.equations.agent_start`, :func:`terl.kernel.equations.agent_step`); its
 random stream, weights and buffers are those of a lane with the same seed and model
 (:mod:`terl.seeding`), so it reproduces a lane's trials bit for bit when the
 environment draws the same start postures (``tests/test_api.py``).
@@ -37,88 +37,14 @@ from typing import Callable
 import numpy as np
 from gymnasium import spaces
 
-from .agents.features import FeatureGrid, make_grid
-from .agents.models import adopt_saved, agent_params, initial_state
-from .agents.terl import NONFINITE_QUANTITY, STATUS_OK, AgentState, NumericalError, Scratch, \
+from .kernel.features import FeatureGrid, make_grid
+from .kernel.models import adopt_saved, agent_params, initial_state
+from .kernel.equations import NONFINITE_QUANTITY, STATUS_OK, AgentState, NumericalError, Scratch, \
     make_scratch
+from .adapters import MAX_FEATURES, action_bounds, feature_range_arrays, inputs_from_spec, \
+    observation_inputs, to_action_space
 from .config import MODELS, PRESETS, AgentConfig, Config, ConfigError, FeatureConfig
 from .seeding import agent_generator
-
-#: more features than this are refused (memory: E x J x D actor weights)
-MAX_FEATURES = 2_000_000
-
-
-def _finite_box_keys(space) -> list[str]:
-    """The entries of a ``Dict`` space that are ``Box`` es with finite bounds, in key order."""
-    return [k for k, s in space.spaces.items() if isinstance(s, spaces.Box)
-            and np.all(np.isfinite(s.low)) and np.all(np.isfinite(s.high))]
-
-
-def observation_inputs(space, feature_range=None):
-    """(spec, low, high): how observations become eq. 1's inputs (``"box"`` or the ``Dict``
-    keys, see :func:`_inputs_from_spec`) and the box of the grid.
-
-    ``feature_range`` = (low, high) arrays over a flat ``Box`` observation (every
-    entry) overrides the space's bounds.
-    """
-    if isinstance(space, spaces.Dict):
-        if feature_range is not None:
-            raise ConfigError("feature_range is only for a Box observation space; for a Dict "
-                              "space pass a feature_map")
-        keys = _finite_box_keys(space)
-        if not keys:
-            raise ConfigError(f"the observation space {space} has no Box entry with finite "
-                              f"bounds to build eq. 1's grid on: pass a feature_map")
-        low = np.concatenate([np.asarray(space[k].low, float).ravel() for k in keys])
-        high = np.concatenate([np.asarray(space[k].high, float).ravel() for k in keys])
-        return keys, low, high
-    if isinstance(space, spaces.Box):
-        low, high = np.asarray(space.low, float).ravel(), np.asarray(space.high, float).ravel()
-        if feature_range is not None:
-            low, high = _range(feature_range, int(np.prod(space.shape)), "observation entry")
-        unbounded = np.flatnonzero(~(np.isfinite(low) & np.isfinite(high)))
-        if unbounded.size:
-            raise ConfigError(f"observation entries {unbounded.tolist()} have no finite bounds: "
-                              f"pass feature_range=(low, high) or a feature_map")
-        if np.any(high <= low):
-            raise ConfigError(f"feature range low {low.tolist()} must lie below high "
-                              f"{high.tolist()} in every entry")
-        return "box", low, high
-    raise ConfigError(f"observation space {space} is not supported: use a Box or a Dict of Boxes "
-                      f"(or pass a feature_map)")
-
-
-def _range(feature_range, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        low, high = (np.asarray(x, float).ravel() for x in feature_range)
-    except (TypeError, ValueError):
-        raise ConfigError(f"feature_range = {feature_range!r} is not allowed: give (low, high), "
-                          f"two arrays of {n} numbers") from None
-    if low.shape != (n,) or high.shape != (n,):
-        raise ConfigError(f"feature_range needs two arrays of {n} entries (one per {what}); got "
-                          f"{low.shape[0]} and {high.shape[0]}")
-    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
-        raise ConfigError(f"feature_range low {low.tolist()} must be finite and below high "
-                          f"{high.tolist()} in every entry")
-    return low, high
-
-
-def action_bounds(space) -> tuple[np.ndarray, np.ndarray]:
-    """The affine map of TERL's [0, 1] outputs: (low, high) of a bounded Box."""
-    if not isinstance(space, spaces.Box):
-        raise ConfigError(f"action space {space} is not supported: TERL's actions are "
-                          f"continuous (a Box with finite bounds)")
-    low, high = np.asarray(space.low, float).ravel(), np.asarray(space.high, float).ravel()
-    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
-        raise ConfigError(f"action space {space} has infinite bounds: TERL maps its [0, 1] "
-                          f"outputs onto a bounded Box")
-    return low, high
-
-
-def to_action_space(a, low, high, shape) -> np.ndarray:
-    """TERL's [0, 1] action ``a`` mapped affinely onto the Box [low, high] of ``shape``, in
-    float64 (the precision the agent learns with; the environment casts it as it needs)."""
-    return (low + a * (high - low)).reshape(shape)
 
 
 def generic_feature_defaults(grid_size: int) -> dict:
@@ -142,6 +68,10 @@ def _sections(preset: str, fields: dict, features, angular: bool):
     config = Config.from_dict({"preset": preset, "agent": {**PRESETS[preset], **fields},
                                "features": features})
     return config.agent, config.features, config.preset
+
+
+#: step-state buffers renamed since files were first saved: {new name: saved name}
+SCRATCH_RENAMED = {"v_global": "v"}
 
 
 class TERL:
@@ -184,8 +114,8 @@ class TERL:
                                       "eq. 1's grid over your inputs")
                 n = np.asarray(inputs(observation_space.sample()), float).size
                 self._input_spec = "inputs"
-                low, high = _range(feature_range, n, "input")
-            self._inputs = _inputs_from_spec(self._input_spec, inputs)
+                low, high = feature_range_arrays(feature_range, n, "input")
+            self._inputs = inputs_from_spec(self._input_spec, inputs)
             f = self.feature_config
             self.grid = make_grid(low, high, f.grid_size, f.units, f.sigma2,
                                   f.distance == "squared", f.tolerance)
@@ -281,7 +211,7 @@ class TERL:
 
     def priors(self, task: int) -> tuple[np.ndarray, np.ndarray]:
         """(actor, critic) priors g^AG, g^CG of ``task`` (eqs. 3, 9; SIM/EXP: fixed)."""
-        from .agents.terl import task_priors
+        from .kernel.equations import task_priors
 
         if not 0 <= int(task) < self.n_tasks:
             raise ValueError(f"task {task!r} is not allowed: use 0 .. {self.n_tasks - 1}")
@@ -367,7 +297,7 @@ class TERL:
                                         agent.action_high.reshape(meta["action_shape"]).astype(dtype),
                                         dtype=dtype)
         agent.feature_map, agent._input_spec = feature_map, meta["inputs"]
-        agent._inputs = _inputs_from_spec(meta["inputs"], inputs)
+        agent._inputs = inputs_from_spec(meta["inputs"], inputs)
         g = {k: arrays[f"grid.{k}"] for k in FeatureGrid._fields}
         agent.grid = FeatureGrid(g["start"], g["spacing"], int(g["n_per_dim"]), g["offset"],
                                  g["scale"], float(g["sigma2"]), bool(g["squared"]),
@@ -384,7 +314,8 @@ class TERL:
                                     for k in AgentState._fields})
         agent.buf = make_scratch(E, agent.grid, J)
         for k in Scratch._fields:  # the saved step state, in this version's dtypes
-            np.copyto(getattr(agent.buf, k), arrays[f"buf.{k}"], casting="unsafe")
+            saved_name = f"buf.{k}" if f"buf.{k}" in arrays else f"buf.{SCRATCH_RENAMED.get(k, k)}"
+            np.copyto(getattr(agent.buf, k), arrays[saved_name], casting="unsafe")
         agent.rng = np.random.default_rng()
         agent.rng.bit_generator.state = meta["rng"]
         agent.learning, agent.task = meta["learning"], meta["task"]
@@ -392,18 +323,6 @@ class TERL:
         agent._trace = np.zeros((0, 0))
         agent._entries = None
         return agent
-
-
-def _inputs_from_spec(spec, inputs):
-    """obs -> eq. 1's input vector for a spec of :func:`observation_inputs` (``"box"`` or the
-    ``Dict`` keys), ``"inputs"`` (the user's function) or ``"feature_map"`` (none)."""
-    if spec == "feature_map":
-        return None
-    if spec == "inputs":
-        return lambda obs: np.asarray(inputs(obs), float).ravel()
-    if spec == "box":
-        return lambda obs: np.asarray(obs, float).ravel()
-    return lambda obs: np.concatenate([np.asarray(obs[k], float).ravel() for k in spec])
 
 
 def _angular(space) -> bool:

@@ -205,7 +205,7 @@ def _holdouts(texts, seeds) -> list[tuple[int, ...]]:
 
 
 def _seeds_or_default(seeds):
-    from .experiments.reproduce import PAPER_SEEDS
+    from .studies.reproduce import PAPER_SEEDS
     return parse_seeds(seeds) if seeds else PAPER_SEEDS
 
 
@@ -243,8 +243,8 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
     task against the actor biases' spread); with --holdout-seeds also
     verdicts_holdout_LABEL.json and claims_holdout_LABEL.json per set.
     """
-    from .analysis.reproduction import match_mark
-    from .experiments import reproduce as R
+    from .analysis.reproduction import holdout_label, match_mark
+    from .studies import reproduce as R
 
     console = Console()
     try:
@@ -266,7 +266,7 @@ def reproduce(only, seeds, preset, overrides, out, results_md, write_docs, trial
         console.print(f"{cell['test']:>9} {cell['model']:>5} {cell['criterion']:<15} "
                       f"ours {cell['ours']}  paper {cell['paper']}  {mark}  p={cell['p_value']}")
     sets = [("", result["claim_list"], result["icub_claim_list"])] + [
-        (f" (held-out {R.holdout_label(h['seeds'])})", h["claims"], h["icub_claims"])
+        (f" (held-out {holdout_label(h['seeds'])})", h["claims"], h["icub_claims"])
         for h in result["holdouts"]]
     for label, claims, icub in sets:
         for name, group in (("Secs. 3.2-3.4", claims), ("iCub", icub)):
@@ -303,9 +303,9 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
     and EXP's second-task first-50 reaching time and SIM's and TERL's forgetting;
     per switch and six-task test (sequential, interleaved), SIM's, EXP's and
     TERL's mean reaching time and TERL's lock-ins.  Each test is a sweep
-    (OUT/TEST/variants/NAME/) over the variants of terl/experiments/ablation.toml.
+    (OUT/TEST/variants/NAME/) over the variants of terl/studies/ablation.toml.
     """
-    from .experiments.ablation import TESTS, ablate as run_ablation, ablation_sweeps
+    from .studies.ablation import TESTS, ablate as run_ablation, ablation_sweeps
     from .experiments.runner import check_executor
 
     try:
@@ -337,7 +337,7 @@ def ablate(seeds, only, out, trials_per_task, overrides, results_md, write_docs,
 @click.option("--grid-file", type=click.Path(dir_okay=False),
               help="TOML file of named variants ([variants.NAME] tables of fields, optional "
                    "preset and description; optional top-level baseline), for grids that are "
-                   "not products, e.g. terl/experiments/ablation.toml")
+                   "not products, e.g. terl/studies/ablation.toml")
 @click.option("--seeds", help="N, A-B or A,B,... [default: 10]")
 @click.option("--models", help=f"comma-separated subset of {','.join(MODELS)} [default: the "
                                f"experiment's]")
@@ -375,7 +375,7 @@ def sweep(experiment, config_file, grid, grid_file, seeds, models, preset, overr
     status is 1.
     """
     from .experiments.runner import check_executor
-    from .experiments.sweep import make_sweep, run_sweeps
+    from .studies.sweep import make_sweep, run_sweeps
 
     console = Console()
     try:
@@ -417,7 +417,7 @@ def report_command(run_dir, window):
 
     console = Console()
     if (Path(run_dir) / "sweep.toml").exists():
-        from .experiments.sweep import write_sweep_outputs
+        from .studies.sweep import write_sweep_outputs
         try:
             write_sweep_outputs(Path(run_dir))
         except ConfigError as err:
@@ -444,7 +444,7 @@ def report_command(run_dir, window):
 def inspect_command(run_dir, model, seed, task, every, plot_path, no_plot):
     """One lane's gating over one task: priors, frozen experts (and for which task),
     learning experts, copies and reaching time, from the stored lane file."""
-    from .analysis.inspect import load_history, plot_history, print_history
+    from .analysis.history import load_history, plot_history, print_history
 
     console = Console()
     try:

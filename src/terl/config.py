@@ -24,7 +24,7 @@ from typing import Any
 
 import tomli_w
 
-from .envs.planar_arm import inverse_kinematics
+from .kinematics import inverse_kinematics
 
 
 class ConfigError(ValueError):

@@ -22,7 +22,8 @@ from typing import Callable, Iterable
 import numpy as np
 import pyarrow as pa
 
-from .engine.planar import record_trial, trial_records
+from .engine.gym_loop import run_episode
+from .engine.records import OUTCOMES, record_trial, trial_records
 from .experiments.store import PER_EXPERT, SCHEMA
 
 
@@ -61,30 +62,23 @@ def _callbacks(callback) -> list[Callback]:
 
 def agent_record(agent, task_index: int) -> dict:
     """The agent's part of a trial's row (priors, frozen masks, learning shares, copies), by
-    the lanes' own :func:`terl.engine.planar.record_trial`."""
+    the lanes' own :func:`terl.engine.records.record_trial`."""
     out = trial_records(1, agent.state.b_A.shape[0])
     record_trial(agent.state, agent.hp, task_index, agent.buf, out, 0, 0, 0.0, 0)
     return {key: getattr(out, key)[0].tolist() for key in (*PER_EXPERT, "copied")}
 
 
 def run_trial(agent, env, task, task_index: int, reset_options: dict | None = None) -> dict:
-    """One trial: reset the env on ``task``, run the agent until the trial ends.
+    """One trial: reset the env on ``task``, run the agent until the trial ends
+    (:func:`terl.engine.gym_loop.run_episode`, the loop of the ``gym`` plant's lanes).
 
-    Returns steps, the sum of rewards and the outcome (``info["outcome"]`` of the last
-    step where the env gives one; else ``timeout`` / ``terminated``)."""
-    obs, info = env.reset(options={**(reset_options or {}), "task": task})
-    action = agent.start(obs, task=task_index)
-    steps, total = 0, 0.0
-    while True:
-        obs, reward, terminated, truncated, info = env.step(action)
-        steps += 1
-        total += float(reward)
-        action = agent.step(obs, reward, terminated, truncated)
-        if terminated or truncated:
-            break
-    outcome = info.get("outcome") if isinstance(info, dict) else None
-    outcome = outcome or ("timeout" if truncated and not terminated else "terminated")
-    return {"steps": steps, "reward": total, "outcome": str(outcome)}
+    Returns steps, the sum of rewards and the outcome, in the lanes' vocabulary
+    (:data:`terl.engine.records.OUTCOMES`): ``info["outcome"]`` of the last step where the
+    env gives one of them, else ``timeout`` for a truncation and ``other``."""
+    steps, total, outcome = run_episode(env, {"options": {**(reset_options or {}), "task": task}},
+                                        lambda obs: agent.start(obs, task=task_index),
+                                        agent.step)
+    return {"steps": steps, "reward": total, "outcome": OUTCOMES[outcome]}
 
 
 def train(agent, env, tasks, trials, callback=None, progress: bool = True,

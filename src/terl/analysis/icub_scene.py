@@ -1,9 +1,12 @@
 """Measurements of an iCub scene (issue 9's scene properties 1, 2 and 4): geometry of the
-touch postures and of the paths to them, and the dynamics of a PD move; shared by
+touch postures and of the paths to them, the dynamics of a PD move and the arm's movement
+time (D72); shared by
 ``tools/icub_scene_search.py`` (the scene search, D63), the report of an iCub run
 and the tests.  Everything is in the robot root frame [m] and in degrees for postures."""
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import numpy as np
 
@@ -118,3 +121,17 @@ def move_dynamics(config: Config, steps: int = 300) -> dict:
     speed = np.linalg.norm(np.diff(path, axis=0), axis=1) / dt
     return {"peak_hand_speed_m_s": float(speed.max()),
             "settle_1cm_s": float(settle_steps(path) * dt)}
+
+
+def icub_movement_steps(config: Config, moves: int = 200, seed: int = 0) -> float:
+    """Median movement time [steps] of the iCub arm of ``config`` from its start posture
+    (``icub.timeout`` steps per move)."""
+    return _icub_movement_steps(config.icub, moves, seed)
+
+
+@lru_cache(maxsize=8)
+def _icub_movement_steps(icub, moves: int, seed: int) -> float:
+    scene = ICubScene(icub)
+    rng = np.random.default_rng(seed)
+    times = [settle_steps(hand_path(scene, rng.random(4), icub.timeout)[1]) for _ in range(moves)]
+    return float(np.median(times))

@@ -5,7 +5,7 @@ Sec. 2.3.8: "M should be set to a value equal or higher than the time assumed to
 sufficient to solve the task".  Table 2 sets M = 100 for the planar arm, whose typical move
 (:func:`planar_movement_steps`) settles in about 58 steps.  Our iCub arm moves like the
 iCub's position control (D67) and a typical move from its start posture
-(:func:`icub_movement_steps`) takes about 125 steps, so M = 100 would end the exploitation
+(:func:`terl.analysis.icub_scene.icub_movement_steps`) takes about 125 steps, so M = 100 would end the exploitation
 phase before the arm can get anywhere.  The 3D protocol keeps Table 2's ratio of M to the
 typical movement time (:func:`scaled_exploitation_steps`).
 
@@ -21,6 +21,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..config import Config
+from ..envs.planar_arm import arm_params, arm_step, hand_position
 
 #: the hand is "there" within this distance [m] (also property 4's settling time,
 #: :func:`terl.analysis.icub_scene.move_dynamics`)
@@ -41,7 +42,6 @@ def planar_movement_steps(config: Config, moves: int = 200, seed: int = 0) -> fl
 
 @lru_cache(maxsize=8)
 def _planar_movement_steps(arm_section, moves: int, seed: int) -> float:
-    from ..envs.planar_arm import arm_params, arm_step, hand_position
     arm = arm_params(Config(arm=arm_section))
     rng = np.random.default_rng(seed)
     times = []
@@ -55,22 +55,6 @@ def _planar_movement_steps(arm_section, moves: int, seed: int) -> float:
                 arm, theta_s, theta_e, dtheta_s, dtheta_e, action[0], action[1])
             path.append(hand_position(arm, theta_s, theta_e))
         times.append(settle_steps(np.array(path)))
-    return float(np.median(times))
-
-
-def icub_movement_steps(config: Config, moves: int = 200, seed: int = 0) -> float:
-    """Median movement time [steps] of the iCub arm of ``config`` from its start posture
-    (``icub.timeout`` steps per move)."""
-    return _icub_movement_steps(config.icub, moves, seed)
-
-
-@lru_cache(maxsize=8)
-def _icub_movement_steps(icub, moves: int, seed: int) -> float:
-    from ..envs.icub import ICubScene
-    from .icub_scene import hand_path
-    scene = ICubScene(icub)
-    rng = np.random.default_rng(seed)
-    times = [settle_steps(hand_path(scene, rng.random(4), icub.timeout)[1]) for _ in range(moves)]
     return float(np.median(times))
 
 

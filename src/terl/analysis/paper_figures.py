@@ -12,7 +12,7 @@ from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.patches import Circle
 
 from ..config import Config
-from ..engine.planar import OUTCOMES, trace_width
+from ..engine.records import OUTCOMES, trace_width
 from ..envs.planar_arm import desired_posture, hand_position
 from ..experiments.lane import Lane
 from ..experiments.store import agent_path

@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 from markdown_it import MarkdownIt
 
-from .. import __version__
+from .._version import __version__
 from ..config import Config
 from ..experiments.store import git_revision, now
 from . import paper_figures as P
@@ -112,7 +112,8 @@ def icub_scene_markdown(table: pa.Table, config: Config) -> str:
     """The scene's properties 1-4 (issue 9), measured on the scene of ``config`` and on
     EXP's lanes of ``table``, and the per-seed outcomes of the transfer claim."""
     from .icub_scene import move_dynamics, scene_geometry
-    from .movement import icub_movement_steps, planar_movement_steps, scaled_exploitation_steps
+    from .icub_scene import icub_movement_steps
+    from .movement import planar_movement_steps, scaled_exploitation_steps
     from .stats import welch
     g, d = scene_geometry(config), move_dynamics(config)
     planar = Config()  # the planar arm and Table 2's M
@@ -447,6 +448,14 @@ def _beside(function, config: Config | None, out: Path):
             yield future.result
 
 
+def holdout_label(seeds) -> str:
+    """A held-out seed set's name: ``10-19`` for a range, else the seeds joined by commas."""
+    seeds = list(seeds)
+    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 1:
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ",".join(map(str, seeds))
+
+
 def write_reproduction_report(out: Path, tables: dict[str, pa.Table], configs: dict[str, Config],
                               command: str, run_dirs: dict[str, Path], holdouts=(),
                               compared: dict | None = None, first_task: dict | None = None
@@ -457,7 +466,6 @@ def write_reproduction_report(out: Path, tables: dict[str, pa.Table], configs: d
     "tables"} of the six-task and interleaved tests on another target set
     (claims_TARGETS.json); ``first_task``: {(test, actor_bias_init): table} of the first
     task alone (first_task.json, first_task.png)."""
-    from ..experiments.reproduce import holdout_label
 
     out.mkdir(parents=True, exist_ok=True)
     with _beside(snapshot_figures, snapshot_config(configs), out) as snapshots:

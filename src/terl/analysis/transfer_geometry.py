@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from ..config import FOUR_TARGETS, ArmConfig
-from ..envs.planar_arm import inverse_kinematics
+from ..kinematics import forward_kinematics, inverse_kinematics
 
 #: the output of an untrained expert, in action units
 UNTRAINED_POSTURE = (0.5, 0.5)
@@ -46,8 +46,7 @@ def hand(action, arm: ArmConfig = ArmConfig()) -> tuple[float, float]:
     (s_lo, s_hi), (e_lo, e_hi) = _ranges(arm)
     s = s_lo + action[0] * (s_hi - s_lo)
     e = e_lo + action[1] * (e_hi - e_lo)
-    return (arm.L_s * math.cos(s) + arm.L_e * math.cos(s + e),
-            arm.L_s * math.sin(s) + arm.L_e * math.sin(s + e))
+    return forward_kinematics(arm.L_s, arm.L_e, s, e)
 
 
 def distance(a, b) -> float:

@@ -3,15 +3,15 @@
 :func:`run_trials` is the counterpart of :func:`terl.engine.planar.run_trials`: the
 plant is the scene's compiled control step (:func:`terl.envs.icub.scene_step`, which
 calls MuJoCo's C library), the agent the same per-step functions the planar loop
-inlines (:func:`terl.agents.terl.agent_start`, :func:`terl.agents.terl.agent_step`).
+inlines (:func:`terl.kernel.equations.agent_start`, :func:`terl.kernel.equations.agent_step`).
 """
 
 from __future__ import annotations
 
 from .._jit import jit
-from ..agents.terl import STATUS_OK, agent_start, agent_step
+from ..kernel.equations import STATUS_OK, agent_start, agent_step
 from ..envs.icub import NO_TOUCH, OBSTACLE, scene_reset, scene_step, touch_reward
-from .planar import OUTCOME_TARGET, OUTCOME_TIMEOUT, record_step, record_trial
+from .records import OUTCOME_TARGET, OUTCOME_TIMEOUT, record_step, record_trial
 
 OUTCOME_OBSTACLE = 2  #: OUTCOMES[2]
 OUTCOME_OTHER = 3  #: OUTCOMES[3], the other target

@@ -7,7 +7,7 @@ the Box's units of a Gymnasium environment), the box its features span
 (``low``, ``high``: joint angles [rad] for the arms, the observation entries for a
 Gymnasium environment), how to check a config before any work (``validate``) and how
 to run a block of trials of a lane's agent, filling the same per-trial records
-(:class:`terl.engine.planar.TrialRecords`) through the same compiled agent functions
+(:class:`terl.engine.records.TrialRecords`) through the same compiled agent functions
 (``run``).
 """
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..agent import MAX_FEATURES, _inputs_from_spec, action_bounds, observation_inputs, \
+from ..adapters import MAX_FEATURES, action_bounds, inputs_from_spec, observation_inputs, \
     to_action_space
 from ..config import Config, ConfigError
 from ..envs.planar_arm import arm_params
@@ -91,7 +91,7 @@ class GymPlant:
     def __init__(self, config: Config, task_names):
         g = config.gym
         self.env, spec, self.low, self.high = make_gym_env(config)
-        self.inputs = _inputs_from_spec(spec, None)
+        self.inputs = inputs_from_spec(spec, None)
         self.action_low, self.action_high = action_bounds(self.env.action_space)
         self.n_joints = len(self.action_low)
         self.action_span = self.action_high - self.action_low

@@ -1,24 +1,24 @@
 """The compiled entry points of one agent step, for the trial loops that step their plant
 from Python (any Gymnasium environment) and for the public agent
-:class:`terl.TERL`: thin wrappers of :func:`terl.agents.terl.agent_start` and
-:func:`terl.agents.terl.agent_step`, the functions the compiled planar loop inlines."""
+:class:`terl.TERL`: thin wrappers of :func:`terl.kernel.equations.agent_start` and
+:func:`terl.kernel.equations.agent_step`, the functions the compiled planar loop inlines."""
 
 from __future__ import annotations
 
 from .._jit import REFERENCE, jit
-from ..agents.terl import STATUS_OK, agent_start, agent_step
-from .planar import record_step, record_trial
+from ..kernel.equations import STATUS_OK, agent_start, agent_step
+from .records import record_step, record_trial
 
 
 @jit(nrt=False)
 def start(agent, hp, grid, task, learning, buf, rng_agent):
-    """Compiled entry point of :func:`terl.agents.terl.agent_start`."""
+    """Compiled entry point of :func:`terl.kernel.equations.agent_start`."""
     return agent_start(agent, hp, grid, task, learning, buf, rng_agent)
 
 
 @jit(nrt=False)
 def step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, timed_out, u, trace):
-    """Compiled entry point of :func:`terl.agents.terl.agent_step` (and the trace row)."""
+    """Compiled entry point of :func:`terl.kernel.equations.agent_step` (and the trace row)."""
     status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended,
                            timed_out, u)
     if not (ended or timed_out):

@@ -16,6 +16,7 @@ import math
 from typing import NamedTuple
 
 from .._jit import jit
+from ..kinematics import forward_kinematics
 
 
 class ArmParams(NamedTuple):
@@ -148,9 +149,7 @@ def arm_step(arm, theta_s, theta_e, dtheta_s, dtheta_e, action_s, action_e):
 @jit
 def hand_position(arm, theta_s, theta_e):
     """Forward kinematics: hand (x forward, y left) in the shoulder frame [m]."""
-    x = arm.L_s * math.cos(theta_s) + arm.L_e * math.cos(theta_s + theta_e)
-    y = arm.L_s * math.sin(theta_s) + arm.L_e * math.sin(theta_s + theta_e)
-    return x, y
+    return forward_kinematics(arm.L_s, arm.L_e, theta_s, theta_e)
 
 
 @jit
@@ -184,12 +183,3 @@ def mechanical_energy(arm, theta_e, dtheta_s, dtheta_e):
     return 0.5 * (H_ss * dtheta_s * dtheta_s + 2.0 * H_se * dtheta_s * dtheta_e
                   + H_ee * dtheta_e * dtheta_e)
 
-
-def inverse_kinematics(L_s: float, L_e: float, x: float, y: float):
-    """Joint angles (rad) with positive elbow that put the hand at (x, y), or None."""
-    cos_e = (x * x + y * y - L_s * L_s - L_e * L_e) / (2.0 * L_s * L_e)
-    if abs(cos_e) > 1.0:
-        return None
-    theta_e = math.acos(cos_e)
-    theta_s = math.atan2(y, x) - math.atan2(L_e * math.sin(theta_e), L_s + L_e * math.cos(theta_e))
-    return theta_s, theta_e

@@ -13,11 +13,11 @@ import os
 import numpy as np
 import pyarrow as pa
 
-from ..agents.features import make_grid
-from ..agents.models import agent_params, initial_state, n_experts
-from ..agents.terl import NONFINITE_QUANTITY, STATUS_OK, NumericalError, make_scratch
+from ..kernel.features import make_grid
+from ..kernel.models import agent_params, initial_state, n_experts
+from ..kernel.equations import NONFINITE_QUANTITY, STATUS_OK, NumericalError, make_scratch
 from ..config import Config, ConfigError
-from ..engine.planar import OUTCOMES, trace_width, trial_records
+from ..engine.records import OUTCOMES, trace_width, trial_records
 from ..engine.plants import PLANTS
 from ..seeding import agent_generator, env_generator, forgetting_test_generators, \
     schedule_generator
@@ -76,11 +76,11 @@ class Lane:
                generators=None, hand: np.ndarray | None = None, block: str = "",
                first_trial: int = 0) -> dict:
         """Run one trial per task index in ``tasks``; return their records as arrays
-        ({field of :class:`terl.engine.planar.TrialRecords`: array}).
+        ({field of :class:`terl.engine.records.TrialRecords`: array}).
 
         ``trace``, an array of shape (rows, 3J + EJ), receives the last trial step
         by step (posture, executed action, a^A, each expert's a^A_e; see
-        :func:`terl.engine.planar.record_step`).  ``generators`` (env, agent)
+        :func:`terl.engine.records.record_step`).  ``generators`` (env, agent)
         replace the lane's own streams (forgetting tests); ``hand`` (rows, 3)
         receives the iCub hand position per step of the last trial.  ``block`` and
         ``first_trial`` (the index of ``tasks[0]`` in its block) only serve error messages.

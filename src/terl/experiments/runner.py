@@ -36,7 +36,7 @@ import pyarrow as pa
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
     TimeElapsedColumn, TimeRemainingColumn
 
-from ..agents.models import n_experts
+from ..kernel.models import n_experts
 from ..config import Config, ConfigError
 from ..engine.plants import PLANTS
 from .lane import check_lane_memory, lane_trial_count, run_lane_with_agent

@@ -40,6 +40,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .._source import source_hash
+from .._version import __version__
 from ..config import Config, ConfigError
 
 #: Per-trial columns of every lane file.
@@ -236,9 +237,9 @@ def load_agent(run_dir: Path, model: str, seed: int) -> dict:
 
 
 def load_agent_into(state, run_dir: Path, model: str, seed: int) -> None:
-    """Overwrite ``state`` (an :class:`terl.agents.terl.AgentState`) with a lane's saved final
+    """Overwrite ``state`` (an :class:`terl.kernel.equations.AgentState`) with a lane's saved final
     parameters; a shape that the config does not give is refused."""
-    from ..agents.models import adopt_saved
+    from ..kernel.models import adopt_saved
 
     for name, value in load_agent(run_dir, model, seed).items():
         target = getattr(state, name)
@@ -370,7 +371,6 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
     import numba
     import numpy
 
-    from .. import __version__
     revision = git_revision()
     revisions = _recorded(run_dir, "git_revisions") or []
     revisions = revisions if revision in revisions else [*revisions, revision]

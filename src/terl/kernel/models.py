@@ -1,6 +1,6 @@
 """TERL, TERLs and the baselines SIM and EXP (Secs. 3.1, 3.3; docs/spec.md §3-§4).
 
-All four share the functions of :mod:`terl.agents.terl`; they differ in the
+All four share the functions of :mod:`terl.kernel.equations`; they differ in the
 number of experts, in how the experts are chosen per task, and in the
 initialisation:
 
@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import AgentConfig, MODELS
-from .terl import AgentParams, AgentState
+from .equations import AgentParams, AgentState
 
 
 def agent_params(model: str, cfg: AgentConfig, action_span, external_features: bool = False
@@ -43,13 +43,13 @@ def agent_params(model: str, cfg: AgentConfig, action_span, external_features: b
         centred_noise=cfg.noise == "centred", learn_actor_bias=cfg.learn_actor_bias,
         learn_critic_bias=cfg.learn_critic_bias,
         eq16_current_posterior=cfg.eq16_posterior == "h_t",
-        freezing=gated, freeze_other_tasks=cfg.freeze_scope == "other_tasks",
+        freezing=gated, freeze_scope_other_tasks=cfg.freeze_scope == "other_tasks",
         gating_learned=gated, bootstrap_timeout=cfg.bootstrap_timeout,
         noise_reset=cfg.noise_reset, recruit_copy=cfg.recruit_copy,
         failure_memory=cfg.failure_memory,
         failure_exploration=cfg.failure_exploration, failure_clock=cfg.failure_clock,
         recruit_failure_rate=cfg.recruit_failure_rate,
-        baseline_share=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
+        baseline_rate=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
         external_features=external_features, gating_scale=gating_scale(cfg, action_span))
 
 

@@ -1,4 +1,4 @@
-"""`terl inspect`: one lane's gating history from its stored file (analysis/inspect.py)."""
+"""`terl inspect`: one lane's gating history from its stored file (analysis/history.py)."""
 
 import subprocess
 import sys
@@ -8,7 +8,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from terl.analysis.inspect import load_history, lock_in
+from terl.analysis.history import load_history, lock_in
 from terl.experiments.store import SCHEMA, lane_path
 
 
@@ -65,6 +65,7 @@ def run_cli(*args):
                           text=True)
 
 
+@pytest.mark.slow
 def test_inspect_command_prints_plots_and_refuses_bad_input(locked_run, tmp_path):
     figure = tmp_path / "fig.png"
     result = run_cli("inspect", str(locked_run), "--seed", "1", "--task", "B", "--plot",

@@ -2,7 +2,7 @@
 
 Everything here is plain Python over NumPy arrays, compiled by Numba through
 :func:`terl._jit.jit` (or run as the NumPy reference).  The same functions serve
-TERL, TERLs, SIM and EXP (see :mod:`terl.agents.models`): SIM and EXP are the
+TERL, TERLs, SIM and EXP (see :mod:`terl.kernel.models`): SIM and EXP are the
 case of a *fixed* gating that gives each task one expert of its own (SIM: one
 expert for every task; EXP: one expert per task, i.e. the task-replicated
 features and biases of Sec. 3.1).
@@ -53,8 +53,9 @@ class AgentParams(NamedTuple):
     learn_critic_bias: bool  #: train b^C with eq. 22 (feature = 1)
     eq16_current_posterior: bool  #: True: h_t in eq. 16 (docs/spec.md §3.3); False: h_{t-1}
     freezing: bool  #: apply Sec. 2.3.7 at all (off for SIM/EXP)
-    #: True: key on other trained tasks (docs/spec.md §3.4); False: current task
-    freeze_other_tasks: bool
+    #: agent.freeze_scope == 'other_tasks': key on other trained tasks (docs/spec.md §3.4);
+    #: False: the current task
+    freeze_scope_other_tasks: bool
     gating_learned: bool  #: TERL gating (eqs. 2-3, 8-9, 14-17, 19-21); False: fixed per task
     bootstrap_timeout: bool  #: v_T = v(s_T) at timeout instead of 0
     noise_reset: bool  #: a^N = 0 at each trial start
@@ -63,7 +64,8 @@ class AgentParams(NamedTuple):
     failure_exploration: bool  #: M shrinks to M (1 - phi_k) for task k (D62)
     failure_clock: bool  #: M shrinks by the task's run of failure-ended trials (D71)
     recruit_failure_rate: float  #: a copy needs the task's failure rate above this
-    baseline_share: float  #: SIM/EXP g^L of their one expert: 1, or eq. 17's rank-0 share
+    baseline_rate: float  #: agent.baseline_rate resolved: SIM/EXP g^L of their one expert,
+    #: 1 or eq. 17's rank-0 share
     external_features: bool  #: the caller writes f_t into the buffers (a user feature map)
     gating_scale: np.ndarray  #: (J,) eq. 14's weight of each action entry's squared difference
 
@@ -106,7 +108,7 @@ class Scratch(NamedTuple):
     a_E: np.ndarray  #: (2, E, J) actor expert actions
     a: np.ndarray  #: (2, J) executed actions
     v_E: np.ndarray  #: (2, E) critic expert values
-    v: np.ndarray  #: (2,) global values
+    v_global: np.ndarray  #: (2,) global values v_t (eq. 11)
     a_A: np.ndarray  #: (J,) global actor action
     a_N: np.ndarray  #: (J,) noise generator state
     delta: np.ndarray  #: (1,) global TD error delta_t of the last step
@@ -515,7 +517,7 @@ def forward(agent, hp, grid, task, buf, cur):
     expert_actions(agent.W_A, agent.b_A, index, value, nnz, a_E)
     mix_actions(g_A, a_E, buf.a_A)
     critic_values(agent.W_C, agent.b_C, index, value, nnz, v_E)
-    buf.v[cur] = mix_values(g_C, v_E)
+    buf.v_global[cur] = mix_values(g_C, v_E)
 
 
 @jit(inline=True)
@@ -530,19 +532,19 @@ def learn(agent, hp, task, buf, prev, cur, delta):
         critic_likelihood(buf.td_E, hp.sigma2_critic_gating, buf.likelihood)
         posterior(buf.likelihood, g_C, buf.h_C)  # eq. 20
         gating_update(agent.W_CG[task], hp.eta_critic_gating, buf.h_C, g_C)  # eq. 21
-        if hp.freezing and not hp.freeze_other_tasks:
+        if hp.freezing and not hp.freeze_scope_other_tasks:
             frozen_by_current_task(g_A, hp.freeze_threshold, buf.frozen_A)
             frozen_by_current_task(g_C, hp.freeze_threshold, buf.frozen_C)
-        exclude = hp.freeze_other_tasks
+        exclude = hp.freeze_scope_other_tasks
         tie_rank = agent.tie_rank[task]
         learning_responsibility(g_A, buf.frozen_A, tie_rank, hp.zeta, hp.learning_ranks,
                                 exclude, buf.g_LA)
         learning_responsibility(g_C, buf.frozen_C, tie_rank, hp.zeta, hp.learning_ranks,
                                 exclude, buf.g_LC)
-    else:  # SIM/EXP: their one expert per task, at g^L = hp.baseline_share (D38)
+    else:  # SIM/EXP: their one expert per task, at g^L = hp.baseline_rate (D38)
         for e in range(buf.g_LA.shape[0]):
-            buf.g_LA[e] = hp.baseline_share * g_A[e]
-            buf.g_LC[e] = hp.baseline_share * g_C[e]
+            buf.g_LA[e] = hp.baseline_rate * g_A[e]
+            buf.g_LC[e] = hp.baseline_rate * g_C[e]
     nnz, index, value = buf.nnz[prev], buf.index[prev], buf.value[prev]
     actor_expert_update(agent.W_A, agent.b_A, hp.eta_actor * delta, buf.g_LA, a_prev, a_E,
                         index, value, nnz, hp.learn_actor_bias)
@@ -556,7 +558,7 @@ def begin_trial(agent, hp, task, learning, buf):
     buf.frozen_A[:] = False
     buf.frozen_C[:] = False
     buf.copied[:] = -1
-    if hp.freezing and hp.freeze_other_tasks:
+    if hp.freezing and hp.freeze_scope_other_tasks:
         # other tasks' gating rows do not change during this trial (eq. 16 and 21
         # touch only the current task's row), so the masks hold for the whole trial.
         frozen_by_other_tasks(agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold,
@@ -638,7 +640,7 @@ def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended
     terminal = ended or (timed_out and not hp.bootstrap_timeout)  # eqs. 12-13: v_T = 0
     if not ended:
         forward(agent, hp, grid, task, buf, cur)
-    delta = td_error(t, terminal, r, buf.v[cur], buf.v[prev], hp.gamma)  # eq. 12
+    delta = td_error(t, terminal, r, buf.v_global[cur], buf.v_global[prev], hp.gamma)  # eq. 12
     buf.delta[0] = delta
     for e in range(buf.td_E.shape[0]):  # eq. 13
         buf.td_E[e] = td_error(t, terminal, r, buf.v_E[cur, e], buf.v_E[prev, e], hp.gamma)

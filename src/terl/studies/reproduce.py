@@ -7,8 +7,9 @@ import re
 import shutil
 from pathlib import Path
 
-from .protocols import make_config, trial_overrides
-from .runner import run_many
+from ..analysis.reproduction import holdout_label, write_reproduction_report
+from ..experiments.protocols import make_config, trial_overrides
+from ..experiments.runner import run_many
 
 #: The committed seed list of every reproduction (10 seeds, docs/spec.md §5).
 PAPER_SEEDS = tuple(range(10))
@@ -31,14 +32,6 @@ COMPARED_TARGETS = "six-spec"
 #: against the initial spread of the actor biases, with 30 experts
 FIRST_TASK_BIASES = (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
 FIRST_TASK_EXPERTS = 30
-
-
-def holdout_label(seeds) -> str:
-    """A held-out seed set's name: ``10-19`` for a range, else the seeds joined by commas."""
-    seeds = list(seeds)
-    if seeds == list(range(seeds[0], seeds[-1] + 1)) and len(seeds) > 1:
-        return f"{seeds[0]}-{seeds[-1]}"
-    return ",".join(map(str, seeds))
 
 
 def compared_target_configs(experiments, seeds, preset, overrides, trials_per_task):
@@ -83,7 +76,6 @@ def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEE
     also run on :data:`COMPARED_TARGETS` (``out_dir/six-spec/NAME``), and the same and
     similar tests' first task against the actor biases' spread (``out_dir/first-task/``).
     """
-    from ..analysis.reproduction import write_reproduction_report
 
     out = Path(out_dir)
     configs = reproduction_configs(experiments, seeds, preset, overrides, trials_per_task)

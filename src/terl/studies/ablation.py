@@ -3,7 +3,7 @@ literal reading, against `reproduce`, on the same seeds, for the same/similar/di
 tests (second-task learning speed, forgetting) and the six-task and interleaved tests
 (overall reaching time, lock-ins).
 
-The ablation is one sweep per test (:mod:`terl.experiments.sweep`) over the named
+The ablation is one sweep per test (:mod:`terl.studies.sweep`) over the named
 variants of ``ablation.toml`` (beside this module; ``terl sweep TEST --grid-file`` runs
 it too): OUT/TEST/ is a sweep directory (sweep.toml, variants/NAME/, sweep.parquet)."""
 
@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from ..analysis.claims import overall_per_seed
-from ..analysis.inspect import LOCK_IN_STEPS, lock_ins
+from ..analysis.history import LOCK_IN_STEPS, lock_ins
 from ..analysis.stats import bootstrap_interval
 from ..analysis.summary import curves
 from .reproduce import PAPER_SEEDS

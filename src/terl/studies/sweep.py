@@ -42,9 +42,9 @@ import pyarrow as pa
 import tomli_w
 
 from ..config import SECTIONS, Config, ConfigError, check_path_part
-from .protocols import PROTOCOLS, make_config, trial_overrides
-from .runner import LaneErrors, check_runs, run_many
-from .store import atomic_write, directory_lock, load_results, parquet_bytes, \
+from ..experiments.protocols import PROTOCOLS, make_config, trial_overrides
+from ..experiments.runner import LaneErrors, check_runs, run_many
+from ..experiments.store import atomic_write, directory_lock, load_results, parquet_bytes, \
     remove_temporaries
 
 SWEEP_FILE = "sweep.toml"
