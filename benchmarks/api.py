@@ -79,8 +79,11 @@ def main():
 
     config = make_config("similar", seeds=[0], models=["TERL"])
     total, agent = api_us(config)
-    result = {"compiled_us": round(compiled_us(config), 2), "api_total_us": round(total, 2),
-              "api_agent_us": round(agent, 2)}
+    result = {
+        "compiled_us": round(compiled_us(config), 2),
+        "api_total_us": round(total, 2),
+        "api_agent_us": round(agent, 2),
+    }
     if args.json:
         print(json.dumps(result))
     else:

@@ -20,7 +20,6 @@ import json
 import time
 
 import numpy as np
-
 from throughput import lane_steps_per_second
 
 from terl._jit import jit
@@ -49,8 +48,11 @@ def whole_step(model: str, trials: int) -> dict:
     out = lane.trials(np.zeros(trials, np.int64), True)
     total = time.perf_counter() - start
     steps = int(out["steps"].sum())
-    return {"us_per_step": 1e6 * total / steps, "steps_per_trial": steps / trials,
-            "trials_per_lane": lane_trial_count(config)}
+    return {
+        "us_per_step": 1e6 * total / steps,
+        "steps_per_trial": steps / trials,
+        "trials_per_lane": lane_trial_count(config),
+    }
 
 
 def physics_step(steps: int = 20000) -> float:
@@ -80,8 +82,10 @@ def main():
     result["planar_us_per_step"] = 1e6 / lane_steps_per_second(10)
     result["terl_over_planar"] = result["TERL"]["us_per_step"] / result["planar_us_per_step"]
     workers = default_workers()
-    lane_seconds = sum(10 * r["us_per_step"] * 1e-6 * r["steps_per_trial"] * r["trials_per_lane"]
-                       for r in (result["TERL"], result["EXP"]))
+    lane_seconds = sum(
+        10 * r["us_per_step"] * 1e-6 * r["steps_per_trial"] * r["trials_per_lane"]
+        for r in (result["TERL"], result["EXP"])
+    )
     result["projected_full_run_min"] = lane_seconds / workers / 60
     result["workers"] = workers
     if args.json:
@@ -89,13 +93,19 @@ def main():
         return
     for model in ("TERL", "EXP"):
         r = result[model]
-        print(f"{model:>5}: {r['us_per_step']:6.1f} us/step = physics {r['physics_us']:5.1f} + "
-              f"agent {r['agent_us']:5.1f}; {r['steps_per_trial']:.0f} steps/trial over the "
-              f"first {args.trials} trials")
-    print(f"planar TERL step (E = 10): {result['planar_us_per_step']:.1f} us; iCub TERL / planar "
-          f"= {result['terl_over_planar']:.1f}x")
-    print(f"projected full 10-seed run: {result['projected_full_run_min']:.0f} min on "
-          f"{workers} cores (if every trial were as long as the first {args.trials})")
+        print(
+            f"{model:>5}: {r['us_per_step']:6.1f} us/step = physics {r['physics_us']:5.1f} + "
+            f"agent {r['agent_us']:5.1f}; {r['steps_per_trial']:.0f} steps/trial over the "
+            f"first {args.trials} trials"
+        )
+    print(
+        f"planar TERL step (E = 10): {result['planar_us_per_step']:.1f} us; iCub TERL / planar "
+        f"= {result['terl_over_planar']:.1f}x"
+    )
+    print(
+        f"projected full 10-seed run: {result['projected_full_run_min']:.0f} min on "
+        f"{workers} cores (if every trial were as long as the first {args.trials})"
+    )
 
 
 if __name__ == "__main__":

@@ -29,12 +29,26 @@ import numpy as np
 
 from terl import make_config
 from terl._jit import jit
-from terl.kernel.features import features
-from terl.kernel.equations import actor_expert_update, actor_likelihood, critic_expert_update, \
-    critic_likelihood, current_priors, executed_action, gating_update, learning_responsibility, \
-    mix_actions, mix_values, noise_step, posterior, td_error, expert_actions, critic_values
 from terl.envs.planar_arm import arm_step, target_reached
 from terl.experiments.lane import Lane
+from terl.kernel.equations import (
+    actor_expert_update,
+    actor_likelihood,
+    critic_expert_update,
+    critic_likelihood,
+    critic_values,
+    current_priors,
+    executed_action,
+    expert_actions,
+    gating_update,
+    learning_responsibility,
+    mix_actions,
+    mix_values,
+    noise_step,
+    posterior,
+    td_error,
+)
+from terl.kernel.features import features
 
 REPS = 20000
 TRIALS = 60
@@ -44,8 +58,7 @@ TRIALS = 60
 def _features(reps, grid, buf):
     n = 0
     for _ in range(reps):
-        n += features(grid, buf.theta, buf.s, buf.window, buf.offsets, buf.index[0],
-                      buf.value[0])
+        n += features(grid, buf.theta, buf.s, buf.window, buf.offsets, buf.index[0], buf.value[0])
     return n
 
 
@@ -75,8 +88,9 @@ def _td(reps, hp, buf):
 @jit(nrt=False)
 def _gating(reps, agent, hp, task, buf):
     for _ in range(reps):
-        actor_likelihood(buf.a[1], buf.a_E[1], hp.sigma2_actor_gating, hp.gating_scale,
-                         buf.likelihood)
+        actor_likelihood(
+            buf.a[1], buf.a_E[1], hp.sigma2_actor_gating, hp.gating_scale, buf.likelihood
+        )
         posterior(buf.likelihood, buf.g_A[1], buf.h_A[0])
         gating_update(agent.W_AG[task], 0.0, buf.h_A[0], buf.g_A[1])
         critic_likelihood(buf.td_E, hp.sigma2_critic_gating, buf.likelihood)
@@ -87,20 +101,53 @@ def _gating(reps, agent, hp, task, buf):
 @jit(nrt=False)
 def _ranking(reps, agent, hp, task, buf):
     for _ in range(reps):
-        learning_responsibility(buf.g_A[1], buf.frozen_A, agent.tie_rank[task], hp.zeta,
-                                hp.learning_ranks, True, buf.g_LA)
-        learning_responsibility(buf.g_C[1], buf.frozen_C, agent.tie_rank[task], hp.zeta,
-                                hp.learning_ranks, True, buf.g_LC)
+        learning_responsibility(
+            buf.g_A[1],
+            buf.frozen_A,
+            agent.tie_rank[task],
+            hp.zeta,
+            hp.learning_ranks,
+            True,
+            buf.g_LA,
+        )
+        learning_responsibility(
+            buf.g_C[1],
+            buf.frozen_C,
+            agent.tie_rank[task],
+            hp.zeta,
+            hp.learning_ranks,
+            True,
+            buf.g_LC,
+        )
 
 
 @jit(nrt=False)
 def _updates(reps, agent, hp, buf):
     nnz = buf.nnz[1]
     for _ in range(reps):
-        actor_expert_update(agent.W_A, agent.b_A, 1e-12, buf.g_LA, buf.a[1], buf.a_E[1],
-                            buf.index[1], buf.value[1], nnz, hp.learn_actor_bias)
-        critic_expert_update(agent.W_C, agent.b_C, 1e-12, buf.td_E, buf.g_LC, buf.index[1],
-                             buf.value[1], nnz, hp.learn_critic_bias)
+        actor_expert_update(
+            agent.W_A,
+            agent.b_A,
+            1e-12,
+            buf.g_LA,
+            buf.a[1],
+            buf.a_E[1],
+            buf.index[1],
+            buf.value[1],
+            nnz,
+            hp.learn_actor_bias,
+        )
+        critic_expert_update(
+            agent.W_C,
+            agent.b_C,
+            1e-12,
+            buf.td_E,
+            buf.g_LC,
+            buf.index[1],
+            buf.value[1],
+            nnz,
+            hp.learn_critic_bias,
+        )
 
 
 @jit(nrt=False)
@@ -128,8 +175,9 @@ def timed(function, *args) -> float:
 
 
 def profile(n_experts: int) -> dict:
-    config = make_config("similar", seeds=[0], models=["TERL"],
-                         overrides=[f"agent.n_experts={n_experts}"])
+    config = make_config(
+        "similar", seeds=[0], models=["TERL"], overrides=[f"agent.n_experts={n_experts}"]
+    )
     lane = Lane(config, "TERL", 0)
     tasks = np.zeros(TRIALS, np.int64)
     lane.trials(tasks[:3], True)  # warm-up

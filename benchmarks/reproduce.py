@@ -30,24 +30,46 @@ def main():
     only = ["--only", args.only] if args.only else []
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "terl.cli", "reproduce", "--no-progress",
-                        "--seeds", args.seeds, *only, "--out", out, "--results-md",
-                        str(Path(out) / "results.md")], check=True, capture_output=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "terl.cli",
+                "reproduce",
+                "--no-progress",
+                "--seeds",
+                args.seeds,
+                *only,
+                "--out",
+                out,
+                "--results-md",
+                str(Path(out) / "results.md"),
+            ],
+            check=True,
+            capture_output=True,
+        )
         total = time.perf_counter() - start
         experiments, workers = {}, 1
         for run in sorted(Path(out).glob("*/run.json")):
             meta = json.loads(run.read_text())
             experiments[run.parent.name] = round(sum(meta["lane_seconds"].values()), 1)
             workers = meta["workers"]
-        report = (Path(out) / "report" / "report.md").stat().st_mtime - \
-            max(p.stat().st_mtime for p in Path(out).glob("*/lanes/*.parquet"))
-    result = {"reproduce_s": round(total, 1), "workers": workers,
-              "report_s": round(report, 1), "lane_seconds": experiments}
+        report = (Path(out) / "report" / "report.md").stat().st_mtime - max(
+            p.stat().st_mtime for p in Path(out).glob("*/lanes/*.parquet")
+        )
+    result = {
+        "reproduce_s": round(total, 1),
+        "workers": workers,
+        "report_s": round(report, 1),
+        "lane_seconds": experiments,
+    }
     if args.json:
         print(json.dumps(result))
         return
-    print(f"terl reproduce: {total:.1f} s wall on {workers} workers "
-          f"(report and figures: {report:.1f} s)")
+    print(
+        f"terl reproduce: {total:.1f} s wall on {workers} workers "
+        f"(report and figures: {report:.1f} s)"
+    )
     for name, seconds in experiments.items():
         print(f"  {name:>12}: {seconds:7.1f} lane-seconds  (~{seconds / workers:5.1f} s wall)")
 

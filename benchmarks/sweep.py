@@ -27,8 +27,11 @@ from terl.experiments.lane import run_lane
 from terl.experiments.runner import default_workers
 from terl.studies.sweep import make_sweep, run_sweeps
 
-TINY = dict(models=("EXP", "TERL"), trials_per_task=1,
-            overrides=("experiment.forgetting_trials=1", "arm.timeout=50"))
+TINY = dict(
+    models=("EXP", "TERL"),
+    trials_per_task=1,
+    overrides=("experiment.forgetting_trials=1", "arm.timeout=50"),
+)
 FULL_GRID = ("agent.zeta=3,6,12", "agent.n_experts=5,10,30")
 
 
@@ -76,17 +79,23 @@ def main() -> None:
         out["in_process_lane_ms"] = round(1000 * base[40], 2)
         out["lane_overhead_ms"], out["startup_s"] = {}, {}
         for executor in ("local", "ray"):
-            walls = {n: sweep_seconds(s, executor, args.workers, root, f"tiny{n}-{executor}")
-                     for n, s in ((10, small), (40, large))}
+            walls = {
+                n: sweep_seconds(s, executor, args.workers, root, f"tiny{n}-{executor}")
+                for n, s in ((10, small), (40, large))
+            }
             slope = (walls[40] - walls[10]) / (4 * 30)  # seconds per extra lane
             out["lane_overhead_ms"][executor] = round(1000 * (slope - base[40] / args.workers), 1)
             out["startup_s"][executor] = round(walls[10] - 40 * slope, 2)
         if args.full:
-            full = make_sweep("similar", grid=FULL_GRID, seeds=tuple(range(10)),
-                              models=("TERL", "EXP"))
-            out["sweep_9x10_s"] = {executor: round(sweep_seconds(full, executor, args.workers,
-                                                                 root, f"full-{executor}"), 1)
-                                   for executor in ("local", "ray")}
+            full = make_sweep(
+                "similar", grid=FULL_GRID, seeds=tuple(range(10)), models=("TERL", "EXP")
+            )
+            out["sweep_9x10_s"] = {
+                executor: round(
+                    sweep_seconds(full, executor, args.workers, root, f"full-{executor}"), 1
+                )
+                for executor in ("local", "ray")
+            }
     if args.json:
         print(json.dumps(out))
     else:

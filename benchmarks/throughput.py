@@ -35,8 +35,9 @@ def lane_steps_per_second(n_experts: int, seed: int = 0) -> float:
     from terl import make_config
     from terl.experiments.lane import Lane
 
-    cfg = make_config("similar", seeds=[seed], models=["TERL"],
-                      overrides=[f"agent.n_experts={n_experts}"])
+    cfg = make_config(
+        "similar", seeds=[seed], models=["TERL"], overrides=[f"agent.n_experts={n_experts}"]
+    )
     lane = Lane(cfg, "TERL", seed)
     lane.trials(np.zeros(3, np.int64), True)  # warm-up: load the cached compiled code
     start = time.perf_counter()
@@ -46,15 +47,19 @@ def lane_steps_per_second(n_experts: int, seed: int = 0) -> float:
 
 def all_cores(n_experts: int, workers: int) -> float:
     with mp.get_context("spawn").Pool(workers) as pool:
-        return float(sum(pool.starmap(lane_steps_per_second,
-                                      [(n_experts, s) for s in range(workers)])))
+        return float(
+            sum(pool.starmap(lane_steps_per_second, [(n_experts, s) for s in range(workers)]))
+        )
 
 
 def default_job_seconds() -> float:
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "terl.cli", "run", "similar", "--no-progress",
-                        "--out", out], check=True, capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "terl.cli", "run", "similar", "--no-progress", "--out", out],
+            check=True,
+            capture_output=True,
+        )
         return time.perf_counter() - start
 
 
@@ -64,8 +69,21 @@ TWO_D = "same,similar,different,six-tasks,interleaved"
 def reproduce_2d_seconds() -> float:
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "terl.cli", "reproduce", "--only", TWO_D,
-                        "--no-progress", "--out", out], check=True, capture_output=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "terl.cli",
+                "reproduce",
+                "--only",
+                TWO_D,
+                "--no-progress",
+                "--out",
+                out,
+            ],
+            check=True,
+            capture_output=True,
+        )
         return time.perf_counter() - start
 
 
@@ -73,8 +91,11 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--repeats", type=int, default=3, help="best of N for the lane rates")
-    parser.add_argument("--reproduce", action="store_true",
-                        help="also time the 2D reproduction (reproduce_2d_s, ~2 min)")
+    parser.add_argument(
+        "--reproduce",
+        action="store_true",
+        help="also time the 2D reproduction (reproduce_2d_s, ~2 min)",
+    )
     args = parser.parse_args()
     from terl.experiments.runner import default_workers
 
@@ -95,7 +116,9 @@ def main():
         if key.endswith("_s"):
             print(f"{key:>16}: {value:8.1f} s")
         else:
-            print(f"{key:>16}: {value / 1e3:8.0f} k lane-steps/s  ({1e6 / value * (workers if 'all' in key else 1):.2f} us/step per core)")
+            print(
+                f"{key:>16}: {value / 1e3:8.0f} k lane-steps/s  ({1e6 / value * (workers if 'all' in key else 1):.2f} us/step per core)"
+            )
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ class FixedGoalReacher(gym.Wrapper):
         return u._get_obs(), {"task": task}
 
     def step(self, action):
-        obs, _, terminated, truncated, info = self.env.step(action)
+        obs, _, _terminated, truncated, info = self.env.step(action)
         reached = bool(np.linalg.norm(obs[-2:]) < RADIUS)
         info["outcome"] = "target" if reached else None
         return obs, float(reached), reached, truncated and not reached, info
@@ -57,8 +57,9 @@ class FixedGoalReacher(gym.Wrapper):
 
 def inputs(obs):
     """Eq. 1's inputs: the joint angles (from their cosines and sines) and velocities."""
-    return np.concatenate([np.arctan2(obs[2:4], obs[0:2]), np.clip(obs[6:8], -SPEED_RANGE,
-                                                                    SPEED_RANGE)])
+    return np.concatenate(
+        [np.arctan2(obs[2:4], obs[0:2]), np.clip(obs[6:8], -SPEED_RANGE, SPEED_RANGE)]
+    )
 
 
 FEATURE_RANGE = ([-ANGLE_RANGE] * 2 + [-SPEED_RANGE] * 2, [ANGLE_RANGE] * 2 + [SPEED_RANGE] * 2)
@@ -91,15 +92,23 @@ gym.register("TaskReacher-v0", entry_point=make_task_env)
 def run(model: str, seed: int, tasks, trials: int, test_trials: int):
     env = make_env()
     env.reset(seed=seed)
-    agent = terl.TERL(env.observation_space, env.action_space, n_tasks=len(tasks), model=model,
-                      seed=seed, inputs=inputs, feature_range=FEATURE_RANGE,
-                      features={"grid_size": 7}, exploitation_steps=10)
+    agent = terl.TERL(
+        env.observation_space,
+        env.action_space,
+        n_tasks=len(tasks),
+        model=model,
+        seed=seed,
+        inputs=inputs,
+        feature_range=FEATURE_RANGE,
+        features={"grid_size": 7},
+        exploitation_steps=10,
+    )
     curves, tests = [], {}
     for block, task in enumerate(tasks):
         table = terl.train(agent, env, tasks=[task], trials=trials, progress=False)
         curves.append(table.column("steps").to_numpy())
         agent.learning = False
-        for earlier in tasks[:block + 1]:
+        for earlier in tasks[: block + 1]:
             test = terl.train(agent, env, tasks=[earlier], trials=test_trials, progress=False)
             tests[(block, earlier)] = test.column("steps").to_numpy().mean()
         agent.learning = True
@@ -122,18 +131,22 @@ def main():
     args.out.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for model, colour in (("SIM", "tab:orange"), ("EXP", "tab:blue"), ("TERL", "tab:green")):
-        results = [run(model, seed, tasks, args.trials, args.test_trials)
-                   for seed in range(args.seeds)]
+        results = [
+            run(model, seed, tasks, args.trials, args.test_trials) for seed in range(args.seeds)
+        ]
         steps = np.stack([r[0] for r in results])
         window = min(20, steps.shape[1])
         smooth = np.array([np.convolve(s, np.ones(window) / window, mode="valid") for s in steps])
-        ax.plot(np.arange(smooth.shape[1]) + window - 1, smooth.mean(axis=0), color=colour,
-                label=model)
+        ax.plot(
+            np.arange(smooth.shape[1]) + window - 1, smooth.mean(axis=0), color=colour, label=model
+        )
         before = np.mean([r[1][(0, "A")] for r in results])
         after = np.mean([r[1][(1, "A")] for r in results])
-        first_b = steps[:, args.trials:args.trials + 50].mean()
-        print(f"{model}: task B first 50 trials {first_b:.1f} steps; task A frozen test "
-              f"before B {before:.1f}, after B {after:.1f} steps (forgetting {after - before:+.1f})")
+        first_b = steps[:, args.trials : args.trials + 50].mean()
+        print(
+            f"{model}: task B first 50 trials {first_b:.1f} steps; task A frozen test "
+            f"before B {before:.1f}, after B {after:.1f} steps (forgetting {after - before:+.1f})"
+        )
     ax.axvline(args.trials, color="0.5", ls="--", lw=0.8)
     ax.set_xlabel(f"trial (goal A, then goal B from trial {args.trials})")
     ax.set_ylabel(f"steps to reach (timeout {HORIZON})")

@@ -7,9 +7,16 @@ from terl import make_config
 @pytest.fixture
 def tiny_config():
     """Two tasks, a few short trials: seconds per lane."""
-    return make_config("similar", seeds=[0, 1], models=["SIM", "TERL"],
-                       overrides=["experiment.trials_per_task=[6, 6]",
-                                  "experiment.forgetting_trials=2", "arm.timeout=200"])
+    return make_config(
+        "similar",
+        seeds=[0, 1],
+        models=["SIM", "TERL"],
+        overrides=[
+            "experiment.trials_per_task=[6, 6]",
+            "experiment.forgetting_trials=2",
+            "arm.timeout=200",
+        ],
+    )
 
 
 def tables_equal(a, b) -> bool:
@@ -31,14 +38,28 @@ def synthetic_table(experiment: str, blocks: dict):
     for (model, phase, block, task), steps in blocks.items():
         for seed, curve in enumerate(np.asarray(steps)):
             for trial, n in enumerate(curve):
-                rows.append({"experiment": experiment, "preset": "reproduce", "model": model,
-                             "seed": seed, "phase": phase, "block": block, "task": task,
-                             "trial": trial, "steps": int(n), "reward": float(n < 600),
-                             "outcome": "target" if n < 600 else "timeout",
-                             "actor_prior": [1.0], "critic_prior": [1.0],
-                             "actor_frozen": [False], "critic_frozen": [False],
-                             "actor_learning": [1.0], "critic_learning": [1.0],
-                             "copied": [-1, -1, -1, -1]})
+                rows.append(
+                    {
+                        "experiment": experiment,
+                        "preset": "reproduce",
+                        "model": model,
+                        "seed": seed,
+                        "phase": phase,
+                        "block": block,
+                        "task": task,
+                        "trial": trial,
+                        "steps": int(n),
+                        "reward": float(n < 600),
+                        "outcome": "target" if n < 600 else "timeout",
+                        "actor_prior": [1.0],
+                        "critic_prior": [1.0],
+                        "actor_frozen": [False],
+                        "critic_frozen": [False],
+                        "actor_learning": [1.0],
+                        "critic_learning": [1.0],
+                        "copied": [-1, -1, -1, -1],
+                    }
+                )
     return pa.Table.from_pylist(rows, schema=SCHEMA)
 
 
@@ -49,7 +70,6 @@ def paper_layout(agent, name: str):
 
     W_A, W_C = expert_weights(agent)
     return {"W_A": W_A, "W_C": W_C}.get(name, getattr(agent, name))
-
 
 
 def cli(*args):
@@ -63,8 +83,7 @@ def cli(*args):
     from terl.cli import main
 
     result = CliRunner().invoke(main, [str(a) for a in args])
-    return SimpleNamespace(returncode=result.exit_code, stdout=result.stdout,
-                           stderr=result.stderr)
+    return SimpleNamespace(returncode=result.exit_code, stdout=result.stdout, stderr=result.stderr)
 
 
 def pytest_configure(config):
@@ -78,8 +97,12 @@ def pytest_configure(config):
     from pathlib import Path
 
     workers = getattr(config.option, "numprocesses", None) or 0
-    if os.environ.get("PYTEST_XDIST_WORKER") or os.environ.get("TERL_REFERENCE", "0") != "0" \
-            or not isinstance(workers, int) or workers < 2:
+    if (
+        os.environ.get("PYTEST_XDIST_WORKER")
+        or os.environ.get("TERL_REFERENCE", "0") != "0"
+        or not isinstance(workers, int)
+        or workers < 2
+    ):
         return
     script = Path(__file__).with_name("warmup.py")
     queue, running = ["icub", "planar", "agent"], []  # the longest first

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from terl import make_config
-from terl.kernel.equations import expert_weights
 from terl.experiments.lane import Lane
+from terl.kernel.equations import expert_weights
 
 
 def short(models, preset="reproduce", **extra):
@@ -101,9 +101,12 @@ def test_reaching_time_falls_with_learning(model):
 def test_forgetting_test_replays_the_same_trials_so_exp_is_unchanged_exactly():
     from terl.experiments.lane import run_lane
 
-    cfg = make_config("similar", seeds=[0], models=["EXP", "SIM"],
-                      overrides=["experiment.trials_per_task=[40, 40]",
-                                 "experiment.forgetting_trials=10"])
+    cfg = make_config(
+        "similar",
+        seeds=[0],
+        models=["EXP", "SIM"],
+        overrides=["experiment.trials_per_task=[40, 40]", "experiment.forgetting_trials=10"],
+    )
     for model, identical in (("EXP", True), ("SIM", False)):
         table = run_lane(cfg, model, 0)
         phase = np.asarray(table.column("phase").to_pylist())
@@ -154,8 +157,10 @@ def test_recruit_copy_needs_a_frozen_settled_expert():  # D37
     trained = np.array([True, True])
     g, usage, tmp = np.zeros(E), np.zeros(E), np.zeros(E)
     not_frozen = np.zeros(E, bool)
-    assert recruit_copy(W, b, _settled(1), trained, 1, 0.01, 0.9, not_frozen, g, usage,
-                        tmp) == (-1, -1)
+    assert recruit_copy(W, b, _settled(1), trained, 1, 0.01, 0.9, not_frozen, g, usage, tmp) == (
+        -1,
+        -1,
+    )
     frozen = np.zeros(E, bool)
     frozen[1] = True
     unsettled = _settled(1)
@@ -168,6 +173,7 @@ def test_recruit_copy_only_after_failed_trials_of_a_failing_task():  # D37, D39b
     timeouts copy that expert, its successes never do; with D39b's gate (copies only while
     more than half the trials fail; B succeeds in most) it keeps using A's expert itself
     (Fig. 5a); with the default gate (D75) copies still follow failed trials only."""
+
     def task_b(*overrides):
         config = make_config("same", seeds=[1], models=["TERL"], overrides=list(overrides))
         lane = Lane(config, "TERL", 1)

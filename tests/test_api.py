@@ -25,13 +25,13 @@ def planar(config):
 def test_the_contract_runs_a_trial_and_freezes():
     env = gym.make("terl/PlanarArmReach-v0")
     agent = TERL(env.observation_space, env.action_space, n_tasks=4, model="TERL", seed=0)
-    obs, info = env.reset(options={"task": "C"})
+    obs, _ = env.reset(options={"task": "C"})
     action = agent.start(obs, task=2)
     assert env.action_space.contains(action.astype(np.float32))
     before = agent.state.W_A.copy()
     steps = 0
     while True:
-        obs, reward, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, _info = env.step(action)
         action = agent.step(obs, reward, terminated, truncated)
         steps += 1
         if terminated or truncated:
@@ -48,7 +48,7 @@ def test_the_contract_runs_a_trial_and_freezes():
 
 @pytest.mark.parametrize("model", ["TERL", "TERLs", "SIM", "EXP"])
 def test_train_reproduces_the_compiled_lane_bit_for_bit(model):
-    """"Same" = every per-trial record (steps, reward, outcome, priors, frozen masks,
+    """ "Same" = every per-trial record (steps, reward, outcome, priors, frozen masks,
     learning shares, copies) and every final weight identical: the env draws its start
     postures from the lane's stream and the agent is built from the lane's seed."""
     config = make_config("similar", seeds=[3], models=[model], overrides=SHORT)
@@ -98,19 +98,26 @@ def test_save_and_load_continue_bit_identically(tmp_path):
     with pytest.raises(ValueError, match="pass it to TERL.load"):
         space = spaces.Box(0, 1, (2,))
         TERL(space, space, n_tasks=1, feature_map=lambda o: np.ones(3), n_features=3).save(
-            tmp_path / "mapped")
+            tmp_path / "mapped"
+        )
         TERL.load(tmp_path / "mapped.npz")
 
 
-@pytest.mark.parametrize("obs_space, act_space, message", [
-    (spaces.Box(-np.inf, np.inf, (3,)), spaces.Box(0, 1, (2,)), "have no finite bounds"),
-    (spaces.Box(0, 1, (2,)), spaces.Discrete(3), "TERL's actions are continuous"),
-    (spaces.Box(0, 1, (2,)), spaces.Box(-np.inf, np.inf, (2,)), "infinite bounds"),
-    (spaces.Box(0, 1, (6,)), spaces.Box(0, 1, (2,)), "too many"),
-    (spaces.Discrete(4), spaces.Box(0, 1, (2,)), "is not supported"),
-    (spaces.Dict({"v": spaces.Box(-np.inf, np.inf, (2,))}), spaces.Box(0, 1, (2,)),
-     "no Box entry with finite bounds"),
-])
+@pytest.mark.parametrize(
+    "obs_space, act_space, message",
+    [
+        (spaces.Box(-np.inf, np.inf, (3,)), spaces.Box(0, 1, (2,)), "have no finite bounds"),
+        (spaces.Box(0, 1, (2,)), spaces.Discrete(3), "TERL's actions are continuous"),
+        (spaces.Box(0, 1, (2,)), spaces.Box(-np.inf, np.inf, (2,)), "infinite bounds"),
+        (spaces.Box(0, 1, (6,)), spaces.Box(0, 1, (2,)), "too many"),
+        (spaces.Discrete(4), spaces.Box(0, 1, (2,)), "is not supported"),
+        (
+            spaces.Dict({"v": spaces.Box(-np.inf, np.inf, (2,))}),
+            spaces.Box(0, 1, (2,)),
+            "no Box entry with finite bounds",
+        ),
+    ],
+)
 def test_refused_spaces(obs_space, act_space, message):
     with pytest.raises(ConfigError, match=message):
         TERL(obs_space, act_space, n_tasks=2)
@@ -133,12 +140,18 @@ def test_bad_fields_get_the_config_messages():
 
 def test_unbounded_observations_with_a_range_inputs_or_a_feature_map():
     obs_space, act_space = spaces.Box(-np.inf, np.inf, (4,)), spaces.Box(-1, 1, (2,))
-    by_range = TERL(obs_space, act_space, n_tasks=1, feature_range=([-1] * 4, [1] * 4),
-                    features={"grid_size": 5})
-    assert by_range.grid.n_features == 5 ** 4
-    by_inputs = TERL(obs_space, act_space, n_tasks=1, inputs=lambda o: o[:2],
-                     feature_range=([-1, -1], [1, 1]))
-    assert by_inputs.grid.n_features == 21 ** 2
+    by_range = TERL(
+        obs_space,
+        act_space,
+        n_tasks=1,
+        feature_range=([-1] * 4, [1] * 4),
+        features={"grid_size": 5},
+    )
+    assert by_range.grid.n_features == 5**4
+    by_inputs = TERL(
+        obs_space, act_space, n_tasks=1, inputs=lambda o: o[:2], feature_range=([-1, -1], [1, 1])
+    )
+    assert by_inputs.grid.n_features == 21**2
 
     def one_hot(obs):
         f = np.zeros(8)
@@ -170,8 +183,14 @@ def test_callbacks_see_every_trial_and_can_stop():
     table = train(agent, env, tasks=["C", "D"], trials=[3, 10], callback=Stop(), progress=False)
     assert len(table) == 5 and seen == [0, 1, 2, 0, 1] and ended == [("C", 3)]
     counted = []
-    train(agent, env, tasks=["C"], trials=2, callback=lambda r: counted.append(r["steps"]),
-          progress=False)
+    train(
+        agent,
+        env,
+        tasks=["C"],
+        trials=2,
+        callback=lambda r: counted.append(r["steps"]),
+        progress=False,
+    )
     assert len(counted) == 2
     with pytest.raises(ValueError, match="one whole number >= 1 per task"):
         train(agent, env, tasks=["C", "D"], trials=[3], progress=False)
@@ -190,9 +209,22 @@ def test_the_reacher_example_runs_through_the_public_api(tmp_path):
     from pathlib import Path
 
     script = Path(__file__).parents[1] / "examples" / "reacher_multitask.py"
-    result = subprocess.run([sys.executable, str(script), "--trials", "3", "--seeds", "1",
-                             "--test-trials", "1", "--out", str(tmp_path)],
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(script),
+            "--trials",
+            "3",
+            "--seeds",
+            "1",
+            "--test-trials",
+            "1",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert result.returncode == 0, result.stderr
     for model in ("SIM", "EXP", "TERL"):
         assert f"{model}: task B first 50 trials" in result.stdout
@@ -205,8 +237,11 @@ def test_from_run_loads_a_lanes_final_agent(tiny_config, tmp_path):
     run_experiment(tiny_config, tmp_path, workers=1, progress=False)
     agent = TERL.from_run(tmp_path, "TERL", 1)
     table = load_results(tmp_path).to_pylist()
-    last = [r for r in table if r["model"] == "TERL" and r["seed"] == 1 and r["phase"] == "learn"
-            and r["task"] == "D"][-1]
+    last = [
+        r
+        for r in table
+        if r["model"] == "TERL" and r["seed"] == 1 and r["phase"] == "learn" and r["task"] == "D"
+    ][-1]
     np.testing.assert_array_equal(agent.priors(1)[0], last["actor_prior"])
     env = gym.make("terl/PlanarArmReach-v0", config=tiny_config)
     agent.learning = False

@@ -34,11 +34,21 @@ print(json.dumps({"file": terl.__file__, "hand": list(hand),
 
 
 def run_copy(root: Path) -> dict:
-    env = {**os.environ, "PYTHONPATH": str(root / "src"), "NUMBA_CACHE_DIR": str(root / "cache"),
-           "TERL_CACHE": str(root / "terl-cache")}
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(root / "src"),
+        "NUMBA_CACHE_DIR": str(root / "cache"),
+        "TERL_CACHE": str(root / "terl-cache"),
+    }
     env.pop("TERL_REFERENCE", None)
-    result = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
-                            text=True, cwd=root, check=True)
+    result = subprocess.run(
+        [sys.executable, "-c", SCRIPT],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=root,
+        check=True,
+    )
     out = json.loads(result.stdout.strip().splitlines()[-1])
     assert Path(out["file"]).is_relative_to(root)  # the copy ran, not the installed package
     return out
@@ -47,8 +57,9 @@ def run_copy(root: Path) -> dict:
 @pytest.mark.slow
 @pytest.mark.skipif(REFERENCE, reason="the reference mode compiles nothing")
 def test_editing_the_agent_changes_the_next_runs_results(tmp_path):
-    shutil.copytree(PACKAGE, tmp_path / "src" / "terl",
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(
+        PACKAGE, tmp_path / "src" / "terl", ignore=shutil.ignore_patterns("__pycache__")
+    )
     first = run_copy(tmp_path)
     again = run_copy(tmp_path)
     assert again["hand"] == first["hand"]

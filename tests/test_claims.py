@@ -36,12 +36,28 @@ def _lane_rows(seed, blocks):
     for block, (task, trials) in enumerate(blocks):
         for trial, (prior, share, copied) in enumerate(trials):
             E = len(prior)
-            rows.append({"experiment": "x", "preset": "reproduce", "model": "TERL", "seed": seed,
-                         "phase": "learn", "block": block, "task": task, "trial": trial,
-                         "steps": 50, "reward": 1.0, "outcome": "target", "actor_prior": prior,
-                         "critic_prior": prior, "actor_frozen": [False] * E,
-                         "critic_frozen": [False] * E, "actor_learning": share,
-                         "critic_learning": share, "copied": copied})
+            rows.append(
+                {
+                    "experiment": "x",
+                    "preset": "reproduce",
+                    "model": "TERL",
+                    "seed": seed,
+                    "phase": "learn",
+                    "block": block,
+                    "task": task,
+                    "trial": trial,
+                    "steps": 50,
+                    "reward": 1.0,
+                    "outcome": "target",
+                    "actor_prior": prior,
+                    "critic_prior": prior,
+                    "actor_frozen": [False] * E,
+                    "critic_frozen": [False] * E,
+                    "actor_learning": share,
+                    "critic_learning": share,
+                    "copied": copied,
+                }
+            )
     return rows
 
 
@@ -57,11 +73,24 @@ SHARES = [0.0, 0.834, 0.139, 0.023, 0.004]  # expert 0 acts, 1-4 learn as backgr
 
 def test_fig5_patterns_same_copy_new():
     first = ("A", [(one_hot(0), [0.834, 0.139, 0.023, 0.004, 0.0], NONE)])
-    rows = (_lane_rows(0, [first, ("B", [(one_hot(0), SHARES, NONE)])])           # same expert
-            + _lane_rows(1, [first, ("B", [(one_hot(2), SHARES, NONE)])])         # a background copy
-            + _lane_rows(2, [first, ("B", [(one_hot(4), SHARES, [0, 4, -1, -1]),  # a recruited copy
-                                            (one_hot(4), SHARES, NONE)])])
-            + _lane_rows(3, [first, ("B", [(one_hot(4), SHARES, NONE)])]))        # a new expert
+    rows = (
+        _lane_rows(0, [first, ("B", [(one_hot(0), SHARES, NONE)])])  # same expert
+        + _lane_rows(1, [first, ("B", [(one_hot(2), SHARES, NONE)])])  # a background copy
+        + _lane_rows(
+            2,
+            [
+                first,
+                (
+                    "B",
+                    [
+                        (one_hot(4), SHARES, [0, 4, -1, -1]),  # a recruited copy
+                        (one_hot(4), SHARES, NONE),
+                    ],
+                ),
+            ],
+        )
+        + _lane_rows(3, [first, ("B", [(one_hot(4), SHARES, NONE)])])
+    )  # a new expert
     table = pa.Table.from_pylist(rows, schema=SCHEMA)
     kinds = [C._reuses(r) for r in C.fig5_patterns(table)]
     assert kinds == ["same", "copy", "copy", "new"]
@@ -90,23 +119,42 @@ def test_six_task_claims_follow_the_data(shift, holds):
 def test_variance_claim_is_the_rank_correlation_of_means_and_spreads():
     blocks = {}
     rng = np.random.default_rng(1)
-    for model, level, spread in (("SIM", 300, 40), ("EXP", 100, 10), ("TERL", 90, 8),
-                                 ("TERLs", 60, 2)):
+    for model, level, spread in (
+        ("SIM", 300, 40),
+        ("EXP", 100, 10),
+        ("TERL", 90, 8),
+        ("TERLs", 60, 2),
+    ):
         noise = rng.normal(0, 1, (8, 1))
-        blocks[(model, "learn", 0, "A")] = level + spread * (noise - noise.mean()) / noise.std() \
-            + np.zeros((8, 20))
+        blocks[(model, "learn", 0, "A")] = (
+            level + spread * (noise - noise.mean()) / noise.std() + np.zeros((8, 20))
+        )
     claim = C.variance_claim(synthetic_table("interleaved", blocks), "interleaved")
     assert claim["rho"] == pytest.approx(1.0) and claim["holds"]
 
 
 def test_no_forgetting_claim_catches_a_forgetting_terl():
     before = np.full((6, 10), 40.0) + np.arange(6)[:, None]
-    tables = {"similar": synthetic_table("similar", {
-        ("TERL", "learn", 0, "C"): before, ("TERL", "before", 0, "C"): before,
-        ("TERL", "learn", 1, "D"): before, ("TERL", "after", 1, "C"): before + 200 + np.arange(6)[:, None] ** 2})}
+    tables = {
+        "similar": synthetic_table(
+            "similar",
+            {
+                ("TERL", "learn", 0, "C"): before,
+                ("TERL", "before", 0, "C"): before,
+                ("TERL", "learn", 1, "D"): before,
+                ("TERL", "after", 1, "C"): before + 200 + np.arange(6)[:, None] ** 2,
+            },
+        )
+    }
     claim = C.no_forgetting_claim(tables)
     assert not claim["holds"] and claim["checks"][0]["forgets"]
-    tables["similar"] = synthetic_table("similar", {
-        ("TERL", "learn", 0, "C"): before, ("TERL", "before", 0, "C"): before,
-        ("TERL", "learn", 1, "D"): before, ("TERL", "after", 1, "C"): before})
+    tables["similar"] = synthetic_table(
+        "similar",
+        {
+            ("TERL", "learn", 0, "C"): before,
+            ("TERL", "before", 0, "C"): before,
+            ("TERL", "learn", 1, "D"): before,
+            ("TERL", "after", 1, "C"): before,
+        },
+    )
     assert C.no_forgetting_claim(tables)["holds"]

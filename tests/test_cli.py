@@ -9,8 +9,17 @@ from terl import load_results
 
 from conftest import cli, tables_equal
 
-SMALL = ["--seeds", "2", "--models", "SIM,TERL", "--no-progress",
-         "--set", "experiment.trials_per_task=[8, 8]", "--set", "experiment.forgetting_trials=3"]
+SMALL = [
+    "--seeds",
+    "2",
+    "--models",
+    "SIM,TERL",
+    "--no-progress",
+    "--set",
+    "experiment.trials_per_task=[8, 8]",
+    "--set",
+    "experiment.forgetting_trials=3",
+]
 
 
 def terl(*args):
@@ -24,15 +33,27 @@ def test_run_report_and_rerun_from_saved_config(experiment, tmp_path):
     result = terl("run", experiment, *SMALL, "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert "first 50" in result.stdout and "Forgetting" in result.stdout
-    for name in ("config.toml", "run.json", "summary.csv", "forgetting.csv", "curves.png",
-                 "forgetting.png"):
+    for name in (
+        "config.toml",
+        "run.json",
+        "summary.csv",
+        "forgetting.csv",
+        "curves.png",
+        "forgetting.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     assert len(list((out / "lanes").glob("*.parquet"))) == 4
     (out / "curves.png").unlink()
     again = terl("report", str(out))
     assert again.returncode == 0 and (out / "curves.png").stat().st_size > 0
-    rerun = terl("run", "--config", str(out / "config.toml"), "--out", str(tmp_path / "rerun"),
-                 "--no-progress")
+    rerun = terl(
+        "run",
+        "--config",
+        str(out / "config.toml"),
+        "--out",
+        str(tmp_path / "rerun"),
+        "--no-progress",
+    )
     assert rerun.returncode == 0, rerun.stderr
     assert tables_equal(load_results(out), load_results(tmp_path / "rerun"))
 
@@ -46,22 +67,29 @@ def test_paper_preset_runs(tmp_path):
 
 def test_help_documents_every_config_field():
     from terl.config import field_docs
+
     text = cli("run", "--help").stdout
     for key, _, _ in field_docs():
         assert key in text, key
     assert "--preset" in text and "reproduce" in text and "paper" in text
 
 
-@pytest.mark.parametrize("args,message", [
-    (["run", "bogus"], "'bogus' is not one of 'different', 'icub', 'interleaved'"),
-    (["run", "same", "--out", "/dev/null/x"], "cannot write to '/dev/null/x'"),
-    (["run", "same", "--models", "SIM,DQN"], "--models contains 'DQN'"),
-    (["run", "same", "--preset", "literal"], "Invalid value for '--preset'"),
-    (["run", "same", "--set", "agent.zeta=0.5"], "agent.zeta = 0.5 is not allowed: must be > 1"),
-    (["run", "same", "--seeds", "0"], "--seeds '0' is not allowed"),
-    (["run"], "give an EXPERIMENT"),
-    (["report", "/nonexistent"], "does not exist"),
-])
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["run", "bogus"], "'bogus' is not one of 'different', 'icub', 'interleaved'"),
+        (["run", "same", "--out", "/dev/null/x"], "cannot write to '/dev/null/x'"),
+        (["run", "same", "--models", "SIM,DQN"], "--models contains 'DQN'"),
+        (["run", "same", "--preset", "literal"], "Invalid value for '--preset'"),
+        (
+            ["run", "same", "--set", "agent.zeta=0.5"],
+            "agent.zeta = 0.5 is not allowed: must be > 1",
+        ),
+        (["run", "same", "--seeds", "0"], "--seeds '0' is not allowed"),
+        (["run"], "give an EXPERIMENT"),
+        (["report", "/nonexistent"], "does not exist"),
+    ],
+)
 def test_bad_input_fails_fast_with_a_clear_message(args, message):
     result = cli(*args)
     assert result.returncode == 2 and message in result.stderr, result.stderr
@@ -73,6 +101,7 @@ def test_config_command_prints_a_loadable_toml(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text(text)
     from terl import Config
+
     cfg = Config.from_toml(path)
     assert cfg.preset == "paper" and cfg.experiment.tasks == ("A", "D")
 
@@ -80,14 +109,19 @@ def test_config_command_prints_a_loadable_toml(tmp_path):
 @pytest.mark.slow
 def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
     my = tmp_path / "my.toml"
-    my.write_text(terl("config", "similar", "--set", "agent.eta_actor=0.7",
-                       "--set", "agent.epsilon=15.0").stdout)
+    my.write_text(
+        terl(
+            "config", "similar", "--set", "agent.eta_actor=0.7", "--set", "agent.epsilon=15.0"
+        ).stdout
+    )
     out = tmp_path / "run"
     result = terl("run", "--config", str(my), "--preset", "paper", *SMALL, "--out", str(out))
     assert result.returncode == 0, result.stderr
-    assert "--preset paper sets agent.epsilon = 20.0, replacing the config's 15.0" in \
-        " ".join(result.stdout.split())
+    assert "--preset paper sets agent.epsilon = 20.0, replacing the config's 15.0" in " ".join(
+        result.stdout.split()
+    )
     from terl import Config
+
     saved = Config.from_toml(out / "config.toml")
     assert saved.agent.eta_actor == 0.7 and saved.agent.epsilon == 20.0
     assert saved.preset == "paper" and saved.agent.noise == "eq7"
@@ -95,8 +129,9 @@ def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
 
 @pytest.mark.slow
 def test_a_set_that_changes_a_preset_field_is_saved_as_custom(tmp_path):
-    result = terl("run", "same", *SMALL, "--set", "agent.eq16_posterior='h_t-1'",
-                  "--out", str(tmp_path))
+    result = terl(
+        "run", "same", *SMALL, "--set", "agent.eq16_posterior='h_t-1'", "--out", str(tmp_path)
+    )
     assert result.returncode == 0, result.stderr
     text = (tmp_path / "config.toml").read_text()
     assert 'preset = "custom"' in text and 'eq16_posterior = "h_t-1"' in text

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 
 from terl import Config
-from terl.envs.planar_arm import arm_step, mechanical_energy, rk4_step
-from terl.envs.planar_arm import arm_params
 from terl.config import apply_overrides
+from terl.envs.planar_arm import arm_params, arm_step, mechanical_energy, rk4_step
 
 
 def free_arm():
@@ -38,8 +37,10 @@ def test_rk4_converges_at_fourth_order():
     arm = arm_params(Config(), enforce_limits=False)
     start, des = (-1.0, 0.5, 0.0, 0.0), (0.2, 1.8)
     reference = integrate(arm, start, des, 2e-5, 0.5)
-    errors = [np.abs(integrate(arm, start, des, dt, 0.5) - reference).max()
-              for dt in (0.0025, 0.00125, 0.000625)]
+    errors = [
+        np.abs(integrate(arm, start, des, dt, 0.5) - reference).max()
+        for dt in (0.0025, 0.00125, 0.000625)
+    ]
     ratios = [errors[0] / errors[1], errors[1] / errors[2]]
     assert all(14 < r < 19 for r in ratios), ratios  # halving dt: error / 2^4
 
@@ -52,7 +53,9 @@ def test_pd_control_settles_at_the_desired_posture():
     for _ in range(400):  # 4 s
         state = arm_step(arm, *state, *action)
     des = (math.radians(-100 + 0.4 * 130), math.radians(0.7 * 160))
-    assert state[0] == pytest.approx(des[0], abs=1e-4) and state[1] == pytest.approx(des[1], abs=1e-4)
+    assert state[0] == pytest.approx(des[0], abs=1e-4) and state[1] == pytest.approx(
+        des[1], abs=1e-4
+    )
     assert abs(state[2]) < 1e-3 and abs(state[3]) < 1e-3
 
 
@@ -73,9 +76,11 @@ def test_joint_limits_hold_and_stop_outward_motion():
 def test_eq24_residual_against_the_printed_equation():
     """The solved dynamics satisfy eq. 24 as printed (viscosity included) on random states,
     evaluated independently by the oracle's transcription of its forward form."""
-    from oracle import eq24_torques
-    from terl.envs.planar_arm import joint_accelerations
     from test_oracle import oracle_inputs
+
+    from terl.envs.planar_arm import joint_accelerations
+
+    from oracle import eq24_torques
 
     config = Config()
     arm, oracle_arm = arm_params(config), oracle_inputs(config)[0]
@@ -85,5 +90,6 @@ def test_eq24_residual_against_the_printed_equation():
         dtheta = rng.normal(0.0, 4.0, 2)
         q = rng.normal(0.0, 10.0, 2)
         dd = joint_accelerations(arm, theta[1], dtheta[0], dtheta[1], q[0], q[1])
-        np.testing.assert_allclose(eq24_torques(oracle_arm, theta, dtheta, dd), q, rtol=0,
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            eq24_torques(oracle_arm, theta, dtheta, dd), q, rtol=0, atol=1e-9
+        )

@@ -26,7 +26,7 @@ def test_the_config_timeout_truncates():
 
 def test_reset_with_task_and_posture():
     env = gym.make("terl/PlanarArmReach-v0")
-    obs, info = env.reset(seed=0, options={"task": "D", "posture": (-30.0, 90.0)})
+    obs, _info = env.reset(seed=0, options={"task": "D", "posture": (-30.0, 90.0)})
     np.testing.assert_allclose(obs["angles"], np.radians([-30.0, 90.0]))
     assert obs["task"] == 3 and not obs["velocities"].any()
     with pytest.raises(ValueError, match="posture"):

@@ -31,7 +31,7 @@ def test_posterior_sums_to_one_and_moves_toward_the_closer_expert():  # eqs. 14-
     g = np.array([0.2, 0.5, 0.3])
     lik, h = np.zeros(3), np.zeros(3)
     T.actor_likelihood(a, a_E, 0.5, np.ones(2), lik)
-    assert lik[0] == pytest.approx(math.exp(-(0.05 ** 2) / 1.0))
+    assert lik[0] == pytest.approx(math.exp(-(0.05**2) / 1.0))
     T.posterior(lik, g, h)
     assert h.sum() == pytest.approx(1.0, abs=1e-12)
     assert h[0] > g[0] and h[1] < g[1]
@@ -42,7 +42,7 @@ def test_eq14_in_the_plants_units_weights_each_entry_by_its_span():  # D75's gat
     a = np.array([0.25, 0.2])
     span = np.array([math.radians(130.0), math.radians(160.0)])  # the planar joint box
     lik = np.zeros(2)
-    T.actor_likelihood(a, a_E, 0.5, span ** 2, lik)
+    T.actor_likelihood(a, a_E, 0.5, span**2, lik)
     for e in range(2):  # ||a - a_e||^2 in radians of desired angle
         sq = sum((span[j] * (a[j] - a_E[e, j])) ** 2 for j in range(2))
         assert lik[e] == pytest.approx(math.exp(-sq / 1.0), rel=1e-12)
@@ -53,7 +53,7 @@ def test_critic_posterior_favours_small_td_errors():  # eqs. 19-20
     g = np.full(3, 1 / 3)
     lik, h = np.zeros(3), np.zeros(3)
     T.critic_likelihood(td, 0.5, lik)
-    np.testing.assert_allclose(lik, np.exp(-td ** 2 / 1.0))
+    np.testing.assert_allclose(lik, np.exp(-(td**2) / 1.0))
     T.posterior(lik, g, h)
     assert h.sum() == pytest.approx(1.0) and h[0] > h[1] > h[2]
 
@@ -88,7 +88,7 @@ def test_learning_responsibility_ties_and_freezing():
     T.learning_responsibility(g, frozen, tie, 6.0, 4, True, out)
     assert out[1] == 0.0 and np.argmax(out) == 3 and out[2] > 0  # docs/spec.md §3.4
     T.learning_responsibility(g, frozen, tie, 6.0, 4, False, out)
-    assert out[1] == 0.0 and out[3] == pytest.approx(1 / 6 / sum(6.0 ** -r for r in range(4)))
+    assert out[1] == 0.0 and out[3] == pytest.approx(1 / 6 / sum(6.0**-r for r in range(4)))
 
 
 def test_td_error_at_start_middle_and_end():  # eqs. 12-13
@@ -154,13 +154,13 @@ def test_expert_updates():  # eqs. 18 and 22
     assert not W[1].any() and not b[1].any()  # g^L = 0: no change
     stored_c, bc = np.zeros((4, 2)), np.zeros(2)
     Wc = stored_c.T
-    T.critic_expert_update(stored_c, bc, 0.012, np.array([0.5, 2.0]), g_L, index, value, 2,
-                           False)
+    T.critic_expert_update(stored_c, bc, 0.012, np.array([0.5, 2.0]), g_L, index, value, 2, False)
     np.testing.assert_allclose(Wc[0, [1, 3]], 0.012 * 0.5 * 0.8 * value)
     assert not bc.any() and not Wc[1].any()
 
 
 def test_logistic_is_stable_for_any_potential():  # eq. 5, against scipy's expit
     from scipy.special import expit
+
     for p in (-1e4, -745.5, -710.0, -30.0, -1e-3, 0.0, 2.0, 30.0, 710.0, 1e4):
         assert T.logistic(p) == pytest.approx(expit(p), rel=1e-14, abs=1e-300)

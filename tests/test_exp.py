@@ -52,8 +52,12 @@ def test_exp_returns_glibcs_doubles_bit_for_bit():
 def test_exp_agrees_with_this_machines_libm_within_one_ulp():
     libm = ctypes.CDLL(ctypes.util.find_library("m"))
     libm.exp.restype, libm.exp.argtypes = ctypes.c_double, [ctypes.c_double]
-    x = np.concatenate([np.random.default_rng(7).uniform(-745.0, 709.0, 20_000),
-                        np.random.default_rng(8).uniform(-30.0, 0.0, 20_000)])
+    x = np.concatenate(
+        [
+            np.random.default_rng(7).uniform(-745.0, 709.0, 20_000),
+            np.random.default_rng(8).uniform(-30.0, 0.0, 20_000),
+        ]
+    )
     expected = np.array([libm.exp(v) for v in x])
     assert ulps(exp_of(x), expected).max() <= 1  # 0 where libm is glibc >= 2.28 with FMA
 
@@ -64,7 +68,7 @@ def test_exp_table_is_two_to_the_i_over_n():
     scale = (table[1::2] + (i << np.uint64(52 - _exp.EXP_TABLE_BITS))).view(np.float64)
     tail = table[0::2].view(np.float64)
     assert (np.abs(scale - 2.0 ** (i / _exp.N)) <= np.spacing(scale)).all()
-    assert np.abs(tail).max() < 2.0 ** -53  # the scale's rounding error, relative to it
+    assert np.abs(tail).max() < 2.0**-53  # the scale's rounding error, relative to it
     assert (tail != 0.0).sum() == _exp.N - 1  # only 2^0 is exact
 
 

@@ -17,20 +17,29 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_runner import ARGS, terl_cli
+from test_sweep import lanes
 
 import terl.experiments.runner as runner
 from terl import TERL, ConfigError, load_results, make_config, run_experiment
 from terl.analysis.history import load_history
 from terl.config import Config
 from terl.experiments.lane import Lane
-from terl.experiments.store import TEMPORARY, AgentFileError, CorruptLaneError, \
-    DirectoryInUseError, NotWritableError, agent_path, checksum_path, directory_lock, \
-    lane_path, verify_lane
+from terl.experiments.store import (
+    TEMPORARY,
+    AgentFileError,
+    CorruptLaneError,
+    DirectoryInUseError,
+    NotWritableError,
+    agent_path,
+    checksum_path,
+    directory_lock,
+    lane_path,
+    verify_lane,
+)
 from terl.studies.sweep import make_sweep, run_sweeps
 
 from conftest import tables_equal
-from test_runner import ARGS, terl_cli
-from test_sweep import lanes
 
 RAY = Path(sys.executable).with_name("ray")
 
@@ -54,8 +63,13 @@ def no_traceback(result) -> bool:
 
 
 def start_cli(*args, **kwargs):
-    return subprocess.Popen([sys.executable, "-m", "terl.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kwargs)
+    return subprocess.Popen(
+        [sys.executable, "-m", "terl.cli", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kwargs,
+    )
 
 
 @contextmanager
@@ -63,11 +77,14 @@ def mounted_tmpfs(path: Path, options: str):
     """A tmpfs mounted at ``path`` for the block (the tests run as root, as CI does); a
     machine where it cannot be mounted fails the test with the reason, never skips it."""
     path.mkdir()
-    result = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)],
-                            capture_output=True, text=True)
+    result = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(path)], capture_output=True, text=True
+    )
     if result.returncode != 0:
-        pytest.fail(f"cannot mount a tmpfs ({options}) at {path}: {result.stderr.strip()} "
-                    f"(these tests need root: CAP_SYS_ADMIN)")
+        pytest.fail(
+            f"cannot mount a tmpfs ({options}) at {path}: {result.stderr.strip()} "
+            f"(these tests need root: CAP_SYS_ADMIN)"
+        )
     try:
         yield path
     finally:
@@ -76,8 +93,9 @@ def mounted_tmpfs(path: Path, options: str):
 
 # --- 3. lane-file integrity ---------------------------------------------------------------
 
+
 def truncate(path: Path) -> None:
-    path.write_bytes(path.read_bytes()[:path.stat().st_size // 2])
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
 
 
 def flip_a_bit(path: Path) -> None:
@@ -91,8 +109,11 @@ def test_damaged_lane_files_are_recomputed_on_resume(tiny_config, tmp_path):
     clean = run_experiment(tiny_config, tmp_path / "clean", workers=1, progress=False)
     out = tmp_path / "run"
     run_experiment(tiny_config, out, workers=1, progress=False)
-    damaged = {(lane_path(out, "SIM", 0), truncate), (lane_path(out, "TERL", 1), flip_a_bit),
-               (agent_path(out, "SIM", 1), flip_a_bit)}
+    damaged = {
+        (lane_path(out, "SIM", 0), truncate),
+        (lane_path(out, "TERL", 1), flip_a_bit),
+        (agent_path(out, "SIM", 1), flip_a_bit),
+    }
     for path, damage in damaged:
         damage(path)
     for model, seed in (("SIM", 0), ("TERL", 1), ("SIM", 1)):
@@ -127,12 +148,12 @@ def test_lane_files_without_checksums_are_read_with_a_warning(tiny_config, tmp_p
     with pytest.warns(UserWarning, match="2 lane file.*no checksum"):
         assert tables_equal(load_results(tmp_path), clean)
     truncate(lane_path(tmp_path, "SIM", 0))
-    with pytest.raises(CorruptLaneError, match="SIM__seed0.parquet is damaged: it cannot be "
-                                               "read"):
+    with pytest.raises(CorruptLaneError, match="SIM__seed0.parquet is damaged: it cannot be read"):
         load_results(tmp_path)
 
 
 # --- 4. one writer per directory ---------------------------------------------------------
+
 
 @pytest.mark.slow
 def test_a_second_writer_is_refused_and_a_killed_holder_leaves_no_lock(tmp_path):
@@ -144,8 +165,10 @@ def test_a_second_writer_is_refused_and_a_killed_holder_leaves_no_lock(tmp_path)
     try:
         second = terl_cli(*ARGS, "--out", str(out))
         assert second.returncode == 2 and no_traceback(second), second.stderr
-        assert f"in use by another terl process (pid {first.pid} on host " \
-               f"{socket.gethostname()}" in second.stderr
+        assert (
+            f"in use by another terl process (pid {first.pid} on host "
+            f"{socket.gethostname()}" in second.stderr
+        )
         sweep = make_sweep("same", grid=("agent.zeta=3",), seeds=(0,))
         with pytest.raises(DirectoryInUseError, match=f"pid {first.pid} on host"):
             run_sweeps([(sweep, out)], workers=1, progress=False)
@@ -168,6 +191,7 @@ def test_the_lock_is_held_for_the_block_only(tmp_path):
 
 # --- 5. full disk, read-only output ------------------------------------------------------
 
+
 def fill(disk: Path) -> None:
     """Write into ``disk`` until it is full."""
     try:
@@ -188,8 +212,10 @@ def test_a_full_disk_stops_the_run_keeping_finished_lanes_and_no_partial_file(tm
         fill(disk)
         stdout, stderr = proc.communicate()
         assert proc.returncode == 1 and "Traceback" not in stdout + stderr, stderr
-        assert "No space left on device" in stderr and "resume with the same command: terl " \
-               "run same" in stderr
+        assert (
+            "No space left on device" in stderr
+            and "resume with the same command: terl run same" in stderr
+        )
         kept = finished(out)
         assert 1 <= len(kept) < 6
         assert all(map(verify_lane, kept))
@@ -213,11 +239,15 @@ def test_a_read_only_output_is_refused_before_any_work(tiny_config, tmp_path, mo
             with pytest.raises(NotWritableError, match=f"'{out}': Read-only file system"):
                 run_experiment(tiny_config, out, workers=1, progress=False)
         with pytest.raises(NotWritableError, match="Read-only file system"):
-            run_sweeps([(make_sweep("same", grid=("agent.zeta=3",), seeds=(0,)), read_only)],
-                       workers=1, progress=False)
+            run_sweeps(
+                [(make_sweep("same", grid=("agent.zeta=3",), seeds=(0,)), read_only)],
+                workers=1,
+                progress=False,
+            )
 
 
 # --- 6. signals ---------------------------------------------------------------------------
+
 
 def resume_line(stderr: str) -> list[str]:
     """The arguments of the resume command the interrupted run printed."""
@@ -234,7 +264,7 @@ def test_sigint_and_sigterm_stop_cleanly_and_say_how_to_resume(tmp_path):
         args = [*ARGS, "--workers", workers, "--out", str(out)]  # a process pool, in-process
         before = finished(out) if out.exists() else set()
         proc = start_cli(*args)
-        wait_for(lambda: len(finished(out)) > len(before), "one more lane")
+        wait_for(lambda before=before: len(finished(out)) > len(before), "one more lane")
         proc.send_signal(signum)
         stdout, stderr = proc.communicate()
         assert proc.returncode == status and "Traceback" not in stdout + stderr, stderr
@@ -244,25 +274,36 @@ def test_sigint_and_sigterm_stop_cleanly_and_say_how_to_resume(tmp_path):
         assert all(map(verify_lane, kept))
     resumed = terl_cli(*resume_line(stderr))
     assert resumed.returncode == 0, resumed.stderr
-    clean = run_experiment(Config.from_toml(out / "config.toml"), tmp_path / "clean", workers=1,
-                           progress=False)
+    clean = run_experiment(
+        Config.from_toml(out / "config.toml"), tmp_path / "clean", workers=1, progress=False
+    )
     assert tables_equal(load_results(out), clean)
 
 
 # --- 7. hostile inputs --------------------------------------------------------------------
 
-@pytest.mark.parametrize("override,field", [
-    ("agent.n_experts=10000000", "agent.n_experts = 10000000"),
-    ("features.grid_size=100000", "features.grid_size = 100000"),
-    ("experiment.trials_per_task=[1000000000000, 1]",
-     "experiment.trials_per_task = [1000000000000, 1]"),
-])
-def test_configs_that_would_exhaust_memory_are_refused_before_any_work(override, field,
-                                                                        tmp_path, monkeypatch):
+
+@pytest.mark.parametrize(
+    "override,field",
+    [
+        ("agent.n_experts=10000000", "agent.n_experts = 10000000"),
+        ("features.grid_size=100000", "features.grid_size = 100000"),
+        (
+            "experiment.trials_per_task=[1000000000000, 1]",
+            "experiment.trials_per_task = [1000000000000, 1]",
+        ),
+    ],
+)
+def test_configs_that_would_exhaust_memory_are_refused_before_any_work(
+    override, field, tmp_path, monkeypatch
+):
     config = make_config("similar", seeds=[0], models=["SIM", "TERL"], overrides=[override])
     monkeypatch.setattr(runner, "_run_and_store", lambda *a, **k: pytest.fail("a lane ran"))
-    with pytest.raises(ConfigError, match=r"lane of this config needs about .* of memory, more "
-                                          r"than the limit of .*half this machine's memory") as err:
+    with pytest.raises(
+        ConfigError,
+        match=r"lane of this config needs about .* of memory, more "
+        r"than the limit of .*half this machine's memory",
+    ) as err:
         run_experiment(config, tmp_path / "run", workers=1, progress=False)
     assert field in str(err.value) and "TERL_MEMORY_LIMIT" in str(err.value)
     assert not (tmp_path / "run").exists()
@@ -279,8 +320,15 @@ def test_the_memory_limit_can_be_set(tiny_config, tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_the_cli_refuses_an_oversized_config_without_a_traceback(tmp_path):
-    result = terl_cli("run", "similar", "--set", "agent.n_experts=10000000", "--no-progress",
-                      "--out", str(tmp_path / "run"))
+    result = terl_cli(
+        "run",
+        "similar",
+        "--set",
+        "agent.n_experts=10000000",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "run"),
+    )
     assert result.returncode == 2 and no_traceback(result), result.stderr
     assert "agent.n_experts = 10000000" in result.stderr and "TERL_MEMORY_LIMIT" in result.stderr
 
@@ -294,8 +342,12 @@ def test_names_used_as_path_parts_cannot_leave_the_output_directory(name, tmp_pa
     with pytest.raises(ConfigError, match="target name .* is not allowed: use letters"):
         Config.from_dict({"targets": {name: [0.4, 0.2]}})
     with pytest.raises(ConfigError, match="experiment.tasks = .* is not allowed"):
-        Config.from_dict({"experiment": {"plant": "gym", "tasks": [name], "trials_per_task": [1]},
-                          "gym": {"env_id": "Pendulum-v1"}})
+        Config.from_dict(
+            {
+                "experiment": {"plant": "gym", "tasks": [name], "trials_per_task": [1]},
+                "gym": {"env_id": "Pendulum-v1"},
+            }
+        )
     with pytest.raises(ConfigError, match="experiment.name = .* is not allowed"):
         Config.from_dict({"experiment": {"name": name}})
 
@@ -311,8 +363,9 @@ class _Payload:
 
 
 def test_agent_files_with_object_arrays_are_refused_without_running_them(tiny_config, tmp_path):
-    small = make_config("similar", seeds=[0], models=["TERL"],
-                        overrides=["experiment.trials_per_task=[3, 3]"])
+    small = make_config(
+        "similar", seeds=[0], models=["TERL"], overrides=["experiment.trials_per_task=[3, 3]"]
+    )
     run_experiment(small, tmp_path, workers=1, progress=False)
     marker = tmp_path / "ran"
     crafted = np.empty(1, dtype=object)
@@ -331,6 +384,7 @@ def test_agent_files_with_object_arrays_are_refused_without_running_them(tiny_co
 
 # --- 1, 2. a Ray cluster of two nodes: a node lost, the driver killed ---------------------
 
+
 def free_port(host: str) -> int:
     with socket.socket() as s:
         s.bind((host, 0))
@@ -339,18 +393,51 @@ def free_port(host: str) -> int:
 
 def ray_node(host: str, env: dict, role: list[str]):
     """``ray start --block`` of one node on ``host`` (its own process group)."""
-    ports = [f"--{name}={free_port(host)}" for name in (
-        "node-manager-port", "object-manager-port", "metrics-export-port",
-        "dashboard-agent-listen-port", "dashboard-agent-grpc-port", "runtime-env-agent-port")]
-    return subprocess.Popen([str(RAY), "start", "--block", f"--node-ip-address={host}",
-                             "--num-cpus=1", "--disable-usage-stats", *role, *ports],
-                            env=env, start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    ports = [
+        f"--{name}={free_port(host)}"
+        for name in (
+            "node-manager-port",
+            "object-manager-port",
+            "metrics-export-port",
+            "dashboard-agent-listen-port",
+            "dashboard-agent-grpc-port",
+            "runtime-env-agent-port",
+        )
+    ]
+    return subprocess.Popen(
+        [
+            str(RAY),
+            "start",
+            "--block",
+            f"--node-ip-address={host}",
+            "--num-cpus=1",
+            "--disable-usage-stats",
+            *role,
+            *ports,
+        ],
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 RAY_HEAD, RAY_NODE = "127.0.0.1", "127.0.0.2"
-SWEEP = ["sweep", "similar", "--grid", "agent.zeta=3,6", "--seeds", "2", "--models", "TERL,EXP",
-         "--trials-per-task", "150", "--set", "experiment.forgetting_trials=2", "--no-progress"]
+SWEEP = [
+    "sweep",
+    "similar",
+    "--grid",
+    "agent.zeta=3,6",
+    "--seeds",
+    "2",
+    "--models",
+    "TERL,EXP",
+    "--trials-per-task",
+    "150",
+    "--set",
+    "experiment.forgetting_trials=2",
+    "--no-progress",
+]
 
 
 @pytest.fixture(scope="module")
@@ -358,18 +445,34 @@ def ray_cluster(tmp_path_factory):
     """A head (127.0.0.1) and a second node (127.0.0.2), one CPU each, with token
     authentication: {address, env, node (the second node's process)}."""
     port = free_port(RAY_HEAD)
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "RAY_AUTH_MODE": "token",
-           "RAY_AUTH_TOKEN": secrets.token_hex(32),
-           "RAY_health_check_period_ms": "1000", "RAY_health_check_failure_threshold": "3"}
-    head = ray_node(RAY_HEAD, env, ["--head", f"--port={port}", "--include-dashboard=false",
-                                    f"--temp-dir={tmp_path_factory.mktemp('ray')}"])
+    env = {
+        **os.environ,
+        "RAY_USAGE_STATS_ENABLED": "0",
+        "RAY_AUTH_MODE": "token",
+        "RAY_AUTH_TOKEN": secrets.token_hex(32),
+        "RAY_health_check_period_ms": "1000",
+        "RAY_health_check_failure_threshold": "3",
+    }
+    head = ray_node(
+        RAY_HEAD,
+        env,
+        [
+            "--head",
+            f"--port={port}",
+            "--include-dashboard=false",
+            f"--temp-dir={tmp_path_factory.mktemp('ray')}",
+        ],
+    )
     node = ray_node(RAY_NODE, env, [f"--address={RAY_HEAD}:{port}"])
     address = f"{RAY_HEAD}:{port}"
-    alive = ("import ray, time\nray.init(address=%r, logging_level='ERROR')\n"
-             "while sum(n['Alive'] for n in ray.nodes()) < 2: time.sleep(0.2)\n" % address)
+    alive = (
+        f"import ray, time\nray.init(address={address!r}, logging_level='ERROR')\n"
+        "while sum(n['Alive'] for n in ray.nodes()) < 2: time.sleep(0.2)\n"
+    )
     try:
-        subprocess.run([sys.executable, "-c", alive], env=env, check=True, timeout=180,
-                       capture_output=True)
+        subprocess.run(
+            [sys.executable, "-c", alive], env=env, check=True, timeout=180, capture_output=True
+        )
         yield {"address": address, "env": env, "node": node, "nodes": (head.pid, node.pid)}
     finally:
         for process in (node, head):
@@ -380,8 +483,14 @@ def ray_cluster(tmp_path_factory):
 @pytest.fixture(scope="module")
 def local_sweep(tmp_path_factory):
     """{(variant, model, seed): table} of SWEEP run by the local executor."""
-    sweep = make_sweep("similar", grid=("agent.zeta=3,6",), seeds=(0, 1), models=("TERL", "EXP"),
-                       trials_per_task=150, overrides=("experiment.forgetting_trials=2",))
+    sweep = make_sweep(
+        "similar",
+        grid=("agent.zeta=3,6",),
+        seeds=(0, 1),
+        models=("TERL", "EXP"),
+        trials_per_task=150,
+        overrides=("experiment.forgetting_trials=2",),
+    )
     out = tmp_path_factory.mktemp("local")
     run_sweeps([(sweep, out)], workers=1, progress=False, summary=False)
     return sweep, lanes(out, sweep)
@@ -393,7 +502,9 @@ def process_tree(root: int) -> set[int]:
     parents = {}
     for entry in Path("/proc").iterdir():
         try:
-            parents[int(entry.name)] = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            parents[int(entry.name)] = int(
+                (entry / "stat").read_text().rsplit(")", 1)[1].split()[1]
+            )
         except (OSError, ValueError, IndexError):
             continue
     tree, grown = {root}, True
@@ -437,8 +548,7 @@ def assert_same_lanes(out: Path, local_sweep) -> None:
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("ray-cluster")  # one cluster (module fixture) for both
-def test_killing_the_ray_driver_resumes_only_the_missing_lanes(ray_cluster, local_sweep,
-                                                               tmp_path):
+def test_killing_the_ray_driver_resumes_only_the_missing_lanes(ray_cluster, local_sweep, tmp_path):
     out = tmp_path / "sweep"
     args = [*SWEEP, "--executor", "ray", "--address", ray_cluster["address"], "--out", str(out)]
     driver = start_cli(*args, env=ray_cluster["env"], start_new_session=True)
@@ -448,8 +558,12 @@ def test_killing_the_ray_driver_resumes_only_the_missing_lanes(ray_cluster, loca
     wait_for(lambda: not lane_tasks(*ray_cluster["nodes"]), "Ray to stop the dead driver's lanes")
     kept = {p: p.stat().st_mtime_ns for p in out.rglob("lanes/*.parquet")}
     assert 1 <= len(kept) < 8
-    again = subprocess.run([sys.executable, "-m", "terl.cli", *args], env=ray_cluster["env"],
-                           capture_output=True, text=True)
+    again = subprocess.run(
+        [sys.executable, "-m", "terl.cli", *args],
+        env=ray_cluster["env"],
+        capture_output=True,
+        text=True,
+    )
     assert again.returncode == 0, again.stderr
     assert all(p.stat().st_mtime_ns == stamp for p, stamp in kept.items())  # not run again
     assert_same_lanes(out, local_sweep)
@@ -460,12 +574,20 @@ def test_killing_the_ray_driver_resumes_only_the_missing_lanes(ray_cluster, loca
 def test_a_lost_ray_node_loses_no_lane(ray_cluster, local_sweep, tmp_path):
     out = tmp_path / "sweep"
     node = ray_cluster["node"]
-    driver = start_cli(*SWEEP, "--executor", "ray", "--address", ray_cluster["address"],
-                       "--out", str(out), env=ray_cluster["env"])
+    driver = start_cli(
+        *SWEEP,
+        "--executor",
+        "ray",
+        "--address",
+        ray_cluster["address"],
+        "--out",
+        str(out),
+        env=ray_cluster["env"],
+    )
     wait_for(lambda: lane_tasks(node.pid), "a lane running on the second node")
     kill_tree(node.pid)  # every process of the second node, kill -9
     node.wait()
-    stdout, stderr = driver.communicate()
+    _stdout, stderr = driver.communicate()
     assert driver.returncode == 0, stderr
     assert_same_lanes(out, local_sweep)
 

@@ -14,8 +14,15 @@ HIGH = np.radians([30.0, 160.0])
 def run_features(grid, theta):
     D = grid.n_features
     idx, val = np.zeros(D, np.int64), np.zeros(D)
-    nnz = features(grid, np.asarray(theta, float), np.zeros(2), np.zeros((3, 2), np.int64),
-                   np.zeros((2, grid.n_per_dim)), idx, val)
+    nnz = features(
+        grid,
+        np.asarray(theta, float),
+        np.zeros(2),
+        np.zeros((3, 2), np.int64),
+        np.zeros((2, grid.n_per_dim)),
+        idx,
+        val,
+    )
     dense = np.zeros(D)
     dense[idx[:nnz]] = val[:nnz]
     return dense, nnz
@@ -31,14 +38,21 @@ def exact_eq1(grid, theta, squared=False):
     return f / f.sum()
 
 
-@pytest.mark.parametrize("units,sigma2,squared", [("degrees", 1.0, False), ("degrees", 40.0, True),
-                                                  ("radians", 0.1, False), ("unit", 0.05, False)])
+@pytest.mark.parametrize(
+    "units,sigma2,squared",
+    [
+        ("degrees", 1.0, False),
+        ("degrees", 40.0, True),
+        ("radians", 0.1, False),
+        ("unit", 0.05, False),
+    ],
+)
 def test_truncated_features_within_bound_of_exact(units, sigma2, squared, rng):
     tol = 1e-12
     grid = make_grid(LOW, HIGH, 21, units, sigma2, squared, tol)
     for _ in range(20):
         theta = LOW + rng.random(2) * (HIGH - LOW)
-        f, nnz = run_features(grid, theta)
+        f, _nnz = run_features(grid, theta)
         exact = exact_eq1(grid, theta, squared)
         assert f.sum() == pytest.approx(1.0, abs=1e-12)
         bound = grid.n_features * tol
@@ -67,13 +81,14 @@ def test_four_dimensional_grid_within_bound(rng):  # the iCub's 8^4 features
     for _ in range(5):
         theta = low + rng.random(4) * (high - low)
         idx, val = np.zeros(grid.n_features, np.int64), np.zeros(grid.n_features)
-        nnz = features(grid, theta, np.zeros(4), np.zeros((3, 4), np.int64), np.zeros((4, 8)),
-                       idx, val)
+        nnz = features(
+            grid, theta, np.zeros(4), np.zeros((3, 4), np.int64), np.zeros((4, 8)), idx, val
+        )
         f = np.zeros(grid.n_features)
         f[idx[:nnz]] = val[:nnz]
         c = grid.centres()
         points = np.stack(np.meshgrid(*c, indexing="ij"), -1).reshape(-1, 4)
-        expo = np.sqrt((((points - np.degrees(theta)) ** 2).sum(-1)))
+        expo = np.sqrt(((points - np.degrees(theta)) ** 2).sum(-1))
         exact = np.exp(-(expo - expo.min()))
         exact /= exact.sum()
         assert nnz < grid.n_features and np.abs(f - exact).max() <= grid.n_features * tol

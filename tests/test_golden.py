@@ -24,13 +24,17 @@ WEIGHTS = ("W_A", "b_A", "W_C", "W_AG", "W_CG")
 
 
 def record(model: str) -> dict:
-    config = make_config("similar", preset="paper", seeds=[4], models=[model],
-                         overrides=["arm.timeout=150"])
+    config = make_config(
+        "similar", preset="paper", seeds=[4], models=[model], overrides=["arm.timeout=150"]
+    )
     lane = Lane(config, model, 4)
-    steps = [int(lane.trials(np.array([task]), learning)["steps"][0])
-             for task, learning in SCHEDULE]
-    return {"steps": steps, **{k: np.asarray(paper_layout(lane.agent, k)).ravel()[::97].tolist()
-                               for k in WEIGHTS}}
+    steps = [
+        int(lane.trials(np.array([task]), learning)["steps"][0]) for task, learning in SCHEDULE
+    ]
+    return {
+        "steps": steps,
+        **{k: np.asarray(paper_layout(lane.agent, k)).ravel()[::97].tolist() for k in WEIGHTS},
+    }
 
 
 @pytest.mark.parametrize("model", ["SIM", "EXP", "TERL", "TERLs"])
@@ -43,5 +47,6 @@ def test_the_paper_preset_is_unchanged(model):
 
 
 if __name__ == "__main__":
-    Path(sys.argv[1]).write_text(json.dumps({m: record(m) for m in ("SIM", "EXP", "TERL",
-                                                                     "TERLs")}))
+    Path(sys.argv[1]).write_text(
+        json.dumps({m: record(m) for m in ("SIM", "EXP", "TERL", "TERLs")})
+    )

@@ -19,14 +19,21 @@ from terl.seeding import env_generator
 from terl.train import agent_record
 
 EXAMPLES = Path(__file__).parents[1] / "examples"
-PLANAR_AS_GYM = ['experiment.plant="gym"', 'gym.env_id="terl/PlanarArmReach-v0"',
-                 "gym.timeout=600"]
+PLANAR_AS_GYM = ['experiment.plant="gym"', 'gym.env_id="terl/PlanarArmReach-v0"', "gym.timeout=600"]
 
 
 def gym_config(seed, model, trials=(4, 4), forgetting=0, extra=()):
-    return make_config("similar", seeds=[seed], models=[model], overrides=[
-        *PLANAR_AS_GYM, f"experiment.trials_per_task={list(trials)}",
-        f"experiment.forgetting_trials={forgetting}", *extra])
+    return make_config(
+        "similar",
+        seeds=[seed],
+        models=[model],
+        overrides=[
+            *PLANAR_AS_GYM,
+            f"experiment.trials_per_task={list(trials)}",
+            f"experiment.forgetting_trials={forgetting}",
+            *extra,
+        ],
+    )
 
 
 @pytest.mark.parametrize("model", ["TERL", "SIM"])
@@ -37,8 +44,15 @@ def test_a_gym_lane_is_the_public_agent_driven_by_hand(model):
     config = gym_config(seed, model)
     lane = run_lane(config, model, seed)
     env = gym.make("terl/PlanarArmReach-v0", max_episode_steps=600)
-    agent = TERL(env.observation_space, env.action_space, n_tasks=2, model=model, seed=seed,
-                 features=asdict(config.features), **asdict(config.agent))
+    agent = TERL(
+        env.observation_space,
+        env.action_space,
+        n_tasks=2,
+        model=model,
+        seed=seed,
+        features=asdict(config.features),
+        **asdict(config.agent),
+    )
     rng_env, rows = env_generator(seed), []
     for k, task in enumerate(("C", "D")):
         for _ in range(4):
@@ -48,10 +62,17 @@ def test_a_gym_lane_is_the_public_agent_driven_by_hand(model):
                 obs, reward, terminated, truncated, info = env.step(action)
                 steps, total = steps + 1, total + reward
                 action = agent.step(obs, reward, terminated, truncated)
-            rows.append({"steps": steps, "reward": total, "outcome": info.get("outcome") or
-                         "timeout", **agent_record(agent, k)})
-    ours = lane.select(["steps", "reward", "outcome", "actor_prior", "critic_prior",
-                        "actor_learning", "copied"]).to_pylist()
+            rows.append(
+                {
+                    "steps": steps,
+                    "reward": total,
+                    "outcome": info.get("outcome") or "timeout",
+                    **agent_record(agent, k),
+                }
+            )
+    ours = lane.select(
+        ["steps", "reward", "outcome", "actor_prior", "critic_prior", "actor_learning", "copied"]
+    ).to_pylist()
     assert {r["outcome"] for r in ours} == {"target", "timeout"}  # both kinds of trial end
     for mine, theirs in zip(ours, rows, strict=True):
         assert mine == {k: theirs[k] for k in mine}
@@ -65,12 +86,15 @@ def test_a_gym_lane_is_deterministic_and_runs_the_forgetting_test(tmp_path):
     assert set(a.column("phase").to_pylist()) == {"learn", "before", "after"}
 
 
-@pytest.mark.parametrize("setting,message", [
-    ('gym.env_id="NoSuchEnv-v0"', "gym.env_id = 'NoSuchEnv-v0' cannot be made"),
-    ('gym.env_id="CartPole-v1"', r"observation entries \[1, 3\] have no finite bounds"),
-    ('gym.env_id="MountainCar-v0"', "TERL's actions are continuous"),  # Discrete(3)
-    ("gym.feature_low=[0.0]", "the same length"),
-])
+@pytest.mark.parametrize(
+    "setting,message",
+    [
+        ('gym.env_id="NoSuchEnv-v0"', "gym.env_id = 'NoSuchEnv-v0' cannot be made"),
+        ('gym.env_id="CartPole-v1"', r"observation entries \[1, 3\] have no finite bounds"),
+        ('gym.env_id="MountainCar-v0"', "TERL's actions are continuous"),  # Discrete(3)
+        ("gym.feature_low=[0.0]", "the same length"),
+    ],
+)
 def test_bad_gym_settings_are_refused_before_any_work(setting, message, tmp_path):
     from terl.engine.plants import GymPlant
 
@@ -89,10 +113,28 @@ def test_terl_run_drives_reacher_an_env_we_did_not_write(tmp_path):
 
     env = {**os.environ, "PYTHONPATH": str(EXAMPLES)}
     result = subprocess.run(
-        [sys.executable, "-m", "terl.cli", "run", "--config", str(EXAMPLES / "reacher_gym.toml"),
-         "--seeds", "1", "--trials-per-task", "3", "--set", "experiment.forgetting_trials=1",
-         "--out", str(tmp_path), "--no-progress"],
-        capture_output=True, text=True, env=env, cwd=tmp_path)
+        [
+            sys.executable,
+            "-m",
+            "terl.cli",
+            "run",
+            "--config",
+            str(EXAMPLES / "reacher_gym.toml"),
+            "--seeds",
+            "1",
+            "--trials-per-task",
+            "3",
+            "--set",
+            "experiment.forgetting_trials=1",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     from terl.experiments.store import load_results
 
@@ -106,8 +148,8 @@ def test_terl_run_drives_reacher_an_env_we_did_not_write(tmp_path):
 
 @pytest.mark.slow
 def test_a_sweep_around_a_config_file_of_the_gym_plant(tmp_path):
-    from terl.studies.sweep import Sweep, make_sweep, run_sweeps, variant_dir
     from terl.experiments.store import load_results
+    from terl.studies.sweep import Sweep, make_sweep, run_sweeps, variant_dir
 
     config = gym_config(0, "EXP", trials=(2, 2), extra=["agent.epsilon=20.0"])  # preset custom
     path = tmp_path / "gym.toml"
@@ -146,9 +188,18 @@ gym.register("terl-test/EndsWithoutAName-v0", entry_point=_EndsWithoutAName)
 def test_train_and_the_gym_lanes_label_trial_ends_alike():
     """One trial loop, one outcome vocabulary: an unnamed termination is `other` and a
     truncation `timeout`, in terl.train's rows and in a gym lane's records alike."""
-    config = make_config("similar", seeds=[0], models=["TERL"], overrides=[
-        'experiment.plant="gym"', 'gym.env_id="terl-test/EndsWithoutAName-v0"', "gym.timeout=5",
-        "experiment.trials_per_task=[2, 2]", "experiment.forgetting_trials=0"])
+    config = make_config(
+        "similar",
+        seeds=[0],
+        models=["TERL"],
+        overrides=[
+            'experiment.plant="gym"',
+            'gym.env_id="terl-test/EndsWithoutAName-v0"',
+            "gym.timeout=5",
+            "experiment.trials_per_task=[2, 2]",
+            "experiment.forgetting_trials=0",
+        ],
+    )
     lane = run_lane(config, "TERL", 0).column("outcome").to_pylist()
     env = gym.make("terl-test/EndsWithoutAName-v0", max_episode_steps=5)
     agent = TERL(env.observation_space, env.action_space, n_tasks=2, seed=0)

@@ -12,8 +12,14 @@ from gymnasium.utils.env_checker import check_env
 import terl  # noqa: F401  (registers the environments)
 from terl import Config
 from terl.config import apply_overrides
-from terl.envs.icub import ARM_JOINTS, ICubModelError, ICubScene, build_model, \
-    check_spheres_reachable, closest_posture
+from terl.envs.icub import (
+    ARM_JOINTS,
+    ICubModelError,
+    ICubScene,
+    build_model,
+    check_spheres_reachable,
+    closest_posture,
+)
 
 from conftest import cli
 
@@ -66,7 +72,7 @@ def test_commanding_a_sphere_posture_touches_it(scene, sphere, reward, outcome):
     """From a posture 25 deg away (one joint at a time, within the limits; the first whose
     move meets no other sphere on its way), the PD move to the sphere's touch posture ends on it, with its
     reward and outcome."""
-    posture, gap = closest_posture(scene, scene.centres["ABC".index(sphere)])
+    posture, _gap = closest_posture(scene, scene.centres["ABC".index(sphere)])
     for joint in (3, 1, 2, 0):
         for turn in (-25.0, 25.0):
             env = gym.make("terl/ICubReach-v0")
@@ -100,9 +106,13 @@ def test_check_env_and_reset_options():
 def test_bad_icub_config_is_rejected():
     with pytest.raises(ICubModelError, match="icub.variant = 'iCubMars01' is not allowed"):
         build_model(apply_overrides(Config(), ["icub.variant='iCubMars01'"]).icub, cache=False)
-    with pytest.raises(ICubModelError, match=r"icub.action_high_deg\[3\] = 120.0 deg is not allowed"):
-        build_model(apply_overrides(Config(), ["icub.action_high_deg=[-15, 110, 75, 120]"]).icub,
-                    cache=False)
+    with pytest.raises(
+        ICubModelError, match=r"icub.action_high_deg\[3\] = 120.0 deg is not allowed"
+    ):
+        build_model(
+            apply_overrides(Config(), ["icub.action_high_deg=[-15, 110, 75, 120]"]).icub,
+            cache=False,
+        )
     far = ICubScene(apply_overrides(Config(), ["icub.sphere_C=[0.5, 0.0, 0.2]"]).icub)
     with pytest.raises(ICubModelError, match="icub.sphere_C = .* outside the reachable workspace"):
         check_spheres_reachable(far)
@@ -112,9 +122,11 @@ def test_default_spheres_are_reachable(scene):
     check_spheres_reachable(scene)
 
 
-RENDER = ("from terl import Config; from terl.envs.icub import ICubScene; "
-          "s = ICubScene(Config().icub, visual=True); s.reset(); f = s.render(160, 120); "
-          "print(f.shape, f.std() > 0)")
+RENDER = (
+    "from terl import Config; from terl.envs.icub import ICubScene; "
+    "s = ICubScene(Config().icub, visual=True); s.reset(); f = s.render(160, 120); "
+    "print(f.shape, f.std() > 0)"
+)
 
 
 def render_in_subprocess(gl=None):
@@ -134,6 +146,7 @@ def test_rendering_gives_a_frame_headless():  # MUJOCO_GL unset: terl picks EGL
 @pytest.mark.parametrize("gl", ["osmesa", "no-such-backend"])
 def test_a_broken_gl_backend_names_the_fix(gl):
     import ctypes.util
+
     if gl == "osmesa" and ctypes.util.find_library("OSMesa"):
         pytest.skip("libOSMesa is installed here: osmesa is not a broken backend")
     result = render_in_subprocess(gl=gl)
@@ -145,9 +158,15 @@ def test_a_short_icub_run_executes_end_to_end(tmp_path):
     from terl import make_config, run_experiment
     from terl.analysis.report import report
 
-    config = make_config("icub", seeds=[0], overrides=["experiment.trials_per_task=[4, 4]",
-                                                       "experiment.forgetting_trials=2",
-                                                       "icub.timeout=120"])
+    config = make_config(
+        "icub",
+        seeds=[0],
+        overrides=[
+            "experiment.trials_per_task=[4, 4]",
+            "experiment.forgetting_trials=2",
+            "icub.timeout=120",
+        ],
+    )
     assert config.agent.eta_actor == 2.0 and config.agent.sigma2_actor_gating == 0.3  # Table 2, 3D
     assert config.features.grid_size == 8 and config.experiment.models == ("TERL", "EXP")
     table = run_experiment(config, tmp_path, workers=1, progress=False)
@@ -160,15 +179,24 @@ def test_a_short_icub_run_executes_end_to_end(tmp_path):
     for name in ("fig12", "fig13", "fig14"):
         assert paths[name].stat().st_size > 10_000
     from terl.analysis.reproduction import icub_scene_markdown
+
     scene = icub_scene_markdown(table, config)
-    for row in ("1. obstacle in the way (B)", "1. obstacle in the way (C)", "2. distinct targets",
-                "3. difficulty (EXP, B)", "3. difficulty (TERL, C)", "4. dynamics",
-                "TERL vs EXP, mean reward over the first 500 trials of C", "| 0 |"):
+    for row in (
+        "1. obstacle in the way (B)",
+        "1. obstacle in the way (C)",
+        "2. distinct targets",
+        "3. difficulty (EXP, B)",
+        "3. difficulty (TERL, C)",
+        "4. dynamics",
+        "TERL vs EXP, mean reward over the first 500 trials of C",
+        "| 0 |",
+    ):
         assert row in scene, row
 
 
 def test_solved_at_is_the_first_window_above_the_level():
     from terl.analysis.claims import solved_at
+
     rewards = np.zeros((2, 400))
     rewards[0, 150:] = 1.0  # the first window above 0.8: trials 131-230 (81 ones), ending at 231
     assert solved_at(rewards) == [231, None]
@@ -181,9 +209,16 @@ def test_an_icub_run_of_one_model_and_other_seeds_is_reported(tmp_path):
     from terl.analysis.paper_figures import fig14_lanes
     from terl.analysis.report import report
 
-    config = make_config("icub", seeds=[3], models=["EXP"],
-                         overrides=["experiment.trials_per_task=[2, 2]",
-                                    "experiment.forgetting_trials=1", "icub.timeout=60"])
+    config = make_config(
+        "icub",
+        seeds=[3],
+        models=["EXP"],
+        overrides=[
+            "experiment.trials_per_task=[2, 2]",
+            "experiment.forgetting_trials=1",
+            "icub.timeout=60",
+        ],
+    )
     run_experiment(config, tmp_path, workers=1, progress=False)
     assert fig14_lanes(config, tmp_path) == [("EXP", 3)]
     paths = report(tmp_path)
@@ -191,15 +226,24 @@ def test_an_icub_run_of_one_model_and_other_seeds_is_reported(tmp_path):
         assert paths[name].stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("setting,message", [
-    ("icub.sphere_B=[0.4, 0.4, 0.9]", "icub.sphere_B = [0.4, 0.4, 0.9] is not allowed: outside the "
-                                      "reachable workspace"),
-    ("icub.variant='iCubMars01'", "icub.variant = 'iCubMars01' is not allowed"),
-    ("icub.action_low_deg=[-100, 10, -10, 20]", "icub.action_low_deg[0] = -100.0 deg is not allowed"),
-])
+@pytest.mark.parametrize(
+    "setting,message",
+    [
+        (
+            "icub.sphere_B=[0.4, 0.4, 0.9]",
+            "icub.sphere_B = [0.4, 0.4, 0.9] is not allowed: outside the reachable workspace",
+        ),
+        ("icub.variant='iCubMars01'", "icub.variant = 'iCubMars01' is not allowed"),
+        (
+            "icub.action_low_deg=[-100, 10, -10, 20]",
+            "icub.action_low_deg[0] = -100.0 deg is not allowed",
+        ),
+    ],
+)
 def test_cli_rejects_bad_icub_settings_before_running(setting, message, tmp_path):
-    result = cli("run", "icub", "--seeds", "1", "--set", setting, "--out", tmp_path,
-                 "--no-progress")
+    result = cli(
+        "run", "icub", "--seeds", "1", "--set", setting, "--out", tmp_path, "--no-progress"
+    )
     assert result.returncode == 2 and message in result.stderr, result.stderr
     assert not (tmp_path / "lanes").exists()
 
@@ -215,6 +259,7 @@ def test_the_config_timeout_truncates_the_icub_env():
 
 def test_the_lean_learning_model_moves_as_the_full_model():  # D64
     import mujoco
+
     icub = Config().icub
     lean, full = build_model(icub, cache=False), build_model(icub, cache=False, visual=True)
     assert lean.ngeom < full.ngeom and lean.nmesh < full.nmesh
@@ -231,8 +276,8 @@ def test_the_compiled_loop_steps_the_plant_as_the_env_does():
     """The compiled iCub loop executes a_{t-1} to reach s_t: replaying a trial's executed
     actions through the Gymnasium env gives the trial's postures, step for step."""
     from terl import make_config
-    from terl.experiments.lane import Lane
     from terl.engine.records import trace_width
+    from terl.experiments.lane import Lane
 
     config = make_config("icub", seeds=[0], models=["EXP"], overrides=["icub.timeout=60"])
     lane = Lane(config, "EXP", 0)
@@ -241,12 +286,17 @@ def test_the_compiled_loop_steps_the_plant_as_the_env_does():
     steps = int(out["steps"][0])
     env = gym.make("terl/ICubReach-v0", config=config, task="C")
     obs, _ = env.reset()
-    np.testing.assert_array_equal(obs["angles"], np.clip(trace[0, :4], env.observation_space[
-        "angles"].low, env.observation_space["angles"].high))
+    np.testing.assert_array_equal(
+        obs["angles"],
+        np.clip(
+            trace[0, :4], env.observation_space["angles"].low, env.observation_space["angles"].high
+        ),
+    )
     for t in range(1, steps):
         obs, *_ = env.step(trace[t - 1, 4:8])
-        np.testing.assert_array_equal(env.unwrapped.scene.plant.qpos[env.unwrapped.scene.qadr],
-                                      trace[t, :4])
+        np.testing.assert_array_equal(
+            env.unwrapped.scene.plant.qpos[env.unwrapped.scene.qadr], trace[t, :4]
+        )
 
 
 @pytest.mark.slow
@@ -275,7 +325,7 @@ def test_a_pd_move_can_ignore_the_spheres_on_its_way(scene):
     _, full_elsewhere = pd_move(elsewhere, posture, steps=300, stop_on_touch=False)
     assert touched is not None and len(stopped) < len(full) == 301
     np.testing.assert_array_equal(full, full_elsewhere)
-    np.testing.assert_array_equal(full[:len(stopped)], stopped)
+    np.testing.assert_array_equal(full[: len(stopped)], stopped)
 
 
 def test_the_default_gains_move_the_hand_at_a_plausible_speed():  # D67
@@ -303,13 +353,17 @@ def test_a_trace_of_the_wrong_width_is_refused():
     from terl.experiments.lane import Lane
 
     lane = Lane(make_config("icub", seeds=[0], models=["EXP"]), "EXP", 0)
-    with pytest.raises(ValueError, match=r"trace of shape \(5, 16\) is not allowed: it needs "
-                                         r"trace_width\(4, 2\) = 20 columns"):
+    with pytest.raises(
+        ValueError,
+        match=r"trace of shape \(5, 16\) is not allowed: it needs "
+        r"trace_width\(4, 2\) = 20 columns",
+    ):
         lane.trials(np.array([0]), True, trace=np.zeros((5, 16)))
 
 
 def test_the_3d_protocol_keeps_its_preset_label_with_its_agent_fields():  # D66
     from terl import make_config
+
     assert make_config("icub").agent.learn_actor_bias is False
     assert make_config("icub").preset == "reproduce"
     assert make_config("icub", preset="paper").preset == "paper"

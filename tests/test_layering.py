@@ -65,8 +65,12 @@ def graph():
 
 
 def layer(name: str) -> int:
-    matches = [(len(prefix), rank) for rank, prefixes in enumerate(LAYERS) for prefix in prefixes
-               if name == prefix or name.startswith(prefix + ".")]
+    matches = [
+        (len(prefix), rank)
+        for rank, prefixes in enumerate(LAYERS)
+        for prefix in prefixes
+        if name == prefix or name.startswith(prefix + ".")
+    ]
     assert matches, f"{name} has no layer in LAYERS"
     return max(matches)[1]
 
@@ -118,9 +122,12 @@ def test_no_import_cycle_among_the_modules():
 
 
 def test_every_import_goes_down_the_layers():
-    upward = [f"{a} (layer {layer(a)}) imports {b} (layer {layer(b)}) at line {line}"
-              for a, targets in graph().items() for b, line in targets.items()
-              if layer(b) > layer(a)]
+    upward = [
+        f"{a} (layer {layer(a)}) imports {b} (layer {layer(b)}) at line {line}"
+        for a, targets in graph().items()
+        for b, line in targets.items()
+        if layer(b) > layer(a)
+    ]
     assert upward == []
 
 

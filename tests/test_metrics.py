@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from terl.analysis.metrics import auc, forward_transfer, normalised_performance, \
-    task_metrics
+from terl.analysis.metrics import auc, forward_transfer, normalised_performance, task_metrics
 from terl.analysis.verdicts import forgetting_letter, learning_letter, table1
 
 from conftest import synthetic_table
@@ -26,11 +25,17 @@ def test_forward_transfer_definition():
 
 def test_task_metrics_on_hand_made_curves():
     ones = np.ones((4, 60))
-    table = synthetic_table("similar", {
-        ("EXP", "learn", 0, "C"): 300 * ones, ("EXP", "learn", 1, "D"): 300 * ones,
-        ("TERL", "learn", 0, "C"): 300 * ones, ("TERL", "learn", 1, "D"): 150 * ones,
-        ("TERL", "before", 0, "C"): 60 * ones[:, :5], ("TERL", "after", 1, "C"): 120 * ones[:, :5],
-    })
+    table = synthetic_table(
+        "similar",
+        {
+            ("EXP", "learn", 0, "C"): 300 * ones,
+            ("EXP", "learn", 1, "D"): 300 * ones,
+            ("TERL", "learn", 0, "C"): 300 * ones,
+            ("TERL", "learn", 1, "D"): 150 * ones,
+            ("TERL", "before", 0, "C"): 60 * ones[:, :5],
+            ("TERL", "after", 1, "C"): 120 * ones[:, :5],
+        },
+    )
     rows = {(r["model"], r["task"]): r for r in task_metrics(table, 600)}
     terl_d = rows[("TERL", "D")]
     assert terl_d["first50"] == 150 and terl_d["jumpstart"] == 150
@@ -68,14 +73,19 @@ def test_forgetting_letters():
 def test_table1_from_synthetic_similar_test():
     rng = np.random.default_rng(3)
     s = lambda mean, n=50: np.clip(rng.normal(mean, 10, (10, n)), 1, 600)  # noqa: E731
-    table = synthetic_table("similar", {
-        **{(m, "learn", 0, "C"): s(300) for m in ("SIM", "EXP", "TERL")},
-        ("SIM", "learn", 1, "D"): s(150), ("EXP", "learn", 1, "D"): s(300),
-        ("TERL", "learn", 1, "D"): s(200),
-        **{(m, "before", 0, "C"): s(45, 5) for m in ("SIM", "EXP", "TERL")},
-        ("SIM", "after", 1, "C"): s(300, 5), ("EXP", "after", 1, "C"): s(45, 5),
-        ("TERL", "after", 1, "C"): s(45, 5),
-    })
+    table = synthetic_table(
+        "similar",
+        {
+            **{(m, "learn", 0, "C"): s(300) for m in ("SIM", "EXP", "TERL")},
+            ("SIM", "learn", 1, "D"): s(150),
+            ("EXP", "learn", 1, "D"): s(300),
+            ("TERL", "learn", 1, "D"): s(200),
+            **{(m, "before", 0, "C"): s(45, 5) for m in ("SIM", "EXP", "TERL")},
+            ("SIM", "after", 1, "C"): s(300, 5),
+            ("EXP", "after", 1, "C"): s(45, 5),
+            ("TERL", "after", 1, "C"): s(45, 5),
+        },
+    )
     cells = {(c["model"], c["criterion"]): c for c in table1({"similar": table})}
     assert len(cells) == 6
     assert cells[("SIM", "learning speed")]["ours"] == "G"
@@ -94,15 +104,23 @@ def test_curves_group_rows_in_any_order():
     from terl.analysis.summary import curves
 
     rng = np.random.default_rng(0)
-    blocks = {("TERL", "learn", 1, "B"): rng.integers(1, 600, (3, 5)),
-              ("TERL", "learn", 0, "C"): rng.integers(1, 600, (3, 4)),
-              ("EXP", "learn", 0, "C"): rng.integers(1, 600, (2, 4)),
-              ("SIM", "before", 0, "C"): rng.integers(1, 600, (2, 4)),
-              ("OTHER", "learn", 0, "C"): rng.integers(1, 600, (2, 4))}
+    blocks = {
+        ("TERL", "learn", 1, "B"): rng.integers(1, 600, (3, 5)),
+        ("TERL", "learn", 0, "C"): rng.integers(1, 600, (3, 4)),
+        ("EXP", "learn", 0, "C"): rng.integers(1, 600, (2, 4)),
+        ("SIM", "before", 0, "C"): rng.integers(1, 600, (2, 4)),
+        ("OTHER", "learn", 0, "C"): rng.integers(1, 600, (2, 4)),
+    }
     table = synthetic_table("similar", blocks)
     table = table.take(rng.permutation(len(table)))
-    short = table.filter(~((np.asarray(table["model"]) == "TERL") & (np.asarray(table["block"]) == 1)
-                           & (np.asarray(table["seed"]) == 2) & (np.asarray(table["trial"]) == 4)))
+    short = table.filter(
+        ~(
+            (np.asarray(table["model"]) == "TERL")
+            & (np.asarray(table["block"]) == 1)
+            & (np.asarray(table["seed"]) == 2)
+            & (np.asarray(table["trial"]) == 4)
+        )
+    )
     got = curves(short)
     assert list(got) == [("EXP", 0, "C"), ("TERL", 0, "C"), ("TERL", 1, "B")]
     np.testing.assert_array_equal(got[("EXP", 0, "C")], blocks[("EXP", "learn", 0, "C")])

@@ -25,25 +25,30 @@ import math
 import numpy as np
 import pytest
 
-import oracle as O
 from terl import make_config
-from terl.engine.steps import start as compiled_start, step as compiled_step
+from terl.engine.steps import start as compiled_start
+from terl.engine.steps import step as compiled_step
 from terl.envs.planar_arm import arm_step, sample_start_posture, target_reached
 from terl.experiments.lane import Lane
 
+import oracle as O
 from conftest import paper_layout
 
 MODELS = ("SIM", "EXP", "TERL", "TERLs")
 #: (preset, overrides): both presets, then each documented switch flipped from `reproduce`
 VARIANTS = [
-    ("reproduce", ()), ("paper", ()),
-    ("reproduce", ("agent.noise='eq7'",)), ("reproduce", ("agent.epsilon=20.0",)),
+    ("reproduce", ()),
+    ("paper", ()),
+    ("reproduce", ("agent.noise='eq7'",)),
+    ("reproduce", ("agent.epsilon=20.0",)),
     ("reproduce", ("agent.learn_actor_bias=false",)),
     ("reproduce", ("agent.learn_critic_bias=true",)),
     ("reproduce", ("agent.eq16_posterior='h_t-1'",)),
     ("reproduce", ("agent.freeze_scope='current_task'", "agent.recruit_copy=false")),
-    ("reproduce", ("agent.bootstrap_timeout=true",)), ("reproduce", ("agent.noise_reset=false",)),
-    ("reproduce", ("agent.recruit_copy=false",)), ("reproduce", ("agent.baseline_rate='one'",)),
+    ("reproduce", ("agent.bootstrap_timeout=true",)),
+    ("reproduce", ("agent.noise_reset=false",)),
+    ("reproduce", ("agent.recruit_copy=false",)),
+    ("reproduce", ("agent.baseline_rate='one'",)),
     ("reproduce", ("agent.failure_exploration=true",)),
     ("reproduce", ("agent.failure_clock=false",)),  # no event ends here: the same as reproduce
     ("reproduce", ("agent.gating_distance='plant'",)),
@@ -66,16 +71,24 @@ def variant_id(variant):
 def oracle_inputs(config):
     """The oracle's arm, grid and agent dicts, read from the config fields."""
     a = config.arm
-    arm = {k: getattr(a, k) for k in ("L_s", "L_e", "S_e", "M_e", "I_s", "I_e", "B_s", "B_e",
-                                      "K_p", "K_d", "dt")}
-    arm.update(shoulder_min=math.radians(a.shoulder_range_deg[0]),
-               shoulder_max=math.radians(a.shoulder_range_deg[1]),
-               elbow_min=math.radians(a.elbow_range_deg[0]),
-               elbow_max=math.radians(a.elbow_range_deg[1]))
+    arm = {
+        k: getattr(a, k)
+        for k in ("L_s", "L_e", "S_e", "M_e", "I_s", "I_e", "B_s", "B_e", "K_p", "K_d", "dt")
+    }
+    arm.update(
+        shoulder_min=math.radians(a.shoulder_range_deg[0]),
+        shoulder_max=math.radians(a.shoulder_range_deg[1]),
+        elbow_min=math.radians(a.elbow_range_deg[0]),
+        elbow_max=math.radians(a.elbow_range_deg[1]),
+    )
     f = config.features
-    grid = dict(low=np.array([arm["shoulder_min"], arm["elbow_min"]]),
-                high=np.array([arm["shoulder_max"], arm["elbow_max"]]),
-                n_per_dim=f.grid_size, sigma2=f.sigma2, tolerance=f.tolerance)
+    grid = dict(
+        low=np.array([arm["shoulder_min"], arm["elbow_min"]]),
+        high=np.array([arm["shoulder_max"], arm["elbow_max"]]),
+        n_per_dim=f.grid_size,
+        sigma2=f.sigma2,
+        tolerance=f.tolerance,
+    )
     return arm, grid, dict(vars(config.agent))
 
 
@@ -84,11 +97,13 @@ def oracle_inputs(config):
 #: (D39b: a failure rate with memory 0.4 passes 0.5 at the second failure, 0.7 at
 #: the third)
 #: (the last one adds D62, whose M shrinks with the same failure rate)
-SETTLED_VARIANTS = [("reproduce", ("agent.failure_memory=1.0",)),
-                    ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.5")),
-                    ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.7")),
-                    ("reproduce", ("agent.recruit_copy=false",)),
-                    ("reproduce", ("agent.recruit_copy=false", "agent.failure_exploration=true"))]
+SETTLED_VARIANTS = [
+    ("reproduce", ("agent.failure_memory=1.0",)),
+    ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.5")),
+    ("reproduce", ("agent.failure_memory=0.4", "agent.recruit_failure_rate=0.7")),
+    ("reproduce", ("agent.recruit_copy=false",)),
+    ("reproduce", ("agent.recruit_copy=false", "agent.failure_exploration=true")),
+]
 
 
 def setup(model, variant, seed=0, settled=False):
@@ -99,8 +114,9 @@ def setup(model, variant, seed=0, settled=False):
     and changes which experts learn task 1; ``settled``: see SETTLED_VARIANTS.
     """
     preset, overrides = variant
-    config = make_config("similar", preset=preset, seeds=[seed], models=[model],
-                         overrides=[*HARNESS, *overrides])
+    config = make_config(
+        "similar", preset=preset, seeds=[seed], models=[model], overrides=[*HARNESS, *overrides]
+    )
     lane = Lane(config, model, seed)
     rng = np.random.default_rng(100 + seed)
     for W in (lane.agent.W_AG, lane.agent.W_CG):
@@ -108,8 +124,9 @@ def setup(model, variant, seed=0, settled=False):
         W[:, min(2, W.shape[1] - 1)] += (0.05, 0.06 if settled else 0.03)
     arm, grid, agent = oracle_inputs(config)
     params = {k: paper_layout(lane.agent, k).copy() for k in (*WEIGHTS, "tie_rank")}
-    oracle = O.OracleAgent(model, agent, len(config.tasks), grid, params,
-                           np.random.default_rng(seed))
+    oracle = O.OracleAgent(
+        model, agent, len(config.tasks), grid, params, np.random.default_rng(seed)
+    )
     return config, lane, oracle, arm
 
 
@@ -203,15 +220,19 @@ def same_copies(lane, oracle) -> bool:
 
 def lockstep_schedule(config, lane, oracle):
     rng_env, rng_agent = np.random.default_rng(1), np.random.default_rng(0)
-    return zip(*[lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent)
-                 for task, learning in SCHEDULE])
+    return zip(
+        *[
+            lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent)
+            for task, learning in SCHEDULE
+        ]
+    )
 
 
 @pytest.mark.parametrize("variant", SETTLED_VARIANTS, ids=variant_id)
 @pytest.mark.parametrize("model", MODELS)
 def test_recruited_copies_match_the_oracle(model, variant):  # D37
     config, lane, oracle, _ = setup(model, variant, settled=True)
-    outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
+    outcomes, _froze, copied = lockstep_schedule(config, lane, oracle)
     assert any(copied) == (config.agent.recruit_copy and model in ("TERL", "TERLs")), outcomes
 
 
@@ -229,12 +250,17 @@ def test_the_failure_clock_matches_the_oracle(model):  # D71
     config, lane, oracle, _ = setup(model, ("reproduce", ()))
     rng_env, rng_agent = np.random.default_rng(1), np.random.default_rng(0)
     M = config.agent.exploitation_steps  # 20 in the harness
-    schedule = [(0, True, 8)] * 3 + [(1, True, None), (0, False, None), (0, True, 8),
-                                     (0, True, None)]
+    schedule = [(0, True, 8)] * 3 + [
+        (1, True, None),
+        (0, False, None),
+        (0, True, 8),
+        (0, True, None),
+    ]
     run, runs = 0.0, []
     for task, learning, obstacle_at in schedule:
-        outcome, _, _ = lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent,
-                                       obstacle_at)
+        outcome, _, _ = lockstep_trial(
+            config, lane, oracle, task, learning, rng_env, rng_agent, obstacle_at
+        )
         if task == 0 and learning:  # D71, written out: 8 steps more, at most M, or 0
             run = min(run + 8, M) if outcome == "obstacle" else 0.0
         runs.append((outcome, float(lane.agent.failure_steps[0])))
@@ -249,15 +275,16 @@ def test_the_failure_clock_matches_the_oracle(model):  # D71
 @pytest.mark.parametrize("model", MODELS)
 def test_agent_step_matches_the_oracle(model, variant):
     config, lane, oracle, _ = setup(model, variant)
-    outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
+    outcomes, froze, _copied = lockstep_schedule(config, lane, oracle)
     learned = [o for o, (_, learning) in zip(outcomes, SCHEDULE) if learning]
     # the comparison covered both ends of a learning trial (eq. 12's t = T and the timeout)
     assert "target" in learned and "timeout" in learned, outcomes
     assert any(froze) == (model in ("TERL", "TERLs"))  # and freezing, where it exists
 
 
-@pytest.mark.parametrize("variant", [VARIANTS[0], VARIANTS[1], VARIANTS[8], VARIANTS[-1]],
-                         ids=variant_id)
+@pytest.mark.parametrize(
+    "variant", [VARIANTS[0], VARIANTS[1], VARIANTS[8], VARIANTS[-1]], ids=variant_id
+)
 @pytest.mark.parametrize("model", MODELS)
 def test_trial_loop_matches_the_oracle_with_its_own_arm(model, variant):
     config, lane, oracle, arm = setup(model, variant)
@@ -267,8 +294,16 @@ def test_trial_loop_matches_the_oracle_with_its_own_arm(model, variant):
     outcomes = []
     for task, learning in SCHEDULE:
         out = lane.trials(np.array([task]), learning, generators=(ours_env, ours_agent))
-        steps, reward, outcome = O.run_trial(oracle, arm, targets[task], config.arm.reach_radius,
-                                             config.arm.timeout, task, learning, theirs_env)
+        steps, reward, outcome = O.run_trial(
+            oracle,
+            arm,
+            targets[task],
+            config.arm.reach_radius,
+            config.arm.timeout,
+            task,
+            learning,
+            theirs_env,
+        )
         assert (out["steps"][0], out["reward"][0]) == (steps, reward), (task, learning)
         assert ("target", "timeout")[out["outcome"][0]] == outcome
         g_A, g_C = oracle.priors(task)
@@ -276,6 +311,7 @@ def test_trial_loop_matches_the_oracle_with_its_own_arm(model, variant):
         np.testing.assert_allclose(out["critic_prior"][0], g_C, rtol=0, atol=TOL)
         outcomes.append(outcome)
     for name in WEIGHTS:
-        np.testing.assert_allclose(paper_layout(lane.agent, name), getattr(oracle, name), rtol=0,
-                                   atol=TOL, err_msg=name)
+        np.testing.assert_allclose(
+            paper_layout(lane.agent, name), getattr(oracle, name), rtol=0, atol=TOL, err_msg=name
+        )
     assert {"target", "timeout"} <= set(outcomes), outcomes

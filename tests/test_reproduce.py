@@ -17,8 +17,14 @@ TINY = ["experiment.forgetting_trials=2", "arm.timeout=150", "icub.timeout=150"]
 @pytest.fixture(scope="module")
 def tiny_reproduction(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    result = reproduce(out, seeds=(0, 1), overrides=TINY, trials_per_task=6, progress=False,
-                       results_md=out / "docs" / "results.md")
+    result = reproduce(
+        out,
+        seeds=(0, 1),
+        overrides=TINY,
+        trials_per_task=6,
+        progress=False,
+        results_md=out / "docs" / "results.md",
+    )
     return out, result
 
 
@@ -26,8 +32,18 @@ def tiny_reproduction(tmp_path_factory):
 @pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_every_figure_is_written(tiny_reproduction):
     out, _ = tiny_reproduction
-    for name in ("fig3", "fig4", "fig5", "fig7", "fig8", "fig9", "fig10", "fig12", "fig13",
-                 "fig14"):
+    for name in (
+        "fig3",
+        "fig4",
+        "fig5",
+        "fig7",
+        "fig8",
+        "fig9",
+        "fig10",
+        "fig12",
+        "fig13",
+        "fig14",
+    ):
         assert (out / "report" / f"{name}.png").stat().st_size > 10_000, name
     gif = (out / "report" / "reaching.gif").read_bytes()
     assert gif[:6] in (b"GIF89a", b"GIF87a") and len(gif) > 10_000
@@ -36,14 +52,31 @@ def test_every_figure_is_written(tiny_reproduction):
 @pytest.mark.slow
 @pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_report_has_every_section_and_inline_figures(tiny_reproduction):
-    out, result = tiny_reproduction
+    out, _result = tiny_reproduction
     text = (out / "report" / "report.md").read_text()
-    for section in ("command: `", "## Table 1 — verdicts", "## Claims of Secs. 3.2–3.4",
-                    "## Six tasks — overall performance",
-                    "Fig. 3", "Fig. 4", "Fig. 5", "Fig. 7", "Fig. 8", "Fig. 9", "Fig. 10",
-                    "Fig. 12", "Fig. 13", "Fig. 14", "## iCub — reward over the first 500",
-                    "## Metrics per task", "forward transfer", "jumpstart", "## Configurations",
-                    "git ", "NumPy"):
+    for section in (
+        "command: `",
+        "## Table 1 — verdicts",
+        "## Claims of Secs. 3.2–3.4",
+        "## Six tasks — overall performance",
+        "Fig. 3",
+        "Fig. 4",
+        "Fig. 5",
+        "Fig. 7",
+        "Fig. 8",
+        "Fig. 9",
+        "Fig. 10",
+        "Fig. 12",
+        "Fig. 13",
+        "Fig. 14",
+        "## iCub — reward over the first 500",
+        "## Metrics per task",
+        "forward transfer",
+        "jumpstart",
+        "## Configurations",
+        "git ",
+        "NumPy",
+    ):
         assert section in text, section
     for name in EXPERIMENTS:
         assert f"### {name}" in text and f"<summary>{name}</summary>" in text
@@ -67,22 +100,33 @@ def test_verdicts_json_has_one_entry_per_table1_cell(tiny_reproduction):
     assert all(keys <= set(c) for c in cells)
     assert {c["ours"] for c in cells} <= {"G", "N", "B"}
     reference = [c for c in cells if c["model"] == "EXP" and c["criterion"] == "learning speed"]
-    assert len(reference) == 4 and all(c["match"] is None and c["p_value"] is None
-                                       for c in reference)
+    assert len(reference) == 4 and all(
+        c["match"] is None and c["p_value"] is None for c in reference
+    )
     assert all(isinstance(c["match"], bool) for c in cells if c not in reference)
 
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_claims_json_and_report_section(tiny_reproduction):
-    out, result = tiny_reproduction
+    out, _result = tiny_reproduction
     claims = json.loads((out / "report" / "claims.json").read_text())
     names = {c["claim"] for c in claims}
-    for expected in ("fig5_same", "fig5_similar", "fig5_different", "first_task_same_TERL<EXP",
-                     "six_tasks_TERL<EXP", "six_tasks_TERL<SIM", "six_tasks_TERLs<TERL",
-                     "six_tasks_transfer_A->C", "six_tasks_transfer_B->F",
-                     "interleaved_TERL<EXP", "interleaved_TERLs<SIM",
-                     "interleaved_performance_vs_variance", "TERL_never_forgets"):
+    for expected in (
+        "fig5_same",
+        "fig5_similar",
+        "fig5_different",
+        "first_task_same_TERL<EXP",
+        "six_tasks_TERL<EXP",
+        "six_tasks_TERL<SIM",
+        "six_tasks_TERLs<TERL",
+        "six_tasks_transfer_A->C",
+        "six_tasks_transfer_B->F",
+        "interleaved_TERL<EXP",
+        "interleaved_TERLs<SIM",
+        "interleaved_performance_vs_variance",
+        "TERL_never_forgets",
+    ):
         assert expected in names, expected
     assert all({"claim", "section", "paper", "test", "holds"} <= set(c) for c in claims)
     assert all(isinstance(c["holds"], bool) for c in claims)
@@ -95,8 +139,15 @@ def test_claims_json_and_report_section(tiny_reproduction):
 
 @pytest.mark.slow
 def test_holdout_seeds_get_their_own_table1_and_claims(tmp_path):
-    result = reproduce(tmp_path, experiments=("same",), seeds=(0, 1), overrides=TINY,
-                       trials_per_task=6, progress=False, holdout_seeds=[(2, 3), (4, 5)])
+    result = reproduce(
+        tmp_path,
+        experiments=("same",),
+        seeds=(0, 1),
+        overrides=TINY,
+        trials_per_task=6,
+        progress=False,
+        holdout_seeds=[(2, 3), (4, 5)],
+    )
     for label, seeds in (("2-3", {2, 3}), ("4-5", {4, 5})):
         report = tmp_path / "report"
         held = json.loads((report / f"claims_holdout_{label}.json").read_text())
@@ -116,17 +167,22 @@ def test_six_task_claims_on_both_target_sets_and_the_first_task_evidence(tiny_re
     out, result = tiny_reproduction
     report = out / "report"
     spec = json.loads((report / "claims_six-spec.json").read_text())
-    assert {"six_tasks_TERL<EXP", "six_tasks_transfer_B->F", "interleaved_TERL<EXP"} <= \
-        {c["claim"] for c in spec}
+    assert {"six_tasks_TERL<EXP", "six_tasks_transfer_B->F", "interleaved_TERL<EXP"} <= {
+        c["claim"] for c in spec
+    }
     from terl.config import SIX_TARGETS_SPEC, SIX_TARGETS_TRANSFER
+
     assert load_results(out / "six-spec" / "six-tasks") is not None
     from terl.config import Config
-    assert Config.from_toml(out / "six-spec" / "six-tasks" / "config.toml").targets == \
-        SIX_TARGETS_SPEC
+
+    assert (
+        Config.from_toml(out / "six-spec" / "six-tasks" / "config.toml").targets == SIX_TARGETS_SPEC
+    )
     assert Config.from_toml(out / "six-tasks" / "config.toml").targets == SIX_TARGETS_TRANSFER
     gains = json.loads((report / "first_task.json").read_text())
-    assert {(g["test"], g["actor_bias_init"]) for g in gains} == \
-        {(t, b) for t in ("same", "similar") for b in (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)}
+    assert {(g["test"], g["actor_bias_init"]) for g in gains} == {
+        (t, b) for t in ("same", "similar") for b in (0.1, 0.2, 0.3, 0.5, 0.7, 1.0)
+    }
     one = Config.from_toml(out / "first-task" / "same-bias0.7" / "config.toml")
     assert one.agent.actor_bias_init == 0.7 and one.agent.n_experts == 30
     assert one.experiment.tasks == ("A",)
@@ -135,8 +191,12 @@ def test_six_task_claims_on_both_target_sets_and_the_first_task_evidence(tiny_re
     assert "### The first task against the initial spread of the actor biases" in text
     assert (report / "first_task.png").stat().st_size > 10_000
     icub = {c["claim"] for c in result["icub_claim_list"]}
-    assert icub == {"icub_C_first500_TERL>EXP", "icub_C_solved_TERL<EXP_C",
-                    "icub_C_solved_TERL<TERL_B", "icub_TERL_learns_C"}
+    assert icub == {
+        "icub_C_first500_TERL>EXP",
+        "icub_C_solved_TERL<EXP_C",
+        "icub_C_solved_TERL<TERL_B",
+        "icub_TERL_learns_C",
+    }
 
 
 @pytest.mark.slow
@@ -144,50 +204,85 @@ def test_six_task_claims_on_both_target_sets_and_the_first_task_evidence(tiny_re
 def test_reproduce_resumes_without_rerunning(tiny_reproduction):
     out, _ = tiny_reproduction
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/lanes/*.parquet")}
-    reproduce(out, seeds=(0, 1), overrides=TINY, trials_per_task=6, progress=False,
-              experiments=("same",))
+    reproduce(
+        out, seeds=(0, 1), overrides=TINY, trials_per_task=6, progress=False, experiments=("same",)
+    )
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
 
 
 def terl(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True,
-                          cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
 
 
 @pytest.mark.slow
 def test_ablate_smoke(tmp_path):
     elsewhere = tmp_path / "cwd"
     (elsewhere / "docs").mkdir(parents=True)  # a docs/ folder where the command runs
-    result = terl("ablate", "--seeds", "2", "--only", "similar,interleaved", "--trials-per-task", "5",
-                  "--set", "arm.timeout=120", "--set", "experiment.forgetting_trials=2",
-                  "--out", str(tmp_path), "--no-progress", cwd=elsewhere)
+    result = terl(
+        "ablate",
+        "--seeds",
+        "2",
+        "--only",
+        "similar,interleaved",
+        "--trials-per-task",
+        "5",
+        "--set",
+        "arm.timeout=120",
+        "--set",
+        "experiment.forgetting_trials=2",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+        cwd=elsewhere,
+    )
     assert result.returncode == 0, result.stderr
     assert list(elsewhere.rglob("*")) == [elsewhere / "docs"]  # nothing written outside --out
     text = (tmp_path / "ablation.md").read_text()
-    for variant in ("reproduce", "paper (all switches)", "noise: eq. 7 mixture", "epsilon = 20",
-                    "no actor-bias learning", "eq. 16 with h_{t-1}",
-                    "freezing on current task (no copies)", "no recruited copies (decision 37)",
-                    "copies after any failed trial (decision 39b off)",
-                    "baselines at g^L = 1 (decision 38)",
-                    "exploitation phase M (1 - phi) (decision 62 on)",
-                    "copies only while most trials fail (D39b's gate, before D75)",
-                    "eq. 14 in the plant's units, radians (D75's K1 + K2)"):
+    for variant in (
+        "reproduce",
+        "paper (all switches)",
+        "noise: eq. 7 mixture",
+        "epsilon = 20",
+        "no actor-bias learning",
+        "eq. 16 with h_{t-1}",
+        "freezing on current task (no copies)",
+        "no recruited copies (decision 37)",
+        "copies after any failed trial (decision 39b off)",
+        "baselines at g^L = 1 (decision 38)",
+        "exploitation phase M (1 - phi) (decision 62 on)",
+        "copies only while most trials fail (D39b's gate, before D75)",
+        "eq. 14 in the plant's units, radians (D75's K1 + K2)",
+    ):
         assert f"| {variant} | similar |" in text and f"| {variant} | interleaved |" in text
     rows = json.loads((tmp_path / "ablation.json").read_text())
     assert len(rows) == 26  # 13 variants x 2 tests
-    assert all("TERL_first50" in r and "SIM_forgetting" in r for r in rows if r["test"] == "similar")
-    assert all("TERL_overall" in r and r["TERL_lock_ins"] >= 0 for r in rows
-               if r["test"] == "interleaved")
+    assert all(
+        "TERL_first50" in r and "SIM_forgetting" in r for r in rows if r["test"] == "similar"
+    )
+    assert all(
+        "TERL_overall" in r and r["TERL_lock_ins"] >= 0 for r in rows if r["test"] == "interleaved"
+    )
 
 
-@pytest.mark.parametrize("args,message", [
-    (["reproduce", "--only", "six-task"], "--only contains 'six-task'"),
-    (["reproduce", "--trials-per-task", "0"], "--trials-per-task 0 is not allowed"),
-    (["reproduce", "--set", "agent.kappa=0"], "agent.kappa = 0.0 is not allowed"),
-    (["ablate", "--only", "icub"], "--only contains 'icub'"),
-    (["reproduce", "--seeds", "0-3", "--holdout-seeds", "3-4"], "seed(s) 3 are also in --seeds"),
-    (["reproduce", "--write-docs", "--results-md", "x.md"], "either --write-docs or --results-md"),
-])
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["reproduce", "--only", "six-task"], "--only contains 'six-task'"),
+        (["reproduce", "--trials-per-task", "0"], "--trials-per-task 0 is not allowed"),
+        (["reproduce", "--set", "agent.kappa=0"], "agent.kappa = 0.0 is not allowed"),
+        (["ablate", "--only", "icub"], "--only contains 'icub'"),
+        (
+            ["reproduce", "--seeds", "0-3", "--holdout-seeds", "3-4"],
+            "seed(s) 3 are also in --seeds",
+        ),
+        (
+            ["reproduce", "--write-docs", "--results-md", "x.md"],
+            "either --write-docs or --results-md",
+        ),
+    ],
+)
 def test_bad_input(args, message):
     result = cli(*args)
     assert result.returncode == 2 and message in result.stderr, result.stderr
@@ -197,8 +292,8 @@ def test_write_docs_targets_the_source_checkouts_docs():
     from pathlib import Path
 
     from terl._source import project_docs_dir
-    assert project_docs_dir() == Path(__file__).resolve().parents[1] / "docs"
 
+    assert project_docs_dir() == Path(__file__).resolve().parents[1] / "docs"
 
 
 @pytest.mark.slow

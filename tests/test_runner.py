@@ -7,9 +7,8 @@ import subprocess
 import sys
 import time
 
-import pytest
-
 import numpy as np
+import pytest
 
 from terl import Config, ConfigError, load_results, make_config, run_experiment
 from terl.config import apply_overrides
@@ -19,20 +18,37 @@ from terl.experiments.store import lane_path, load_agent
 
 from conftest import tables_equal
 
-ARGS = ["run", "same", "--seeds", "3", "--models", "SIM,TERL", "--workers", "1", "--no-progress",
-        "--set", "experiment.trials_per_task=[150, 150]", "--set", "experiment.forgetting_trials=5"]
+ARGS = [
+    "run",
+    "same",
+    "--seeds",
+    "3",
+    "--models",
+    "SIM,TERL",
+    "--workers",
+    "1",
+    "--no-progress",
+    "--set",
+    "experiment.trials_per_task=[150, 150]",
+    "--set",
+    "experiment.forgetting_trials=5",
+]
 
 
 def terl_cli(*args, **kwargs):
-    return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True,
-                          text=True, **kwargs)
+    return subprocess.run(
+        [sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True, **kwargs
+    )
 
 
 @pytest.mark.slow
 def test_resume_after_kill_equals_uninterrupted_run(tmp_path):
     interrupted, clean = tmp_path / "interrupted", tmp_path / "clean"
-    proc = subprocess.Popen([sys.executable, "-m", "terl.cli", *ARGS, "--out", str(interrupted)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "terl.cli", *ARGS, "--out", str(interrupted)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     lanes = interrupted / "lanes"
     deadline = time.time() + 120
     while time.time() < deadline and not (lanes.is_dir() and any(lanes.glob("*.parquet"))):
@@ -59,8 +75,9 @@ def test_resume_after_kill_equals_uninterrupted_run(tmp_path):
 
 def test_run_dir_with_another_config_is_refused(tiny_config, tmp_path):
     run_experiment(tiny_config, tmp_path, workers=1, progress=False)
-    other = make_config("similar", seeds=[0], models=["SIM"],
-                        overrides=["experiment.trials_per_task=[3, 3]"])
+    other = make_config(
+        "similar", seeds=[0], models=["SIM"], overrides=["experiment.trials_per_task=[3, 3]"]
+    )
     with pytest.raises(ConfigError, match="different config"):
         run_experiment(other, tmp_path, workers=1, progress=False)
 
@@ -74,23 +91,39 @@ def test_finished_lanes_are_skipped(tiny_config, tmp_path):
 
 
 def test_non_finite_values_name_the_lane_block_trial_step_and_quantity():
-    cfg = make_config("similar", seeds=[0], models=["SIM"],
-                      overrides=["experiment.trials_per_task=[5, 5]", "agent.eta_critic=1e308"])
-    with pytest.raises(NumericalError, match=r"lane SIM seed 0: the TD error delta_t \(eq. 12\) "
-                                             r"became NaN or inf at step [1-9]\d* of trial \d+ of "
-                                             r"block 0 \(learning C\) \(task C, learning\)"):
+    cfg = make_config(
+        "similar",
+        seeds=[0],
+        models=["SIM"],
+        overrides=["experiment.trials_per_task=[5, 5]", "agent.eta_critic=1e308"],
+    )
+    with pytest.raises(
+        NumericalError,
+        match=r"lane SIM seed 0: the TD error delta_t \(eq. 12\) "
+        r"became NaN or inf at step [1-9]\d* of trial \d+ of "
+        r"block 0 \(learning C\) \(task C, learning\)",
+    ):
         run_lane(cfg, "SIM", 0)
     lane = Lane(cfg, "SIM", 0)
-    lane.agent.W_A[:, 0, 1] = np.nan  # a broken weight (feature-major: [d, e, j]): a_0 is NaN, so is the posture at t = 1
-    with pytest.raises(NumericalError, match=r"the posture s_t \(after the executed action "
-                                             r"a_\{t-1\}\) became NaN or inf at step 1 of trial 7 "
-                                             r"of my block \(task D, frozen\)"):
+    lane.agent.W_A[:, 0, 1] = (
+        np.nan
+    )  # a broken weight (feature-major: [d, e, j]): a_0 is NaN, so is the posture at t = 1
+    with pytest.raises(
+        NumericalError,
+        match=r"the posture s_t \(after the executed action "
+        r"a_\{t-1\}\) became NaN or inf at step 1 of trial 7 "
+        r"of my block \(task D, frozen\)",
+    ):
         lane.trials(np.array([1]), False, block="my block", first_trial=7)
 
 
 def test_a_non_finite_lane_is_reported_and_recorded(tmp_path):
-    cfg = make_config("similar", seeds=[0], models=["SIM"],
-                      overrides=["experiment.trials_per_task=[5, 5]", "agent.eta_critic=1e308"])
+    cfg = make_config(
+        "similar",
+        seeds=[0],
+        models=["SIM"],
+        overrides=["experiment.trials_per_task=[5, 5]", "agent.eta_critic=1e308"],
+    )
     with pytest.raises(LaneErrors, match="lane SIM seed 0"):
         run_experiment(cfg, tmp_path, workers=2, progress=False)
     assert json.loads((tmp_path / "run.json").read_text())["errors"]
@@ -125,13 +158,15 @@ def test_resuming_a_run_started_by_other_code_is_refused(tiny_config, tmp_path):
     assert meta["source_hash"] == source_hash() and meta["source_hashes"] == [source_hash()]
     meta["source_hash"], meta["source_hashes"] = "0123456789abcdef", ["0123456789abcdef"]
     meta_path.write_text(json.dumps(meta))  # as if an edited package had started the run
-    with pytest.raises(CodeChangedError, match=rf"started by terl source 0123456789abcdef, this is "
-                                               rf"{source_hash()}.*--allow-code-change"):
+    with pytest.raises(
+        CodeChangedError,
+        match=rf"started by terl source 0123456789abcdef, this is "
+        rf"{source_hash()}.*--allow-code-change",
+    ):
         run_experiment(small, tmp_path, workers=1, progress=False)
     with pytest.warns(UserWarning, match="--allow-code-change"):
         run_experiment(small, tmp_path, workers=1, progress=False, allow_code_change=True)
-    assert json.loads(meta_path.read_text())["source_hashes"] == ["0123456789abcdef",
-                                                                 source_hash()]
+    assert json.loads(meta_path.read_text())["source_hashes"] == ["0123456789abcdef", source_hash()]
 
 
 def test_agent_files_of_the_expert_major_layout_still_load(tiny_config, tmp_path):
@@ -161,8 +196,16 @@ def test_lanes_longest_first_orders_by_trials_times_experts():
 
     small = make_config("same", seeds=[0, 1], models=["SIM", "TERL"])
     big = make_config("six-tasks", seeds=[0], models=["EXP", "TERL"])
-    jobs = [SimpleNamespace(config=small, todo=[("SIM", 0), ("TERL", 0), ("SIM", 1), ("TERL", 1)]),
-            SimpleNamespace(config=big, todo=[("EXP", 0), ("TERL", 0)])]
+    jobs = [
+        SimpleNamespace(config=small, todo=[("SIM", 0), ("TERL", 0), ("SIM", 1), ("TERL", 1)]),
+        SimpleNamespace(config=big, todo=[("EXP", 0), ("TERL", 0)]),
+    ]
     order = lanes_longest_first(jobs)
-    assert order == [(1, "TERL", 0), (1, "EXP", 0), (0, "TERL", 0), (0, "TERL", 1),
-                     (0, "SIM", 0), (0, "SIM", 1)]
+    assert order == [
+        (1, "TERL", 0),
+        (1, "EXP", 0),
+        (0, "TERL", 0),
+        (0, "TERL", 1),
+        (0, "SIM", 0),
+        (0, "SIM", 1),
+    ]

@@ -39,8 +39,13 @@ def test_bootstrap_interval_is_bca_and_fixed():
     mean, low, high = S.bootstrap_interval(values)
     assert mean == pytest.approx(values.mean())
     assert low < mean < high
-    reference = scipy_stats.bootstrap((values,), np.mean, n_resamples=S.BOOTSTRAP_RESAMPLES,
-                                      method="BCa", rng=np.random.default_rng(S.BOOTSTRAP_SEED))
+    reference = scipy_stats.bootstrap(
+        (values,),
+        np.mean,
+        n_resamples=S.BOOTSTRAP_RESAMPLES,
+        method="BCa",
+        rng=np.random.default_rng(S.BOOTSTRAP_SEED),
+    )
     assert (low, high) == (reference.confidence_interval.low, reference.confidence_interval.high)
     assert S.bootstrap_interval(values) == (mean, low, high)  # the same each time
     assert S.bootstrap_interval([2.0, 2.0, 2.0]) == (2.0, 2.0, 2.0)
@@ -48,9 +53,13 @@ def test_bootstrap_interval_is_bca_and_fixed():
 
 def test_bootstrap_interval_covers_the_true_mean_about_95_percent():
     rng = np.random.default_rng(0)
-    hits = sum(low <= 3.0 <= high for low, high in
-               (S.bootstrap_interval(rng.normal(3.0, 2.0, size=30), resamples=1000)[1:]
-                for _ in range(200)))
+    hits = sum(
+        low <= 3.0 <= high
+        for low, high in (
+            S.bootstrap_interval(rng.normal(3.0, 2.0, size=30), resamples=1000)[1:]
+            for _ in range(200)
+        )
+    )
     assert 0.88 <= hits / 200 <= 0.99
 
 
@@ -110,4 +119,3 @@ def test_performance_profile_by_hand():
     np.testing.assert_allclose(higher, [5 / 6, 3 / 6])
     again = S.performance_profile(scores, [60, 250, 450, 600])
     assert all(np.array_equal(a, b) for a, b in zip(again, (fraction, low, high)))
-

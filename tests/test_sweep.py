@@ -16,14 +16,24 @@ from terl.analysis.sweep import score_matrices
 from terl.config import ConfigError
 from terl.experiments.runner import ExecutorError, LaneErrors, check_executor
 from terl.experiments.store import lane_path, load_results
-from terl.studies.sweep import SweepChangedError, Sweep, make_sweep, run_sweeps, \
-    split_values, variant_dir
+from terl.studies.sweep import (
+    Sweep,
+    SweepChangedError,
+    make_sweep,
+    run_sweeps,
+    split_values,
+    variant_dir,
+)
 
 from conftest import cli, tables_equal
 
 #: a small real sweep: 2 x 2 variants x 2 seeds x 2 models, short trials
-SMALL = dict(seeds=(0, 1), models=("TERL", "EXP"), trials_per_task=6,
-             overrides=("experiment.forgetting_trials=2", "arm.timeout=200"))
+SMALL = dict(
+    seeds=(0, 1),
+    models=("TERL", "EXP"),
+    trials_per_task=6,
+    overrides=("experiment.forgetting_trials=2", "arm.timeout=200"),
+)
 GRID = ("agent.zeta=3,6", "agent.n_experts=5,10")
 
 
@@ -46,8 +56,12 @@ def lanes(out, sweep) -> dict:
 
 def test_a_grid_is_the_product_of_its_options():
     sweep = small_sweep()
-    assert [v.name for v in sweep.variants] == ["zeta=3_n_experts=5", "zeta=3_n_experts=10",
-                                                "zeta=6_n_experts=5", "zeta=6_n_experts=10"]
+    assert [v.name for v in sweep.variants] == [
+        "zeta=3_n_experts=5",
+        "zeta=3_n_experts=10",
+        "zeta=6_n_experts=5",
+        "zeta=6_n_experts=10",
+    ]
     assert sweep.axes == ("agent.zeta", "agent.n_experts")
     configs = sweep.configs()
     assert configs["zeta=6_n_experts=10"].agent.zeta == 6
@@ -58,15 +72,18 @@ def test_a_grid_is_the_product_of_its_options():
     assert [c.experiment.trials_per_task for c in lists.configs().values()] == [(5, 5), (6, 6)]
 
 
-@pytest.mark.parametrize("grid,message", [
-    (["agent.zetta=3,6"], "unknown config key 'agent.zetta'"),
-    (["agent.kappa=0,1"], "variant 'kappa=0': agent.kappa = 0.0 is not allowed"),
-    (["zeta=3"], "use section.key=v1,v2"),
-    (["agent.zeta=3,,6"], "none empty"),
-    (["agent.zeta=3,3"], "a value appears twice"),
-    (["agent.zeta=3", "agent.zeta=6"], "more than once"),
-    (["agent.noise=loud"], "variant 'noise=loud'"),
-])
+@pytest.mark.parametrize(
+    "grid,message",
+    [
+        (["agent.zetta=3,6"], "unknown config key 'agent.zetta'"),
+        (["agent.kappa=0,1"], "variant 'kappa=0': agent.kappa = 0.0 is not allowed"),
+        (["zeta=3"], "use section.key=v1,v2"),
+        (["agent.zeta=3,,6"], "none empty"),
+        (["agent.zeta=3,3"], "a value appears twice"),
+        (["agent.zeta=3", "agent.zeta=6"], "more than once"),
+        (["agent.noise=loud"], "variant 'noise=loud'"),
+    ],
+)
 def test_bad_grids_are_refused_before_any_work(grid, message):
     with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)")):
         make_sweep("similar", grid=grid)
@@ -74,18 +91,20 @@ def test_bad_grids_are_refused_before_any_work(grid, message):
 
 def test_a_grid_file_gives_named_variants(tmp_path):
     path = tmp_path / "grid.toml"
-    path.write_text('baseline = "slow"\n[variants.fast]\nagent.eta_actor = 1.0\n'
-                    '[variants.slow]\ndescription = "half the rate"\nagent.eta_actor = 0.25\n'
-                    '[variants.literal]\npreset = "paper"\n')
+    path.write_text(
+        'baseline = "slow"\n[variants.fast]\nagent.eta_actor = 1.0\n'
+        '[variants.slow]\ndescription = "half the rate"\nagent.eta_actor = 0.25\n'
+        '[variants.literal]\npreset = "paper"\n'
+    )
     sweep = make_sweep("similar", grid_file=path, **SMALL)
     assert [v.name for v in sweep.variants] == ["fast", "slow", "literal"]
     assert sweep.baseline_name == "slow" and sweep.variants[1].description == "half the rate"
     configs = sweep.configs()
     assert configs["fast"].agent.eta_actor == 1.0 and configs["literal"].preset == "paper"
-    path.write_text('[variants.x]\nagent = 3\n')
+    path.write_text("[variants.x]\nagent = 3\n")
     with pytest.raises(ConfigError, match="variants.x.agent is not allowed"):
         make_sweep("similar", grid_file=path)
-    path.write_text('[variant.x]\n')
+    path.write_text("[variant.x]\n")
     with pytest.raises(ConfigError, match="unknown key"):
         make_sweep("similar", grid_file=path)
     with pytest.raises(ConfigError, match="either --grid"):
@@ -142,8 +161,9 @@ def test_an_interrupted_sweep_resumes_to_the_same_lanes(tmp_path, monkeypatch):
     assert len(done) == 3  # what finished before the interruption is on disk
     monkeypatch.setattr(runner, "_run_and_store", real)
     ran = []
-    monkeypatch.setattr(runner, "_run_and_store",
-                        lambda *a, **k: ran.append(lane_key(*a)) or real(*a, **k))
+    monkeypatch.setattr(
+        runner, "_run_and_store", lambda *a, **k: ran.append(lane_key(*a)) or real(*a, **k)
+    )
     run_sweeps([(sweep, tmp_path / "cut")], workers=1, progress=False)
     assert len(ran) == 8 - 3 and not set(ran) & set(calls)  # only the lanes not finished
     whole, cut = lanes(tmp_path / "whole", sweep), lanes(tmp_path / "cut", sweep)
@@ -165,8 +185,11 @@ def test_a_changed_sweep_is_refused_unless_it_only_adds_variants(tmp_path):
         run_sweeps([(other_seeds, out)], workers=1, progress=False)
     larger = small_sweep(grid=("agent.zeta=3,6,12",), seeds=(0,), models=("EXP",))
     run_sweeps([(larger, out)], workers=1, progress=False, summary=False)
-    assert [v.name for v in Sweep.from_toml(out / "sweep.toml").variants] == \
-        ["zeta=3", "zeta=6", "zeta=12"]
+    assert [v.name for v in Sweep.from_toml(out / "sweep.toml").variants] == [
+        "zeta=3",
+        "zeta=6",
+        "zeta=12",
+    ]
     assert lane_path(variant_dir(out, "zeta=12"), "EXP", 0).exists()
 
 
@@ -189,18 +212,29 @@ def test_the_summary_is_the_statistics_of_the_lanes(tmp_path):
     assert {r["measure"] for r in rows} == {"second_first50", "forgetting", "overall"}
     # by hand from the lane files: the second task's first-50 mean per seed
     table = load_results(variant_dir(tmp_path, "zeta=6"))
-    c = {k: table.column(k).to_numpy(zero_copy_only=False)
-         for k in ("model", "seed", "phase", "block", "steps")}
-    per_seed = [c["steps"][(c["model"] == "TERL") & (c["seed"] == s) & (c["phase"] == "learn")
-                           & (c["block"] == 1)][:50].mean() for s in (0, 1, 2)]
-    row = next(r for r in rows if r["variant"] == "zeta=6" and r["model"] == "TERL"
-               and r["measure"] == "second_first50")
+    c = {
+        k: table.column(k).to_numpy(zero_copy_only=False)
+        for k in ("model", "seed", "phase", "block", "steps")
+    }
+    per_seed = [
+        c["steps"][
+            (c["model"] == "TERL") & (c["seed"] == s) & (c["phase"] == "learn") & (c["block"] == 1)
+        ][:50].mean()
+        for s in (0, 1, 2)
+    ]
+    row = next(
+        r
+        for r in rows
+        if r["variant"] == "zeta=6" and r["model"] == "TERL" and r["measure"] == "second_first50"
+    )
     assert row["iqm"] == pytest.approx(stats.iqm(np.array(per_seed)[:, None]))
     assert (row["iqm"], row["low"], row["high"]) == pytest.approx(
-        stats.iqm_interval(score_matrices(table)["TERL"]["second_first50"]))
+        stats.iqm_interval(score_matrices(table)["TERL"]["second_first50"])
+    )
     base = score_matrices(load_results(variant_dir(tmp_path, "zeta=3")))["TERL"]["second_first50"]
-    assert row["poi"] == pytest.approx(stats.probability_of_improvement(
-        np.array(per_seed)[:, None], base)[0])
+    assert row["poi"] == pytest.approx(
+        stats.probability_of_improvement(np.array(per_seed)[:, None], base)[0]
+    )
     assert next(r for r in rows if r["variant"] == "zeta=3")["poi"] is None  # the baseline
     text = (tmp_path / "summary.md").read_text()
     assert "| zeta=6 | TERL | 3 x 1 |" in text and "P(better than zeta=3)" in text
@@ -210,8 +244,9 @@ def test_the_summary_is_the_statistics_of_the_lanes(tmp_path):
 
 
 def terl(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True,
-                          text=True, cwd=cwd)
+    return subprocess.run(
+        [sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True, cwd=cwd
+    )
 
 
 @pytest.mark.slow
@@ -219,9 +254,25 @@ def test_cli_sweep_and_report(tmp_path):
     elsewhere = tmp_path / "cwd"
     elsewhere.mkdir()
     out = tmp_path / "sweep"
-    args = ["sweep", "similar", "--grid", "agent.zeta=3,6", "--grid", "agent.kappa=0.5,1",
-            "--seeds", "2", "--models", "EXP", "--trials-per-task", "4",
-            "--set", "arm.timeout=120", "--out", str(out), "--no-progress"]
+    args = [
+        "sweep",
+        "similar",
+        "--grid",
+        "agent.zeta=3,6",
+        "--grid",
+        "agent.kappa=0.5,1",
+        "--seeds",
+        "2",
+        "--models",
+        "EXP",
+        "--trials-per-task",
+        "4",
+        "--set",
+        "arm.timeout=120",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     result = terl(*args, cwd=elsewhere)
     assert result.returncode == 0, result.stderr
     assert list(elsewhere.iterdir()) == []  # nothing written outside --out
@@ -232,12 +283,17 @@ def test_cli_sweep_and_report(tmp_path):
     assert (out / "summary.md").exists()
 
 
-@pytest.mark.parametrize("args,message", [
-    (["sweep", "similar", "--grid", "agent.zetta=3"], "unknown config key 'agent.zetta'"),
-    (["sweep", "similar"], "either --grid"),
-    (["sweep", "similar", "--grid", "agent.zeta=3", "--address", "h:1"],
-     "only used by the 'ray' executor"),
-])
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["sweep", "similar", "--grid", "agent.zetta=3"], "unknown config key 'agent.zetta'"),
+        (["sweep", "similar"], "either --grid"),
+        (
+            ["sweep", "similar", "--grid", "agent.zeta=3", "--address", "h:1"],
+            "only used by the 'ray' executor",
+        ),
+    ],
+)
 def test_cli_sweep_bad_input(args, message):
     result = cli(*args)
     assert result.returncode == 2 and message in result.stderr, result.stderr
@@ -245,9 +301,23 @@ def test_cli_sweep_bad_input(args, message):
 
 @pytest.mark.slow
 def test_cli_sweep_exits_non_zero_when_a_lane_fails(tmp_path):
-    result = terl("sweep", "similar", "--grid", "agent.eta_critic=0.5,1e308", "--seeds", "1",
-                  "--models", "SIM", "--trials-per-task", "4", "--set", "arm.timeout=120",
-                  "--out", str(tmp_path), "--no-progress")
+    result = terl(
+        "sweep",
+        "similar",
+        "--grid",
+        "agent.eta_critic=0.5,1e308",
+        "--seeds",
+        "1",
+        "--models",
+        "SIM",
+        "--trials-per-task",
+        "4",
+        "--set",
+        "arm.timeout=120",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    )
     assert result.returncode == 1
     assert "variant eta_critic=1e+308: SIM seed 0" in result.stdout
 

@@ -4,31 +4,49 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_oracle import SCHEDULE, WEIGHTS, setup
 
 from terl import make_config
 from terl.config import AgentConfig
 from terl.engine.records import OUTCOMES
 from terl.experiments.lane import Lane
 
-from test_oracle import SCHEDULE, WEIGHTS, setup
-
 #: field -> (changed value, model that uses it); the base is `reproduce` + test_oracle.HARNESS
 CHANGES = {
-    "n_experts": (6, "TERL"), "kappa": (0.02, "TERL"), "sigma2_actor_gating": (0.2, "TERL"),
-    "sigma2_critic_gating": (0.2, "TERL"), "gamma": (0.9, "SIM"),
-    "eta_actor_gating": (1.0, "TERL"), "eta_critic_gating": (0.3, "TERL"),
-    "eta_actor": (0.6, "SIM"), "eta_critic": (0.05, "SIM"), "epsilon": (20.0, "SIM"),
-    "tau": (0.05, "SIM"), "exploitation_steps": (10, "SIM"), "v": (0.8, "SIM"),
-    "beta": (0.1, "SIM"), "zeta": (3.0, "TERL"), "learning_ranks": (2, "TERL"),
-    "freeze_threshold": (1.0, "TERL"), "noise": ("eq7", "SIM"),
-    "learn_actor_bias": (False, "SIM"), "learn_critic_bias": (True, "SIM"),
-    "eq16_posterior": ("h_t-1", "TERL"), "freeze_scope": ("current_task", "TERL"),
-    "bootstrap_timeout": (True, "SIM"), "noise_reset": (False, "SIM"),
-    "actor_weight_init": (0.1, "EXP"), "actor_bias_init": (0.3, "EXP"),
-    "scattered_bias_init": (0.5, "TERLs"), "recruit_copy": (False, "TERL"),
-    "baseline_rate": ("one", "EXP"), "failure_memory": (0.4, "TERL"),
-    "recruit_failure_rate": (0.0, "TERL"), "failure_exploration": (True, "SIM"),
-    "failure_clock": (False, "EXP"), "gating_distance": ("plant", "TERL"),
+    "n_experts": (6, "TERL"),
+    "kappa": (0.02, "TERL"),
+    "sigma2_actor_gating": (0.2, "TERL"),
+    "sigma2_critic_gating": (0.2, "TERL"),
+    "gamma": (0.9, "SIM"),
+    "eta_actor_gating": (1.0, "TERL"),
+    "eta_critic_gating": (0.3, "TERL"),
+    "eta_actor": (0.6, "SIM"),
+    "eta_critic": (0.05, "SIM"),
+    "epsilon": (20.0, "SIM"),
+    "tau": (0.05, "SIM"),
+    "exploitation_steps": (10, "SIM"),
+    "v": (0.8, "SIM"),
+    "beta": (0.1, "SIM"),
+    "zeta": (3.0, "TERL"),
+    "learning_ranks": (2, "TERL"),
+    "freeze_threshold": (1.0, "TERL"),
+    "noise": ("eq7", "SIM"),
+    "learn_actor_bias": (False, "SIM"),
+    "learn_critic_bias": (True, "SIM"),
+    "eq16_posterior": ("h_t-1", "TERL"),
+    "freeze_scope": ("current_task", "TERL"),
+    "bootstrap_timeout": (True, "SIM"),
+    "noise_reset": (False, "SIM"),
+    "actor_weight_init": (0.1, "EXP"),
+    "actor_bias_init": (0.3, "EXP"),
+    "scattered_bias_init": (0.5, "TERLs"),
+    "recruit_copy": (False, "TERL"),
+    "baseline_rate": ("one", "EXP"),
+    "failure_memory": (0.4, "TERL"),
+    "recruit_failure_rate": (0.0, "TERL"),
+    "failure_exploration": (True, "SIM"),
+    "failure_clock": (False, "EXP"),
+    "gating_distance": ("plant", "TERL"),
 }
 #: overrides that a change needs (a config that is refused otherwise)
 NEEDS = {"freeze_scope": ["agent.recruit_copy=false"]}
@@ -50,8 +68,9 @@ def short_run(model, overrides=(), settled=False):
 def icub_run(model, overrides=()):
     """Per-trial reaching times and final weights of 10 short iCub trials of task B, some of
     which end on the obstacle."""
-    config = make_config("icub", seeds=[0], models=[model],
-                         overrides=["icub.timeout=200", *overrides])
+    config = make_config(
+        "icub", seeds=[0], models=[model], overrides=["icub.timeout=200", *overrides]
+    )
     lane = Lane(config, model, 0)
     out = lane.trials(np.zeros(10, dtype=np.int64), True)
     assert (out["outcome"] == OUTCOMES.index("obstacle")).any()
@@ -74,6 +93,7 @@ def test_changing_an_agent_field_changes_the_results(field):
     else:
         base_steps, base_weights = short_run(model, both, settled=settled)
         steps, weights = short_run(model, changed, settled)
-    same_weights = all(a.shape == b.shape and np.array_equal(a, b)
-                       for a, b in zip(base_weights, weights))
+    same_weights = all(
+        a.shape == b.shape and np.array_equal(a, b) for a, b in zip(base_weights, weights)
+    )
     assert not (np.array_equal(base_steps, steps) and same_weights), field

@@ -6,8 +6,13 @@ import math
 import pytest
 
 from terl import make_config
-from terl.analysis.transfer_geometry import check_six_targets, derive_six_targets, \
-    geometry_rows, hand, posture
+from terl.analysis.transfer_geometry import (
+    check_six_targets,
+    derive_six_targets,
+    geometry_rows,
+    hand,
+    posture,
+)
 from terl.config import FOUR_TARGETS, SIX_TARGETS_SPEC, SIX_TARGETS_TRANSFER, ConfigError
 
 L_S, L_E = 0.25, 0.35
@@ -16,7 +21,7 @@ SHOULDER, ELBOW = (math.radians(-100), math.radians(30)), (0.0, math.radians(160
 
 def reference_posture(x, y):
     """Positive-elbow inverse kinematics, in [0, 1] action units (docs/spec.md §1)."""
-    e = math.acos((x * x + y * y - L_S ** 2 - L_E ** 2) / (2 * L_S * L_E))
+    e = math.acos((x * x + y * y - L_S**2 - L_E**2) / (2 * L_S * L_E))
     s = math.atan2(y, x) - math.atan2(L_E * math.sin(e), L_S + L_E * math.cos(e))
     return ((s - SHOULDER[0]) / (SHOULDER[1] - SHOULDER[0]), e / ELBOW[1])
 
@@ -30,7 +35,10 @@ def reference_hand(a):
 def reference_targets():
     delta = math.dist(reference_posture(*FOUR_TARGETS["C"]), reference_posture(*FOUR_TARGETS["D"]))
     out = {}
-    for source, xy, (plus, minus) in (("A", FOUR_TARGETS["A"], "CE"), ("B", FOUR_TARGETS["D"], "DF")):
+    for source, xy, (plus, minus) in (
+        ("A", FOUR_TARGETS["A"], "CE"),
+        ("B", FOUR_TARGETS["D"], "DF"),
+    ):
         p = reference_posture(*xy)
         out[source] = xy
         outward = math.atan2(p[1] - 0.5, p[0] - 0.5)

@@ -15,8 +15,12 @@ def planar():
     from terl import make_config
     from terl.experiments.lane import run_lane
 
-    config = make_config("same", seeds=[1], models=["TERL"], overrides=[
-        "experiment.trials_per_task=[2, 2]", "experiment.forgetting_trials=1"])
+    config = make_config(
+        "same",
+        seeds=[1],
+        models=["TERL"],
+        overrides=["experiment.trials_per_task=[2, 2]", "experiment.forgetting_trials=1"],
+    )
     run_lane(config, "TERL", 1)
 
 
@@ -26,8 +30,12 @@ def icub():
     from terl import make_config
     from terl.experiments.lane import run_lane
 
-    config = make_config("icub", seeds=[1], models=["TERL"], overrides=[
-        "experiment.trials_per_task=[2, 2]", "experiment.forgetting_trials=1"])
+    config = make_config(
+        "icub",
+        seeds=[1],
+        models=["TERL"],
+        overrides=["experiment.trials_per_task=[2, 2]", "experiment.forgetting_trials=1"],
+    )
     run_lane(config, "TERL", 1)
     env = gym.make("terl/ICubReach-v0")
     env.reset(seed=0, options={"task": "B"})
@@ -40,8 +48,13 @@ def agent():
     from terl import TERL, train
 
     env = gym.make("terl/PlanarArmReach-v0")
-    train(TERL(env.observation_space, env.action_space, n_tasks=2, seed=0), env,
-          tasks=["C"], trials=1, progress=False)
+    train(
+        TERL(env.observation_space, env.action_space, n_tasks=2, seed=0),
+        env,
+        tasks=["C"],
+        trials=1,
+        progress=False,
+    )
 
 
 PARTS = {"planar": planar, "icub": icub, "agent": agent}

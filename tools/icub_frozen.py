@@ -20,8 +20,7 @@ from pathlib import Path
 import numpy as np
 
 
-def frozen_outcomes(config, run_dir: Path, model: str, seed: int, task: int,
-                    trials: int) -> dict:
+def frozen_outcomes(config, run_dir: Path, model: str, seed: int, task: int, trials: int) -> dict:
     """{outcome: (trials, median steps or None)} of ``trials`` frozen trials of ``task``, from
     a fresh lane holding the saved final agent (so each task's trials draw the same streams)."""
     from terl.engine.records import OUTCOMES
@@ -45,16 +44,22 @@ def main():
     from terl.experiments.store import agent_path
 
     config = Config.from_toml(args.run_dir / "config.toml")
-    lanes = [(m, s) for m in config.experiment.models for s in config.experiment.seeds
-             if agent_path(args.run_dir, m, s).exists()]
+    lanes = [
+        (m, s)
+        for m in config.experiment.models
+        for s in config.experiment.seeds
+        if agent_path(args.run_dir, m, s).exists()
+    ]
     rows = []
     for model, seed in lanes:
         for task, name in enumerate(config.experiment.tasks):
             row = frozen_outcomes(config, args.run_dir, model, seed, task, args.trials)
             rows.append({"model": model, "seed": seed, "task": name, **row})
-            print(f"{model:5s} seed {seed:2d} task {name}: " + "  ".join(
-                f"{k} {n:3d} ({'-' if s is None else s})" for k, (n, s) in row.items()),
-                flush=True)
+            print(
+                f"{model:5s} seed {seed:2d} task {name}: "
+                + "  ".join(f"{k} {n:3d} ({'-' if s is None else s})" for k, (n, s) in row.items()),
+                flush=True,
+            )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))
 

@@ -59,13 +59,18 @@ def candidates(n: int, spread: float, seed: int = 0) -> list[dict]:
     rng = np.random.default_rng(seed)
     out = [dict(START)]
     for _ in range(n):
-        out.append({k: tuple(np.round(np.add(v, rng.uniform(-spread, spread, 3)), 3).tolist())
-                    for k, v in START.items()})
+        out.append(
+            {
+                k: tuple(np.round(np.add(v, rng.uniform(-spread, spread, 3)), 3).tolist())
+                for k, v in START.items()
+            }
+        )
     return out
 
 
-def constructed(n: int, seed: int = 1, separation_deg: float = 25.0,
-                along=(0.4, 0.7)) -> list[dict]:
+def constructed(
+    n: int, seed: int = 1, separation_deg: float = 25.0, along=(0.4, 0.7)
+) -> list[dict]:
     """Round 2 (D63): B at the hand position of a posture q_B drawn from the middle
     half of the action box, C at that of q_B + ``separation_deg`` in a random direction
     (kept within the middle 70%), A on the hand path of the PD move from the start posture
@@ -84,8 +89,11 @@ def constructed(n: int, seed: int = 1, separation_deg: float = 25.0,
     while len(out) < n:
         q_b = low + rng.uniform(0.25, 0.75, 4) * (high - low)
         step = rng.normal(size=4)
-        q_c = np.clip(q_b + np.radians(separation_deg) * step / np.linalg.norm(step),
-                      low + 0.15 * (high - low), high - 0.15 * (high - low))
+        q_c = np.clip(
+            q_b + np.radians(separation_deg) * step / np.linalg.norm(step),
+            low + 0.15 * (high - low),
+            high - 0.15 * (high - low),
+        )
         hand = []
         for q in (q_b, q_c):
             scene_reset(scene.api, scene.plant, q, np.zeros(4))
@@ -104,6 +112,7 @@ def trained_posture(spheres: dict, seed: int = SEARCH_SEEDS[0], trials: int = 25
     """The mean posture [deg] at which EXP, trained ``trials`` trials on B of ``spheres``
     (search seed), touches B in 20 frozen trials."""
     from terl.experiments.lane import Lane
+
     lane = Lane(config_of(spheres, [seed]), "EXP", seed)
     lane.trials(np.zeros(trials, np.int64), True)
     touches = []
@@ -111,8 +120,10 @@ def trained_posture(spheres: dict, seed: int = SEARCH_SEEDS[0], trials: int = 25
         if lane.trials(np.zeros(1, np.int64), False)["outcome"][0] == 0:
             touches.append(np.degrees(lane.buf.theta))
     if not touches:
-        raise RuntimeError(f"EXP trained {trials} trials on B of {spheres} touches B in none of "
-                           f"20 frozen trials: no posture to place C near")
+        raise RuntimeError(
+            f"EXP trained {trials} trials on B of {spheres} touches B in none of "
+            f"20 frozen trials: no posture to place C near"
+        )
     return np.mean(touches, axis=0)
 
 
@@ -131,19 +142,26 @@ def near_trained(n: int, base: dict, seed: int = 3, separation_deg: float = 20.0
     out = []
     while len(out) < n:
         step = rng.normal(size=4)
-        q_c = np.clip(q_b + np.radians(separation_deg) * step / np.linalg.norm(step),
-                      low + 0.1 * (high - low), high - 0.1 * (high - low))
+        q_c = np.clip(
+            q_b + np.radians(separation_deg) * step / np.linalg.norm(step),
+            low + 0.1 * (high - low),
+            high - 0.1 * (high - low),
+        )
         scene_reset(scene.api, scene.plant, q_c, np.zeros(4))
         c = scene.hand()
-        if min(np.linalg.norm(c - np.array(base["A"])),
-               np.linalg.norm(c - np.array(base["B"]))) > 2 * reach + 0.01:
-            out.append({"A": base["A"], "B": base["B"],
-                        "C": tuple(np.round(c, 3).tolist())})
+        if (
+            min(np.linalg.norm(c - np.array(base["A"])), np.linalg.norm(c - np.array(base["B"])))
+            > 2 * reach + 0.01
+        ):
+            out.append({"A": base["A"], "B": base["B"], "C": tuple(np.round(c, 3).tolist())})
     return out
 
 
-def behind_obstacle(base: dict, angles_deg=(45, -45, 60, -60, 90, -90, 120, -120, 150, -150,
-                                             180), scale: float = 1.0) -> list[dict]:
+def behind_obstacle(
+    base: dict,
+    angles_deg=(45, -45, 60, -60, 90, -90, 120, -120, 150, -150, 180),
+    scale: float = 1.0,
+) -> list[dict]:
     """Round 5 (D63): A and B of ``base``; C = A + ``scale`` R (B - A), R the
     rotation by each angle about the axis from the start hand position through A, so that C
     lies behind A as seen from the start, as B does, at (``scale`` x) B's distance from A."""
@@ -157,8 +175,11 @@ def behind_obstacle(base: dict, angles_deg=(45, -45, 60, -60, 90, -90, 120, -120
     out = []
     for angle in np.radians(angles_deg):
         v = b - a  # Rodrigues' rotation of v about axis
-        c = a + scale * (v * np.cos(angle) + np.cross(axis, v) * np.sin(angle) +
-                         axis * np.dot(axis, v) * (1 - np.cos(angle)))
+        c = a + scale * (
+            v * np.cos(angle)
+            + np.cross(axis, v) * np.sin(angle)
+            + axis * np.dot(axis, v) * (1 - np.cos(angle))
+        )
         out.append({"A": base["A"], "B": base["B"], "C": tuple(np.round(c, 3).tolist())})
     return out
 
@@ -167,24 +188,28 @@ def trained_path(spheres: dict, seed: int = SEARCH_SEEDS[0], trials: int = 2000)
     """The hand path (n, 3) of a frozen trial in which EXP, trained ``trials`` trials on B
     of ``spheres`` (search seed), touches B."""
     from terl.experiments.lane import Lane
+
     lane = Lane(config_of(spheres, [seed]), "EXP", seed)
     lane.trials(np.zeros(trials, np.int64), True)
     for _ in range(20):
         hand = np.full((801, 3), np.nan)
         out = lane.trials(np.zeros(1, np.int64), False, hand=hand)
         if out["outcome"][0] == 0:
-            return hand[:int(out["steps"][0]) + 1]
-    raise RuntimeError(f"EXP trained {trials} trials on B of {spheres} touches B in none of "
-                       f"20 frozen trials")
+            return hand[: int(out["steps"][0]) + 1]
+    raise RuntimeError(
+        f"EXP trained {trials} trials on B of {spheres} touches B in none of 20 frozen trials"
+    )
 
 
-def beside_path(base: dict, fractions=(0.5, 0.6, 0.7, 0.8), clearance: float = 0.02,
-                turns=(0, 90, 180, 270)) -> list[dict]:
+def beside_path(
+    base: dict, fractions=(0.5, 0.6, 0.7, 0.8), clearance: float = 0.02, turns=(0, 90, 180, 270)
+) -> list[dict]:
     """Round 6 (D63): A and B of ``base``; C beside the hand path by which a trained
     EXP reaches B: at each ``fraction`` of its length, offset perpendicular to the path
     (each of ``turns`` about it) so that C's touch zone keeps ``clearance`` from the path.
     A learner that reuses B's movement then passes C closely; B is not on the way to C."""
     from terl import Config
+
     icub = Config().icub
     reach = icub.sphere_radius + icub.palm_radius
     path = trained_path(base)
@@ -237,21 +262,31 @@ def transfer_geometry(spheres: dict) -> dict:
     start = np.array(config.icub.start_posture_deg)
     posture = {k: touch_posture(scene, centre[k], start) for k in ("B", "C")}
     nearest_c = touch_posture(scene, centre["C"], posture["B"])
-    return {"reachable": True, "posture_B": posture["B"].round(1).tolist(),
-            "posture_C": posture["C"].round(1).tolist(),
-            "direct_B": pd_move(scene, posture["B"])[0], "direct_C": pd_move(scene, posture["C"])[0],
-            "bc_distance_m": float(np.linalg.norm(centre["B"] - centre["C"])),
-            "ac_distance_m": float(np.linalg.norm(centre["A"] - centre["C"])),
-            "joint_distance_deg": float(np.linalg.norm(posture["B"] - nearest_c))}
+    return {
+        "reachable": True,
+        "posture_B": posture["B"].round(1).tolist(),
+        "posture_C": posture["C"].round(1).tolist(),
+        "direct_B": pd_move(scene, posture["B"])[0],
+        "direct_C": pd_move(scene, posture["C"])[0],
+        "bc_distance_m": float(np.linalg.norm(centre["B"] - centre["C"])),
+        "ac_distance_m": float(np.linalg.norm(centre["A"] - centre["C"])),
+        "joint_distance_deg": float(np.linalg.norm(posture["B"] - nearest_c)),
+    }
 
 
 def transfer_geometry_pass(g: dict) -> bool:
     """Decision 76's rule 1 on the stored geometry of a candidate."""
     from terl import Config
+
     icub = Config().icub
     reach = icub.sphere_radius + icub.palm_radius
-    return bool(g.get("reachable") and g["bc_distance_m"] > 2 * reach and
-                g["ac_distance_m"] > 2 * reach and g["direct_B"] == "A" and g["direct_C"] == "A")
+    return bool(
+        g.get("reachable")
+        and g["bc_distance_m"] > 2 * reach
+        and g["ac_distance_m"] > 2 * reach
+        and g["direct_B"] == "A"
+        and g["direct_C"] == "A"
+    )
 
 
 def overrides(spheres: dict) -> list[str]:
@@ -260,6 +295,7 @@ def overrides(spheres: dict) -> list[str]:
 
 def config_of(spheres: dict, seeds=(0,), models=("EXP",)):
     from terl import make_config
+
     return make_config("icub", seeds=list(seeds), models=list(models), overrides=overrides(spheres))
 
 
@@ -283,11 +319,16 @@ BC_MARGIN = 0.0
 def geometry_pass(g: dict) -> bool:
     """Rule 1 on the stored geometry of a candidate."""
     from terl import Config
+
     icub = Config().icub
     reach = icub.sphere_radius + icub.palm_radius
-    return bool(g.get("reachable") and g["bc_distance_m"] > 2 * reach + BC_MARGIN and
-                g["direct_B"] == "A" and g["direct_C"] == "A" and
-                min(g["detour_B_clearance_m"], g["detour_C_clearance_m"]) >= 0.02)
+    return bool(
+        g.get("reachable")
+        and g["bc_distance_m"] > 2 * reach + BC_MARGIN
+        and g["direct_B"] == "A"
+        and g["direct_C"] == "A"
+        and min(g["detour_B_clearance_m"], g["detour_C_clearance_m"]) >= 0.02
+    )
 
 
 def first_trials(spheres: dict, trials: int) -> dict:
@@ -303,10 +344,15 @@ def first_trials(spheres: dict, trials: int) -> dict:
             reward.append(float(rec["reward"].mean()))
             on_a += int((rec["outcome"] == 2).sum())
             on_target += int((rec["outcome"] == 0).sum())
-        out[name] = {"reward": float(np.mean(reward)), "per_seed": reward, "on_A": on_a,
-                     "on_target": on_target}
-    out["screen_pass"] = all(out[n]["reward"] < 0 and out[n]["on_A"] > 2 * out[n]["on_target"]
-                             for n in ("B", "C"))
+        out[name] = {
+            "reward": float(np.mean(reward)),
+            "per_seed": reward,
+            "on_A": on_a,
+            "on_target": on_target,
+        }
+    out["screen_pass"] = all(
+        out[n]["reward"] < 0 and out[n]["on_A"] > 2 * out[n]["on_target"] for n in ("B", "C")
+    )
     return out
 
 
@@ -314,6 +360,7 @@ def exp_learning(spheres: dict, seed: int, task: int, trials: int):
     """EXP's rewards and outcomes over its first ``trials`` trials of ``task`` (a fresh
     lane)."""
     from terl.experiments.lane import Lane
+
     rec = Lane(config_of(spheres, [seed]), "EXP", seed).trials(np.full(trials, task), True)
     return rec["reward"], rec["outcome"]
 
@@ -325,16 +372,19 @@ def solve_trial(spheres: dict, trials: int) -> dict:
 
     from terl.analysis.claims import solved_at
     from terl.experiments.runner import default_workers
+
     jobs = [(spheres, seed, k, trials) for k in (0, 1) for seed in SEARCH_SEEDS]
     with mp.get_context("spawn").Pool(min(len(jobs), default_workers())) as pool:
         learned = pool.starmap(exp_learning, jobs)
     n = len(SEARCH_SEEDS)
     rewards = [r for r, _ in learned]
     out = {"solved_B": solved_at(rewards[:n]), "solved_C": solved_at(rewards[n:])}
-    out["confirm_pass"] = all(s is not None and s >= 800 for s in out["solved_B"]) and \
-        all(s is not None for s in out["solved_C"])
+    out["confirm_pass"] = all(s is not None and s >= 800 for s in out["solved_B"]) and all(
+        s is not None for s in out["solved_C"]
+    )
     # D76: the share of B's last 1000 learning trials that end on C (outcome code)
     from terl.engine.records import OUTCOMES
+
     last_b = np.concatenate([o[-1000:] for _, o in learned[:n]])
     out["B_ends_on_C"] = float(np.mean(last_b == OUTCOMES.index("other")))
     return out
@@ -345,12 +395,14 @@ def scored_with() -> str:
     protocol's agent section and terl's source hash; a cached row scored with another is
     scored again (its geometry is kept)."""
     from terl._source import source_hash
+
     agent = json.dumps(config_of(START).to_dict()["agent"], sort_keys=True)
     return f"{source_hash()[:12]}-{hashlib.sha256(agent.encode()).hexdigest()[:12]}"
 
 
 def dynamics(spheres: dict) -> dict:
     from terl.analysis.icub_scene import move_dynamics
+
     return move_dynamics(config_of(spheres))
 
 
@@ -359,11 +411,14 @@ def transfer_search(out: Path, screen_trials: int, confirm_trials: int) -> dict 
     smallest clearance first; returns the chosen row (every scored row is kept in
     ``OUT/transfer_candidates.json``; rerunning resumes)."""
     from terl import Config
+
     icub = Config().icub
     base = {k: tuple(getattr(icub, f"sphere_{k}")) for k in "ABC"}
     path = out / "transfer_candidates.json"
-    cached = {json.dumps(r["spheres"], sort_keys=True): r
-              for r in (json.loads(path.read_text()) if path.exists() else [])}
+    cached = {
+        json.dumps(r["spheres"], sort_keys=True): r
+        for r in (json.loads(path.read_text()) if path.exists() else [])
+    }
     scorer = scored_with()
     rows = []
     for i, c in enumerate(transfer_candidates(base)):
@@ -386,10 +441,14 @@ def transfer_search(out: Path, screen_trials: int, confirm_trials: int) -> dict 
                 row["geometry"] = transfer_geometry(row["spheres"])
                 save()
             row["geometry"]["geometry_pass"] = transfer_geometry_pass(row["geometry"])
-        passing = sorted((r for r in level if r["geometry"]["geometry_pass"]),
-                         key=lambda r: (r["geometry"]["joint_distance_deg"], r["candidate"]))
-        print(f"clearance {100 * clearance:.2f} cm: {len(passing)} of {len(level)} pass rule 1",
-              flush=True)
+        passing = sorted(
+            (r for r in level if r["geometry"]["geometry_pass"]),
+            key=lambda r: (r["geometry"]["joint_distance_deg"], r["candidate"]),
+        )
+        print(
+            f"clearance {100 * clearance:.2f} cm: {len(passing)} of {len(level)} pass rule 1",
+            flush=True,
+        )
         for row in passing:
             if "screen" not in row:
                 row["screen"] = first_trials(row["spheres"], screen_trials)
@@ -400,8 +459,11 @@ def transfer_search(out: Path, screen_trials: int, confirm_trials: int) -> dict 
                 row["confirm"] = solve_trial(row["spheres"], confirm_trials)
                 save()
             c = row["confirm"]
-            print(f"  candidate {row['candidate']}: B {c['solved_B']} C {c['solved_C']}, "
-                  f"B's last 1000 trials on C {100 * c['B_ends_on_C']:.1f}%", flush=True)
+            print(
+                f"  candidate {row['candidate']}: B {c['solved_B']} C {c['solved_C']}, "
+                f"B's last 1000 trials on C {100 * c['B_ends_on_C']:.1f}%",
+                flush=True,
+            )
             if c["confirm_pass"] and c["B_ends_on_C"] <= 0.01:
                 row["dynamics"] = dynamics(row["spheres"])
                 save()
@@ -414,32 +476,57 @@ def main():
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--candidates", type=int, default=24)
     parser.add_argument("--spread", type=float, default=0.025)
-    parser.add_argument("--constructed", type=int, default=0,
-                        help="round 2: this many constructed candidates (after round 1's)")
-    parser.add_argument("--near-trained", type=int, default=0,
-                        help="round 4: this many candidates with round 1's A and B (candidate "
-                             "17) and C near EXP's trained touch posture of B")
-    parser.add_argument("--beside", action="store_true",
-                        help="round 6: candidates with the starting point's A and B and C "
-                             "beside the trained path to B")
-    parser.add_argument("--behind", action="store_true",
-                        help="round 5: candidates with round 1's A and B and C behind A")
-    parser.add_argument("--near-target", type=int, default=0,
-                        help="round 3: this many constructed candidates with A at 70-90%% of "
-                             "the path to B (after round 2's)")
-    parser.add_argument("--transfer", action="store_true",
-                        help="round 7 alone (D76): C beside B's trained route of the "
-                             "current scene, by its own rule")
+    parser.add_argument(
+        "--constructed",
+        type=int,
+        default=0,
+        help="round 2: this many constructed candidates (after round 1's)",
+    )
+    parser.add_argument(
+        "--near-trained",
+        type=int,
+        default=0,
+        help="round 4: this many candidates with round 1's A and B (candidate "
+        "17) and C near EXP's trained touch posture of B",
+    )
+    parser.add_argument(
+        "--beside",
+        action="store_true",
+        help="round 6: candidates with the starting point's A and B and C "
+        "beside the trained path to B",
+    )
+    parser.add_argument(
+        "--behind",
+        action="store_true",
+        help="round 5: candidates with round 1's A and B and C behind A",
+    )
+    parser.add_argument(
+        "--near-target",
+        type=int,
+        default=0,
+        help="round 3: this many constructed candidates with A at 70-90%% of "
+        "the path to B (after round 2's)",
+    )
+    parser.add_argument(
+        "--transfer",
+        action="store_true",
+        help="round 7 alone (D76): C beside B's trained route of the "
+        "current scene, by its own rule",
+    )
     parser.add_argument("--screen-trials", type=int, default=100)
     parser.add_argument("--confirm-trials", type=int, default=5000)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.transfer:
         chosen = transfer_search(args.out, args.screen_trials, args.confirm_trials)
-        print("no candidate passes D76's rule" if chosen is None else
-              f"chosen: candidate {chosen['candidate']}: {chosen['spheres']}\n" +
-              json.dumps({k: chosen[k] for k in ("geometry", "screen", "confirm", "dynamics")},
-                         indent=1))
+        print(
+            "no candidate passes D76's rule"
+            if chosen is None
+            else f"chosen: candidate {chosen['candidate']}: {chosen['spheres']}\n"
+            + json.dumps(
+                {k: chosen[k] for k in ("geometry", "screen", "confirm", "dynamics")}, indent=1
+            )
+        )
         return
     path = args.out / "candidates.json"
     rows = json.loads(path.read_text()) if path.exists() else []
@@ -450,16 +537,22 @@ def main():
     def save():
         path.write_text(json.dumps(list(done.values()), indent=1))
 
-    pool = candidates(args.candidates, args.spread) + constructed(args.constructed) + \
-        constructed(args.near_target, seed=2, along=(0.7, 0.9))
+    pool = (
+        candidates(args.candidates, args.spread)
+        + constructed(args.constructed)
+        + constructed(args.near_target, seed=2, along=(0.7, 0.9))
+    )
     if args.near_trained:
         pool += near_trained(args.near_trained, pool[ROUND1_BEST])
     if args.beside:
         pool += beside_path(pool[0])
     if args.behind:  # round 5, then its refinement between the -45 and -60 degree rotations
         pool += behind_obstacle(pool[ROUND1_BEST])
-        pool += [c for scale in (1.0, 1.1, 1.2, 1.3) for c in
-                 behind_obstacle(pool[ROUND1_BEST], (-48, -52, -56), scale)]
+        pool += [
+            c
+            for scale in (1.0, 1.1, 1.2, 1.3)
+            for c in behind_obstacle(pool[ROUND1_BEST], (-48, -52, -56), scale)
+        ]
     for i, spheres in enumerate(pool):
         key = json.dumps(spheres, sort_keys=True)
         row = done.setdefault(key, cached.get(key, {"spheres": spheres}))
@@ -476,10 +569,15 @@ def main():
         if g["geometry_pass"] and "screen" not in row:
             row["screen"] = first_trials(spheres, args.screen_trials)
             save()
-        print(f"{i:3d} geometry {'pass' if g.get('geometry_pass') else 'fail'}"
-              f" {'' if 'screen' not in row else row['screen']['screen_pass']}", flush=True)
-    survivors = sorted((r for r in done.values() if r.get("screen", {}).get("screen_pass")),
-                       key=lambda r: r["geometry"]["joint_distance_deg"])
+        print(
+            f"{i:3d} geometry {'pass' if g.get('geometry_pass') else 'fail'}"
+            f" {'' if 'screen' not in row else row['screen']['screen_pass']}",
+            flush=True,
+        )
+    survivors = sorted(
+        (r for r in done.values() if r.get("screen", {}).get("screen_pass")),
+        key=lambda r: r["geometry"]["joint_distance_deg"],
+    )
     chosen = None
     for row in survivors:
         if "confirm" not in row:
@@ -488,23 +586,28 @@ def main():
         if row["confirm"]["confirm_pass"]:
             chosen = row
             break
-    print(f"{'#':>3} {'geom':>4} {'|B-C| cm':>8} {'dq deg':>7} {'EXP B':>6} {'EXP C':>6} "
-          f"{'confirm':>18}")
+    print(
+        f"{'#':>3} {'geom':>4} {'|B-C| cm':>8} {'dq deg':>7} {'EXP B':>6} {'EXP C':>6} "
+        f"{'confirm':>18}"
+    )
     for r in sorted(done.values(), key=lambda r: r["candidate"]):
         g, s, c = r["geometry"], r.get("screen", {}), r.get("confirm", {})
-        print(f"{r['candidate']:3d} {'ok' if g.get('geometry_pass') else '-':>4} "
-              f"{100 * g.get('bc_distance_m', np.nan):8.1f} "
-              f"{g.get('joint_distance_deg', np.nan):7.1f} "
-              f"{s.get('B', {}).get('reward', np.nan):6.2f} {s.get('C', {}).get('reward', np.nan):6.2f}"
-              f" {str(c.get('solved_B', '')):>18} {str(c.get('solved_C', '')):>18}")
+        print(
+            f"{r['candidate']:3d} {'ok' if g.get('geometry_pass') else '-':>4} "
+            f"{100 * g.get('bc_distance_m', np.nan):8.1f} "
+            f"{g.get('joint_distance_deg', np.nan):7.1f} "
+            f"{s.get('B', {}).get('reward', np.nan):6.2f} {s.get('C', {}).get('reward', np.nan):6.2f}"
+            f" {c.get('solved_B', '')!s:>18} {c.get('solved_C', '')!s:>18}"
+        )
     if chosen is None:
         print("no candidate passes the rule")
         return
     chosen["dynamics"] = dynamics(chosen["spheres"])
     save()
     print(f"chosen: candidate {chosen['candidate']}: {chosen['spheres']}")
-    print(json.dumps({k: chosen[k] for k in ("geometry", "screen", "confirm", "dynamics")},
-                     indent=1))
+    print(
+        json.dumps({k: chosen[k] for k in ("geometry", "screen", "confirm", "dynamics")}, indent=1)
+    )
 
 
 if __name__ == "__main__":

@@ -21,9 +21,9 @@ from terl.analysis.claims import fig5_claims, first50, overall_per_seed
 from terl.analysis.history import lock_ins
 from terl.analysis.summary import curves
 from terl.analysis.verdicts import table1
-from terl.studies.reproduce import reproduce
-from terl.experiments.store import load_results
 from terl.experiments.protocols import parse_seeds
+from terl.experiments.store import load_results
+from terl.studies.reproduce import reproduce
 
 EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved")
 #: candidate -> the --set overrides on top of `reproduce`; R0-R3: D39 (a copy after any
@@ -31,24 +31,35 @@ EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved")
 CANDIDATES = {
     "R0": ("agent.recruit_copy=false", "agent.baseline_rate='one'", "agent.failure_memory=1.0"),
     "R1": ("agent.recruit_copy=true", "agent.baseline_rate='one'", "agent.failure_memory=1.0"),
-    "R2": ("agent.recruit_copy=false", "agent.baseline_rate='main_expert'",
-           "agent.failure_memory=1.0"),
-    "R3": ("agent.recruit_copy=true", "agent.baseline_rate='main_expert'",
-           "agent.failure_memory=1.0"),
-    "R4": ("agent.recruit_copy=true", "agent.baseline_rate='main_expert'",
-           "agent.failure_memory=0.1"),
+    "R2": (
+        "agent.recruit_copy=false",
+        "agent.baseline_rate='main_expert'",
+        "agent.failure_memory=1.0",
+    ),
+    "R3": (
+        "agent.recruit_copy=true",
+        "agent.baseline_rate='main_expert'",
+        "agent.failure_memory=1.0",
+    ),
+    "R4": (
+        "agent.recruit_copy=true",
+        "agent.baseline_rate='main_expert'",
+        "agent.failure_memory=0.1",
+    ),
 }
 
 
 def score(tables) -> dict:
-    mean = {(test, m): float(overall_per_seed(tables[test], m).mean())
-            for test in ("six-tasks", "interleaved") for m in ("SIM", "EXP", "TERL", "TERLs")}
+    mean = {
+        (test, m): float(overall_per_seed(tables[test], m).mean())
+        for test in ("six-tasks", "interleaved")
+        for m in ("SIM", "EXP", "TERL", "TERLs")
+    }
     first = {}
     for test in ("same", "similar"):
         learn = curves(tables[test])
         task = next(t for (_, b, t) in learn if b == 0)
-        first[test] = {m: float(first50(learn, m, 0, task).mean())
-                       for m in ("SIM", "EXP", "TERL")}
+        first[test] = {m: float(first50(learn, m, 0, task).mean()) for m in ("SIM", "EXP", "TERL")}
     locked = lock_ins(tables["six-tasks"]) + lock_ins(tables["interleaved"])
     targets = {
         "a six TERL<EXP": mean["six-tasks", "TERL"] < mean["six-tasks", "EXP"],
@@ -57,17 +68,23 @@ def score(tables) -> dict:
         "d interleaved TERL<EXP": mean["interleaved", "TERL"] < mean["interleaved", "EXP"],
         "e interleaved TERLs<TERL": mean["interleaved", "TERLs"] < mean["interleaved", "TERL"],
         "f no lock-in": not locked,
-        "g first task TERL<=EXP,SIM": all(f["TERL"] <= min(f["EXP"], f["SIM"])
-                                          for f in first.values()),
+        "g first task TERL<=EXP,SIM": all(
+            f["TERL"] <= min(f["EXP"], f["SIM"]) for f in first.values()
+        ),
     }
     cells = [c for c in table1(tables) if c["test"] in ("same", "similar", "different")]
-    return {"table1_mismatches": [f"{c['test']} {c['model']} {c['criterion']}" for c in cells
-                                  if c["match"] is False],
-            "fig5": {c["claim"]: c["holds"] for c in fig5_claims(tables)},
-            "targets": targets, "n_targets": sum(targets.values()),
-            "terl_mean": (mean["six-tasks", "TERL"] + mean["interleaved", "TERL"]) / 2,
-            "means": {f"{t} {m}": v for (t, m), v in mean.items()}, "first_task": first,
-            "lock_ins": locked}
+    return {
+        "table1_mismatches": [
+            f"{c['test']} {c['model']} {c['criterion']}" for c in cells if c["match"] is False
+        ],
+        "fig5": {c["claim"]: c["holds"] for c in fig5_claims(tables)},
+        "targets": targets,
+        "n_targets": sum(targets.values()),
+        "terl_mean": (mean["six-tasks", "TERL"] + mean["interleaved", "TERL"]) / 2,
+        "means": {f"{t} {m}": v for (t, m), v in mean.items()},
+        "first_task": first,
+        "lock_ins": locked,
+    }
 
 
 def choose(scores: dict) -> str | None:
@@ -75,12 +92,20 @@ def choose(scores: dict) -> str | None:
     claims that hold for R0 hold), most targets, then the lower TERL mean, then fewer
     switches on."""
     held_by_r0 = {k for k, v in scores["R0"]["fig5"].items() if v}
-    admissible = [c for c in scores if not scores[c]["table1_mismatches"]
-                  and all(scores[c]["fig5"][k] for k in held_by_r0)]
-    switches = {c: sum(o.endswith(("true", "'main_expert'", "=0.1")) for o in CANDIDATES[c])
-                for c in CANDIDATES}
-    return min(admissible, key=lambda c: (-scores[c]["n_targets"], scores[c]["terl_mean"],
-                                          switches[c]), default=None)
+    admissible = [
+        c
+        for c in scores
+        if not scores[c]["table1_mismatches"] and all(scores[c]["fig5"][k] for k in held_by_r0)
+    ]
+    switches = {
+        c: sum(o.endswith(("true", "'main_expert'", "=0.1")) for o in CANDIDATES[c])
+        for c in CANDIDATES
+    }
+    return min(
+        admissible,
+        key=lambda c: (-scores[c]["n_targets"], scores[c]["terl_mean"], switches[c]),
+        default=None,
+    )
 
 
 def main():
@@ -88,8 +113,9 @@ def main():
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--seeds", default="0-9")
     parser.add_argument("--score-only", action="store_true")
-    parser.add_argument("--run", help="comma-separated candidates to run (default: all); the "
-                                      "others are only scored")
+    parser.add_argument(
+        "--run", help="comma-separated candidates to run (default: all); the others are only scored"
+    )
     args = parser.parse_args()
     seeds = parse_seeds(args.seeds)
     to_run = set(args.run.split(",")) if args.run else set(CANDIDATES)
@@ -97,18 +123,26 @@ def main():
     for name, overrides in CANDIDATES.items():
         out = args.out / name
         if not args.score_only and name in to_run:
-            reproduce(out, EXPERIMENTS, seeds, overrides=overrides,
-                      command=f"tools/select_defaults.py ({name})")
+            reproduce(
+                out,
+                EXPERIMENTS,
+                seeds,
+                overrides=overrides,
+                command=f"tools/select_defaults.py ({name})",
+            )
         scores[name] = score({e: load_results(out / e) for e in EXPERIMENTS})
     winner = choose(scores)
     for name, s in scores.items():
-        print(f"{name} {' '.join(CANDIDATES[name])}: Table 1 mismatches "
-              f"{s['table1_mismatches'] or 'none'}; targets {s['n_targets']}/7 "
-              f"{[k for k, v in s['targets'].items() if not v]} missed; TERL mean "
-              f"{s['terl_mean']:.1f}; lock-ins {len(s['lock_ins'])}; Fig. 5 {s['fig5']}")
+        print(
+            f"{name} {' '.join(CANDIDATES[name])}: Table 1 mismatches "
+            f"{s['table1_mismatches'] or 'none'}; targets {s['n_targets']}/7 "
+            f"{[k for k, v in s['targets'].items() if not v]} missed; TERL mean "
+            f"{s['terl_mean']:.1f}; lock-ins {len(s['lock_ins'])}; Fig. 5 {s['fig5']}"
+        )
     print(f"chosen: {winner}")
-    (args.out / "selection.json").write_text(json.dumps({"seeds": list(seeds), "scores": scores,
-                                                         "chosen": winner}, indent=2))
+    (args.out / "selection.json").write_text(
+        json.dumps({"seeds": list(seeds), "scores": scores, "chosen": winner}, indent=2)
+    )
 
 
 if __name__ == "__main__":

@@ -25,49 +25,64 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from terl.analysis.claims import all_claims, fig5_claims, overall_per_seed  # noqa: E402
-from terl.analysis.history import lock_ins  # noqa: E402
-from terl.analysis.stats import t_interval  # noqa: E402
-from terl.analysis.verdicts import table1  # noqa: E402
-from terl.experiments.protocols import parse_seeds  # noqa: E402
-from terl.studies.reproduce import SENSITIVITY_FIGURE  # noqa: E402
-from terl.studies.sweep import Sweep, grid_file_variants, run_sweeps  # noqa: E402
+from terl.analysis.claims import all_claims, fig5_claims, overall_per_seed
+from terl.analysis.history import lock_ins
+from terl.analysis.stats import t_interval
+from terl.analysis.verdicts import table1
+from terl.experiments.protocols import parse_seeds
+from terl.studies.reproduce import SENSITIVITY_FIGURE
+from terl.studies.sweep import Sweep, grid_file_variants, run_sweeps
 
 GRID = Path(__file__).with_name("transfer_candidates.toml")
 TESTS = ("same", "similar", "different", "six-tasks", "interleaved")
 #: D75's score: claim keys of the claims report, plus "no lock-in"
-SCORED = ("six_tasks_TERL<EXP", "interleaved_TERL<EXP", "six TERLs<TERL mean",
-          "interleaved TERLs<TERL mean", "no TERL lock-in", "six_tasks_transfer_A->C",
-          "six_tasks_transfer_A->E", "six_tasks_transfer_B->D", "six_tasks_transfer_B->F")
+SCORED = (
+    "six_tasks_TERL<EXP",
+    "interleaved_TERL<EXP",
+    "six TERLs<TERL mean",
+    "interleaved TERLs<TERL mean",
+    "no TERL lock-in",
+    "six_tasks_transfer_A->C",
+    "six_tasks_transfer_A->E",
+    "six_tasks_transfer_B->D",
+    "six_tasks_transfer_B->F",
+)
 MODELS = ("SIM", "EXP", "TERL", "TERLs")
 
 
 def score(tables: dict) -> dict:
     """One candidate's admissibility inputs and score (D75)."""
     claims = {c["claim"]: c for c in all_claims(tables)}
-    mean = {(t, m): float(overall_per_seed(tables[t], m).mean())
-            for t in ("six-tasks", "interleaved") for m in MODELS}
+    mean = {
+        (t, m): float(overall_per_seed(tables[t], m).mean())
+        for t in ("six-tasks", "interleaved")
+        for m in MODELS
+    }
     locked = lock_ins(tables["six-tasks"]) + lock_ins(tables["interleaved"])
-    held = {"six TERLs<TERL mean": mean["six-tasks", "TERLs"] < mean["six-tasks", "TERL"],
-            "interleaved TERLs<TERL mean":
-                mean["interleaved", "TERLs"] < mean["interleaved", "TERL"],
-            "no TERL lock-in": not locked}
+    held = {
+        "six TERLs<TERL mean": mean["six-tasks", "TERLs"] < mean["six-tasks", "TERL"],
+        "interleaved TERLs<TERL mean": mean["interleaved", "TERLs"] < mean["interleaved", "TERL"],
+        "no TERL lock-in": not locked,
+    }
     held.update({k: bool(claims[k]["holds"]) for k in SCORED if k in claims})
     cells = [c for c in table1(tables) if c["test"] in ("same", "similar", "different")]
-    return {"table1_mismatches": [f"{c['test']} {c['model']} {c['criterion']}" for c in cells
-                                  if c["match"] is False],
-            "fig5": {c["claim"]: c["holds"] for c in fig5_claims(tables)},
-            "scored": {k: held.get(k, False) for k in SCORED},
-            "score": sum(held.get(k, False) for k in SCORED),
-            "claims_held": sum(bool(c["holds"]) for c in claims.values()),
-            "claims": len(claims),
-            "terl_mean": (mean["six-tasks", "TERL"] + mean["interleaved", "TERL"]) / 2,
-            "means": {f"{t} {m}": v for (t, m), v in mean.items()},
-            "lock_ins": [list(x) for x in locked],
-            "difference": differences(tables)}
+    return {
+        "table1_mismatches": [
+            f"{c['test']} {c['model']} {c['criterion']}" for c in cells if c["match"] is False
+        ],
+        "fig5": {c["claim"]: c["holds"] for c in fig5_claims(tables)},
+        "scored": {k: held.get(k, False) for k in SCORED},
+        "score": sum(held.get(k, False) for k in SCORED),
+        "claims_held": sum(bool(c["holds"]) for c in claims.values()),
+        "claims": len(claims),
+        "terl_mean": (mean["six-tasks", "TERL"] + mean["interleaved", "TERL"]) / 2,
+        "means": {f"{t} {m}": v for (t, m), v in mean.items()},
+        "lock_ins": [list(x) for x in locked],
+        "difference": differences(tables),
+    }
 
 
 def differences(tables: dict) -> dict:
@@ -99,11 +114,21 @@ def ranking(scores: dict) -> list[str]:
     fewer fields changed from K0)."""
     first = VARIANTS[0].name
     held_by_first = {k for k, v in scores[first]["fig5"].items() if v}
-    admissible = [c for c in scores if not scores[c]["table1_mismatches"]
-                  and all(scores[c]["fig5"][k] for k in held_by_first)]
+    admissible = [
+        c
+        for c in scores
+        if not scores[c]["table1_mismatches"] and all(scores[c]["fig5"][k] for k in held_by_first)
+    ]
     changed = {v.name: n_changed(v) for v in VARIANTS}
-    return sorted(admissible, key=lambda c: (-scores[c]["score"], -scores[c]["claims_held"],
-                                             scores[c]["terl_mean"], changed[c]))
+    return sorted(
+        admissible,
+        key=lambda c: (
+            -scores[c]["score"],
+            -scores[c]["claims_held"],
+            scores[c]["terl_mean"],
+            changed[c],
+        ),
+    )
 
 
 def sensitivity_figure(scores: dict, path: Path) -> None:
@@ -112,16 +137,24 @@ def sensitivity_figure(scores: dict, path: Path) -> None:
     for ax, test in zip(axes, TESTS):
         d = [scores[n]["difference"][test] for n in names]
         y = np.arange(len(names))
-        ax.errorbar([x["mean"] for x in d], y,
-                    xerr=[[x["mean"] - x["low"] for x in d], [x["high"] - x["mean"] for x in d]],
-                    fmt="o", color="k", capsize=3)
+        ax.errorbar(
+            [x["mean"] for x in d],
+            y,
+            xerr=[[x["mean"] - x["low"] for x in d], [x["high"] - x["mean"] for x in d]],
+            fmt="o",
+            color="k",
+            capsize=3,
+        )
         ax.axvline(0, color="grey", lw=0.8)
         ax.set_yticks(y, names)
         ax.invert_yaxis()
         ax.set_title(test)
         ax.set_xlabel("TERL − EXP [steps]")
-    fig.suptitle("D75 candidates: TERL − EXP (second task's first 50 trials; six-task and "
-                 "interleaved: every trial), mean and 95% t interval over seeds", fontsize=9)
+    fig.suptitle(
+        "D75 candidates: TERL − EXP (second task's first 50 trials; six-task and "
+        "interleaved: every trial), mean and 95% t interval over seeds",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -135,31 +168,44 @@ def main():
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--seeds", default="0-9")
     parser.add_argument("--workers", type=int)
-    parser.add_argument("--write-docs", action="store_true",
-                        help="also copy the sensitivity figure and the scores into docs/")
+    parser.add_argument(
+        "--write-docs",
+        action="store_true",
+        help="also copy the sensitivity figure and the scores into docs/",
+    )
     args = parser.parse_args()
     seeds = parse_seeds(args.seeds)
-    sweeps = [(Sweep(test, VARIANTS, "reproduce", tuple(seeds), MODELS, None, (), BASELINE),
-               args.out / test) for test in TESTS]
+    sweeps = [
+        (
+            Sweep(test, VARIANTS, "reproduce", tuple(seeds), MODELS, None, (), BASELINE),
+            args.out / test,
+        )
+        for test in TESTS
+    ]
     results = run_sweeps(sweeps, args.workers, label="select", summary=False)
-    scores = {v.name: score({test: results[args.out / test][v.name] for test in TESTS})
-              for v in VARIANTS}
+    scores = {
+        v.name: score({test: results[args.out / test][v.name] for test in TESTS}) for v in VARIANTS
+    }
     order = ranking(scores)
     for name, s in scores.items():
         missed = [k for k, v in s["scored"].items() if not v]
-        print(f"{name}: Table 1 mismatches {s['table1_mismatches'] or 'none'}; score "
-              f"{s['score']}/{len(SCORED)} (missed {missed}); claims {s['claims_held']}/"
-              f"{s['claims']}; TERL mean {s['terl_mean']:.1f}; lock-ins {len(s['lock_ins'])}; "
-              f"Fig. 5 {s['fig5']}")
+        print(
+            f"{name}: Table 1 mismatches {s['table1_mismatches'] or 'none'}; score "
+            f"{s['score']}/{len(SCORED)} (missed {missed}); claims {s['claims_held']}/"
+            f"{s['claims']}; TERL mean {s['terl_mean']:.1f}; lock-ins {len(s['lock_ins'])}; "
+            f"Fig. 5 {s['fig5']}"
+        )
     print(f"ranking (admissible, best first): {order}")
     sensitivity_figure(scores, args.out / "sensitivity.png")
     if args.write_docs:
         import shutil
+
         docs = Path(__file__).resolve().parents[1] / "docs"
         shutil.copy(args.out / "sensitivity.png", docs / "figures" / SENSITIVITY_FIGURE)
         shutil.copy(args.out / "selection.json", docs / "d75_selection.json")
-    (args.out / "selection.json").write_text(json.dumps(
-        {"seeds": list(seeds), "scores": scores, "ranking": order}, indent=2))
+    (args.out / "selection.json").write_text(
+        json.dumps({"seeds": list(seeds), "scores": scores, "ranking": order}, indent=2)
+    )
 
 
 if __name__ == "__main__":

@@ -13,8 +13,15 @@ from __future__ import annotations
 
 import sys
 
-from terl.analysis.transfer_geometry import UNTRAINED_POSTURE, check_six_targets, \
-    derive_six_targets, distance, geometry_rows, posture, similar_step
+from terl.analysis.transfer_geometry import (
+    UNTRAINED_POSTURE,
+    check_six_targets,
+    derive_six_targets,
+    distance,
+    geometry_rows,
+    posture,
+    similar_step,
+)
 from terl.config import FOUR_TARGETS, SIX_TARGETS_SPEC, SIX_TARGETS_TRANSFER
 
 
@@ -22,12 +29,16 @@ def table(name: str, targets: dict) -> None:
     print(f"\n{name}")
     for task, xy in targets.items():
         p = posture(xy)
-        print(f"  {task}  target ({xy[0]:+.3f}, {xy[1]:+.3f}) m  posture ({p[0]:.3f}, "
-              f"{p[1]:.3f})  from u0 {distance(p, UNTRAINED_POSTURE):.3f}")
+        print(
+            f"  {task}  target ({xy[0]:+.3f}, {xy[1]:+.3f}) m  posture ({p[0]:.3f}, "
+            f"{p[1]:.3f})  from u0 {distance(p, UNTRAINED_POSTURE):.3f}"
+        )
     for r in geometry_rows(targets, tuple("ABCDEF")):
-        print(f"  {r['task']} <- {r['source']}: {r['to_source']:.3f} from its source, "
-              f"{r['to_untrained']:.3f} from u0 (ratio {r['to_untrained'] / r['to_source']:.1f});"
-              f" nearest earlier task {r['nearest_earlier']}")
+        print(
+            f"  {r['task']} <- {r['source']}: {r['to_source']:.3f} from its source, "
+            f"{r['to_untrained']:.3f} from u0 (ratio {r['to_untrained'] / r['to_source']:.1f});"
+            f" nearest earlier task {r['nearest_earlier']}"
+        )
     failures = check_six_targets(targets)
     print("  D74's checks: " + ("pass" if not failures else "; ".join(failures)))
 
@@ -36,8 +47,10 @@ def four_target_tests() -> None:
     print("\nfour-target tests (Sec. 3.2) under the same measure")
     for test, (first, second) in {"same": "AB", "similar": "CD", "different": "AD"}.items():
         a, b = posture(FOUR_TARGETS[first]), posture(FOUR_TARGETS[second])
-        print(f"  {test}: {first} -> {second}: {distance(a, b):.3f} from the source, "
-              f"{distance(b, UNTRAINED_POSTURE):.3f} from u0")
+        print(
+            f"  {test}: {first} -> {second}: {distance(a, b):.3f} from the source, "
+            f"{distance(b, UNTRAINED_POSTURE):.3f} from u0"
+        )
 
 
 def main() -> int:
@@ -48,8 +61,10 @@ def main() -> int:
     four_target_tests()
     ok = not check_six_targets(derived) and derived == SIX_TARGETS_TRANSFER
     if derived != SIX_TARGETS_TRANSFER:
-        print(f"\nterl.config.SIX_TARGETS_TRANSFER = {SIX_TARGETS_TRANSFER} is not the rule's "
-              f"output {derived}")
+        print(
+            f"\nterl.config.SIX_TARGETS_TRANSFER = {SIX_TARGETS_TRANSFER} is not the rule's "
+            f"output {derived}"
+        )
     return 0 if ok else 1
 
 

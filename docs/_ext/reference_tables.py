@@ -17,45 +17,70 @@ def _cell(text) -> str:
 
 def _config_fields() -> str:
     from terl.config import field_docs
+
     rows = ["| field | default | meaning |", "|---|---|---|"]
-    rows += [f"| `{key}` | `{_cell(default)}` | {_cell(doc)} |" for key, default, doc in field_docs()]
+    rows += [
+        f"| `{key}` | `{_cell(default)}` | {_cell(doc)} |" for key, default, doc in field_docs()
+    ]
     return "\n".join(rows)
 
 
 def _presets() -> str:
     from terl.config import PRESETS
+
     names = list(PRESETS)
-    rows = ["| field | " + " | ".join(f"`{n}`" for n in names) + " |",
-            "|---|" + "---|" * len(names)]
+    rows = [
+        "| field | " + " | ".join(f"`{n}`" for n in names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
     for key in PRESETS[names[0]]:
-        rows.append(f"| `agent.{key}` | " + " | ".join(f"`{PRESETS[n][key]!r}`" for n in names)
-                    + " |")
+        rows.append(
+            f"| `agent.{key}` | " + " | ".join(f"`{PRESETS[n][key]!r}`" for n in names) + " |"
+        )
     return "\n".join(rows)
 
 
 def _protocols() -> str:
     from terl.experiments.protocols import PROTOCOLS
-    rows = ["| experiment | tasks and trials | models | E | paper | protocol's own fields |",
-            "|---|---|---|---|---|---|"]
+
+    rows = [
+        "| experiment | tasks and trials | models | E | paper | protocol's own fields |",
+        "|---|---|---|---|---|---|",
+    ]
     for p in PROTOCOLS.values():
-        tasks = " → ".join(f"{t} {n}" for t, n in zip(p.tasks, p.trials_per_task)) \
-            if p.schedule == "sequential" else f"{', '.join(p.tasks)}: {p.trials_per_task[0]} interleaved"
+        tasks = (
+            " → ".join(f"{t} {n}" for t, n in zip(p.tasks, p.trials_per_task))
+            if p.schedule == "sequential"
+            else f"{', '.join(p.tasks)}: {p.trials_per_task[0]} interleaved"
+        )
         own = ", ".join(f"`{o}`" for o in p.overrides) or "—"
-        rows.append(f"| `{p.name}` | {tasks} | {', '.join(p.models)} | {p.n_experts} | "
-                    f"{p.figures} | {own} |")
+        rows.append(
+            f"| `{p.name}` | {tasks} | {', '.join(p.models)} | {p.n_experts} | "
+            f"{p.figures} | {own} |"
+        )
     return "\n".join(rows)
 
 
 def _cli() -> str:
     import click
+
     from terl.cli import main
+
     parts = []
     for name, command in sorted(main.commands.items()):
         ctx = click.Context(command, info_name=f"terl {name}")
         usage = " ".join(command.collect_usage_pieces(ctx))
         summary = (command.help or "").strip().split("\n\n")[0].replace("\n", " ")
-        parts += [f"### `terl {name}`", "", _cell(summary), "", f"`terl {name} {usage}`", "",
-                  "| argument or option | meaning |", "|---|---|"]
+        parts += [
+            f"### `terl {name}`",
+            "",
+            _cell(summary),
+            "",
+            f"`terl {name} {usage}`",
+            "",
+            "| argument or option | meaning |",
+            "|---|---|",
+        ]
         for param in command.params:
             if isinstance(param, click.Argument):
                 choices = getattr(param.type, "choices", None)
@@ -69,8 +94,12 @@ def _cli() -> str:
     return "\n".join(parts)
 
 
-MARKERS = {"<!-- terl:config-fields -->": _config_fields, "<!-- terl:presets -->": _presets,
-           "<!-- terl:protocols -->": _protocols, "<!-- terl:cli -->": _cli}
+MARKERS = {
+    "<!-- terl:config-fields -->": _config_fields,
+    "<!-- terl:presets -->": _presets,
+    "<!-- terl:protocols -->": _protocols,
+    "<!-- terl:cli -->": _cli,
+}
 
 
 def on_page_markdown(markdown: str, **kwargs) -> str:

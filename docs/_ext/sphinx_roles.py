@@ -44,7 +44,7 @@ class SphinxRoles(griffe.Extension):
         candidates = [name]
         try:
             candidates.insert(0, scope.resolve(name))
-        except Exception:  # noqa: BLE001 - not in scope: try the name as a full path
+        except Exception:
             pass
         if not name.startswith("terl"):
             candidates.append(f"{scope.module.path}.{name}")
@@ -53,7 +53,7 @@ class SphinxRoles(griffe.Extension):
                 target = self.pkg.modules_collection.get_member(path)
                 if target.is_alias:
                     target = target.final_target
-            except Exception:  # noqa: BLE001 - unknown or unresolvable
+            except Exception:
                 continue
             if target.path.startswith("terl") and _public(target.path):
                 return target.path

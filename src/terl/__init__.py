@@ -16,16 +16,26 @@ The agent on any multi-task Gymnasium environment::
     table = train(agent, env, tasks=["C", "D"], trials=[400, 400])
 """
 
+from . import envs  # noqa: F401  (registers the Gymnasium environments)
 from ._version import __version__
+from .agent import TERL
+from .analysis.summary import summary_table
+from .config import Config, ConfigError
+from .experiments.protocols import PROTOCOLS, make_config
+from .experiments.runner import run_experiment
+from .experiments.store import load_results
+from .train import Callback, train
 
-from .config import Config, ConfigError  # noqa: E402
-from .experiments.protocols import PROTOCOLS, make_config  # noqa: E402
-from .experiments.runner import run_experiment  # noqa: E402
-from .experiments.store import load_results  # noqa: E402
-from .analysis.summary import summary_table  # noqa: E402
-from . import envs  # noqa: E402,F401  (registers the Gymnasium environments)
-from .agent import TERL  # noqa: E402
-from .train import Callback, train  # noqa: E402
-
-__all__ = ["Config", "ConfigError", "PROTOCOLS", "make_config", "run_experiment", "load_results",
-           "summary_table", "TERL", "train", "Callback", "__version__"]
+__all__ = [
+    "PROTOCOLS",
+    "TERL",
+    "Callback",
+    "Config",
+    "ConfigError",
+    "__version__",
+    "load_results",
+    "make_config",
+    "run_experiment",
+    "summary_table",
+    "train",
+]

@@ -71,25 +71,32 @@ else:
     @intrinsic
     def fma(typingctx, a, b, c):
         """a b + c, rounded once (LLVM's ``llvm.fma.f64``)."""
+
         def codegen(context, builder, signature, args):
             d = ir.DoubleType()
-            f = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
-                                               "llvm.fma.f64")
+            f = cgutils.get_or_insert_function(
+                builder.module, ir.FunctionType(d, [d, d, d]), "llvm.fma.f64"
+            )
             return builder.call(f, args)
+
         return types.float64(types.float64, types.float64, types.float64), codegen
 
     @intrinsic
     def as_uint64(typingctx, x):
         """The bits of the double ``x``."""
+
         def codegen(context, builder, signature, args):
             return builder.bitcast(args[0], ir.IntType(64))
+
         return types.uint64(types.float64), codegen
 
     @intrinsic
     def as_double(typingctx, u):
         """The double whose bits are ``u``."""
+
         def codegen(context, builder, signature, args):
             return builder.bitcast(args[0], ir.DoubleType())
+
         return types.float64(types.uint64), codegen
 
     U = np.uint64

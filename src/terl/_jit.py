@@ -50,5 +50,6 @@ def jit(function=None, *, inline=False, nrt=True):
         return function
     numba.config.CACHE_DIR = CACHE_DIR  # read when the dispatcher picks its cache locator
     # fastmath stays off: IEEE semantics keep compiled and reference within 1e-10.
-    return numba.njit(cache=True, fastmath=False, nogil=True, _nrt=nrt,
-                      inline="always" if inline else "never")(function)
+    return numba.njit(
+        cache=True, fastmath=False, nogil=True, _nrt=nrt, inline="always" if inline else "never"
+    )(function)

@@ -34,9 +34,11 @@ def project_docs_dir() -> Path:
     """The ``docs/`` folder of the source checkout terl runs from (``--write-docs``)."""
     root = PACKAGE_DIR.parents[1]
     if not (root / "pyproject.toml").is_file() or not (root / "docs").is_dir():
-        raise FileNotFoundError(f"terl runs from {PACKAGE_DIR}, which is not inside a source "
-                                f"checkout with a docs/ folder: --write-docs needs one (or name "
-                                f"a file with --results-md)")
+        raise FileNotFoundError(
+            f"terl runs from {PACKAGE_DIR}, which is not inside a source "
+            f"checkout with a docs/ folder: --write-docs needs one (or name "
+            f"a file with --results-md)"
+        )
     return root / "docs"
 
 

@@ -18,8 +18,11 @@ MAX_FEATURES = 2_000_000
 
 def _finite_box_keys(space) -> list[str]:
     """The entries of a ``Dict`` space that are ``Box`` es with finite bounds, in key order."""
-    return [k for k, s in space.spaces.items() if isinstance(s, spaces.Box)
-            and np.all(np.isfinite(s.low)) and np.all(np.isfinite(s.high))]
+    return [
+        k
+        for k, s in space.spaces.items()
+        if isinstance(s, spaces.Box) and np.all(np.isfinite(s.low)) and np.all(np.isfinite(s.high))
+    ]
 
 
 def observation_inputs(space, feature_range=None):
@@ -31,29 +34,41 @@ def observation_inputs(space, feature_range=None):
     """
     if isinstance(space, spaces.Dict):
         if feature_range is not None:
-            raise ConfigError("feature_range is only for a Box observation space; for a Dict "
-                              "space pass a feature_map")
+            raise ConfigError(
+                "feature_range is only for a Box observation space; for a Dict "
+                "space pass a feature_map"
+            )
         keys = _finite_box_keys(space)
         if not keys:
-            raise ConfigError(f"the observation space {space} has no Box entry with finite "
-                              f"bounds to build eq. 1's grid on: pass a feature_map")
+            raise ConfigError(
+                f"the observation space {space} has no Box entry with finite "
+                f"bounds to build eq. 1's grid on: pass a feature_map"
+            )
         low = np.concatenate([np.asarray(space[k].low, float).ravel() for k in keys])
         high = np.concatenate([np.asarray(space[k].high, float).ravel() for k in keys])
         return keys, low, high
     if isinstance(space, spaces.Box):
         low, high = np.asarray(space.low, float).ravel(), np.asarray(space.high, float).ravel()
         if feature_range is not None:
-            low, high = feature_range_arrays(feature_range, int(np.prod(space.shape)), "observation entry")
+            low, high = feature_range_arrays(
+                feature_range, int(np.prod(space.shape)), "observation entry"
+            )
         unbounded = np.flatnonzero(~(np.isfinite(low) & np.isfinite(high)))
         if unbounded.size:
-            raise ConfigError(f"observation entries {unbounded.tolist()} have no finite bounds: "
-                              f"pass feature_range=(low, high) or a feature_map")
+            raise ConfigError(
+                f"observation entries {unbounded.tolist()} have no finite bounds: "
+                f"pass feature_range=(low, high) or a feature_map"
+            )
         if np.any(high <= low):
-            raise ConfigError(f"feature range low {low.tolist()} must lie below high "
-                              f"{high.tolist()} in every entry")
+            raise ConfigError(
+                f"feature range low {low.tolist()} must lie below high "
+                f"{high.tolist()} in every entry"
+            )
         return "box", low, high
-    raise ConfigError(f"observation space {space} is not supported: use a Box or a Dict of Boxes "
-                      f"(or pass a feature_map)")
+    raise ConfigError(
+        f"observation space {space} is not supported: use a Box or a Dict of Boxes "
+        f"(or pass a feature_map)"
+    )
 
 
 def feature_range_arrays(feature_range, n: int, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -61,26 +76,36 @@ def feature_range_arrays(feature_range, n: int, what: str) -> tuple[np.ndarray, 
     try:
         low, high = (np.asarray(x, float).ravel() for x in feature_range)
     except (TypeError, ValueError):
-        raise ConfigError(f"feature_range = {feature_range!r} is not allowed: give (low, high), "
-                          f"two arrays of {n} numbers") from None
+        raise ConfigError(
+            f"feature_range = {feature_range!r} is not allowed: give (low, high), "
+            f"two arrays of {n} numbers"
+        ) from None
     if low.shape != (n,) or high.shape != (n,):
-        raise ConfigError(f"feature_range needs two arrays of {n} entries (one per {what}); got "
-                          f"{low.shape[0]} and {high.shape[0]}")
+        raise ConfigError(
+            f"feature_range needs two arrays of {n} entries (one per {what}); got "
+            f"{low.shape[0]} and {high.shape[0]}"
+        )
     if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(high > low)):
-        raise ConfigError(f"feature_range low {low.tolist()} must be finite and below high "
-                          f"{high.tolist()} in every entry")
+        raise ConfigError(
+            f"feature_range low {low.tolist()} must be finite and below high "
+            f"{high.tolist()} in every entry"
+        )
     return low, high
 
 
 def action_bounds(space) -> tuple[np.ndarray, np.ndarray]:
     """The affine map of TERL's [0, 1] outputs: (low, high) of a bounded Box."""
     if not isinstance(space, spaces.Box):
-        raise ConfigError(f"action space {space} is not supported: TERL's actions are "
-                          f"continuous (a Box with finite bounds)")
+        raise ConfigError(
+            f"action space {space} is not supported: TERL's actions are "
+            f"continuous (a Box with finite bounds)"
+        )
     low, high = np.asarray(space.low, float).ravel(), np.asarray(space.high, float).ravel()
     if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
-        raise ConfigError(f"action space {space} has infinite bounds: TERL maps its [0, 1] "
-                          f"outputs onto a bounded Box")
+        raise ConfigError(
+            f"action space {space} has infinite bounds: TERL maps its [0, 1] "
+            f"outputs onto a bounded Box"
+        )
     return low, high
 
 

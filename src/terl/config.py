@@ -34,8 +34,9 @@ class ConfigError(ValueError):
 #: a name that becomes a file or directory name (experiment, task, sweep variant): no
 #: '/', no '..', not absolute, no NUL, so it cannot leave the directory it is written in
 PATH_PART = re.compile(r"[A-Za-z0-9][A-Za-z0-9._=+,-]*")
-PATH_PART_ALLOWED = ("letters, digits and . _ = + , - starting with a letter or digit (it "
-                     "names a file or directory)")
+PATH_PART_ALLOWED = (
+    "letters, digits and . _ = + , - starting with a letter or digit (it names a file or directory)"
+)
 
 
 def is_path_part(name) -> bool:
@@ -49,8 +50,10 @@ def check_path_part(name, what: str) -> None:
 
 def param(default, doc: str, allowed: str | None = None, check=None, choices=None):
     """A config field with its documentation and validation rule."""
-    return field(default=default, metadata={"doc": doc, "allowed": allowed, "check": check,
-                                            "choices": choices})
+    return field(
+        default=default,
+        metadata={"doc": doc, "allowed": allowed, "check": check, "choices": choices},
+    )
 
 
 def _positive(x):
@@ -79,12 +82,15 @@ class _Section:
             meta = f.metadata
             choices = meta.get("choices")
             if choices is not None and value not in choices:
-                raise ConfigError(f"{self._name}.{f.name} = {value!r} is not allowed: "
-                                  f"choose one of {', '.join(map(repr, choices))}")
+                raise ConfigError(
+                    f"{self._name}.{f.name} = {value!r} is not allowed: "
+                    f"choose one of {', '.join(map(repr, choices))}"
+                )
             check = meta.get("check")
             if check is not None and not check(value):
-                raise ConfigError(f"{self._name}.{f.name} = {value!r} is not allowed: "
-                                  f"must be {meta['allowed']}")
+                raise ConfigError(
+                    f"{self._name}.{f.name} = {value!r} is not allowed: must be {meta['allowed']}"
+                )
 
 
 def _is_number(x):
@@ -133,8 +139,9 @@ class ArmConfig(_Section):
     _name = "arm"
     M_s: float = param(0.9, "upper-arm mass M_s [kg] (unused by eq. 24)", "> 0", _positive)
     L_s: float = param(0.25, "upper-arm length L_s [m]", "> 0", _positive)
-    S_s: float = param(0.11, "shoulder to upper-arm centre of mass S_s [m] (unused by eq. 24)",
-                       "> 0", _positive)
+    S_s: float = param(
+        0.11, "shoulder to upper-arm centre of mass S_s [m] (unused by eq. 24)", "> 0", _positive
+    )
     I_s: float = param(0.065, "upper-arm rotational inertia I_s [kg m^2]", "> 0", _positive)
     B_s: float = param(0.08, "shoulder viscosity B_s [N m s/rad]", ">= 0", _non_negative)
     M_e: float = param(1.1, "forearm mass M_e [kg]", "> 0", _positive)
@@ -144,15 +151,27 @@ class ArmConfig(_Section):
     B_e: float = param(0.08, "elbow viscosity B_e [N m s/rad]", ">= 0", _non_negative)
     K_p: float = param(25.0, "PD proportional gain K_p, eq. 25 [N m/rad]", ">= 0", _non_negative)
     K_d: float = param(4.0, "PD derivative gain K_d, eq. 25 [N m s/rad]", ">= 0", _non_negative)
-    dt: float = param(0.01, "integration and control step [s] (one RK4 step per control step)",
-                      "> 0 and <= 0.1", lambda x: 0 < x <= 0.1)
-    shoulder_range_deg: tuple = param((-100.0, 30.0), "shoulder joint range [deg] "
-                                      "(0 = upper arm forward, anticlockwise positive)",
-                                      "[low, high] with low < high", _range_pair)
-    elbow_range_deg: tuple = param((0.0, 160.0), "elbow joint range [deg] (0 = straight arm)",
-                                   "[low, high] with low < high", _range_pair)
-    reach_radius: float = param(0.03, "hand-target distance that counts as reached [m]",
-                                "> 0", _positive)
+    dt: float = param(
+        0.01,
+        "integration and control step [s] (one RK4 step per control step)",
+        "> 0 and <= 0.1",
+        lambda x: 0 < x <= 0.1,
+    )
+    shoulder_range_deg: tuple = param(
+        (-100.0, 30.0),
+        "shoulder joint range [deg] (0 = upper arm forward, anticlockwise positive)",
+        "[low, high] with low < high",
+        _range_pair,
+    )
+    elbow_range_deg: tuple = param(
+        (0.0, 160.0),
+        "elbow joint range [deg] (0 = straight arm)",
+        "[low, high] with low < high",
+        _range_pair,
+    )
+    reach_radius: float = param(
+        0.03, "hand-target distance that counts as reached [m]", "> 0", _positive
+    )
     timeout: int = param(600, "trial timeout T' [steps] (Table 2)", ">= 1", lambda x: x >= 1)
 
 
@@ -161,16 +180,25 @@ class FeatureConfig(_Section):
     """State features, eq. 1 (docs/spec.md §2)."""
 
     _name = "features"
-    grid_size: int = param(21, "centres per joint (D = grid_size^2; Table 2: 21)", ">= 2",
-                           lambda x: x >= 2)
+    grid_size: int = param(
+        21, "centres per joint (D = grid_size^2; Table 2: 21)", ">= 2", lambda x: x >= 2
+    )
     sigma2: float = param(1.0, "width sigma_f^2 of eq. 1, in feature units", "> 0", _positive)
-    distance: str = param("euclidean", "'euclidean' (eq. 1 as printed, unsquared) or 'squared'",
-                          choices=("euclidean", "squared"))
-    units: str = param("degrees", "joint angle units of the feature space",
-                       choices=("degrees", "radians", "unit"))
-    tolerance: float = param(1e-12, "features below tolerance x the largest are set to 0 "
-                             "(error bound D x tolerance; 0 = dense, exact eq. 1)",
-                             ">= 0 and < 1e-3", lambda x: 0 <= x < 1e-3)
+    distance: str = param(
+        "euclidean",
+        "'euclidean' (eq. 1 as printed, unsquared) or 'squared'",
+        choices=("euclidean", "squared"),
+    )
+    units: str = param(
+        "degrees", "joint angle units of the feature space", choices=("degrees", "radians", "unit")
+    )
+    tolerance: float = param(
+        1e-12,
+        "features below tolerance x the largest are set to 0 "
+        "(error bound D x tolerance; 0 = dense, exact eq. 1)",
+        ">= 0 and < 1e-3",
+        lambda x: 0 <= x < 1e-3,
+    )
 
 
 @dataclass(frozen=True)
@@ -178,8 +206,9 @@ class AgentConfig(_Section):
     """TERL hyperparameters (Table 2) and every docs/spec.md §3 switch. Defaults: ``reproduce``."""
 
     _name = "agent"
-    n_experts: int = param(10, "E, experts in the actor and in the critic (TERL/TERLs)",
-                           ">= 1", lambda x: x >= 1)
+    n_experts: int = param(
+        10, "E, experts in the actor and in the critic (TERL/TERLs)", ">= 1", lambda x: x >= 1
+    )
     kappa: float = param(0.01, "soft-max temperature kappa, eqs. 3 and 9", "> 0", _positive)
     sigma2_actor_gating: float = param(0.5, "sigma_AG^2, eq. 14", "> 0", _positive)
     sigma2_critic_gating: float = param(0.5, "sigma_CG^2, eq. 19", "> 0", _positive)
@@ -188,81 +217,139 @@ class AgentConfig(_Section):
     eta_critic_gating: float = param(1.0, "eta^CG, eq. 21", ">= 0", _non_negative)
     eta_actor: float = param(1.2, "eta^A, eq. 18", ">= 0", _non_negative)
     eta_critic: float = param(0.012, "eta^C, eq. 22", ">= 0", _non_negative)
-    epsilon: float = param(10.0, "noise amplitude epsilon, eq. 23 (paper: 20; docs/spec.md "
-                           "§3.2: 10)", ">= 0", _non_negative)
+    epsilon: float = param(
+        10.0,
+        "noise amplitude epsilon, eq. 23 (paper: 20; docs/spec.md §3.2: 10)",
+        ">= 0",
+        _non_negative,
+    )
     tau: float = param(0.01, "noise filter constant tau, eq. 23", "in (0, 1)", _unit_interval_open)
-    exploitation_steps: int = param(100, "M, last step of the exploitation phase (Sec. 2.3.8)",
-                                    ">= 0", _non_negative)
+    exploitation_steps: int = param(
+        100, "M, last step of the exploitation phase (Sec. 2.3.8)", ">= 0", _non_negative
+    )
     v: float = param(0.95, "u_t during the exploitation phase", "in [0, 1]", lambda x: 0 <= x <= 1)
-    beta: float = param(0.03, "decay of u_t in the exploration phase", "in [0, 1]",
-                        lambda x: 0 <= x <= 1)
+    beta: float = param(
+        0.03, "decay of u_t in the exploration phase", "in [0, 1]", lambda x: 0 <= x <= 1
+    )
     zeta: float = param(6.0, "zeta of eq. 17", "> 1", lambda x: x > 1)
-    learning_ranks: int = param(4, "ranks 0 .. learning_ranks-1 learn, eq. 17 "
-                                "(4 gives the paper's 0.834, 0.139, 0.023, 0.004, 0, ...)",
-                                ">= 1", lambda x: x >= 1)
-    freeze_threshold: float = param(0.9, "prior above which an expert's learning rate is 0 "
-                                    "(Sec. 2.3.7)", "in (0, 1]", lambda x: 0 < x <= 1)
-    noise: str = param("centred", "executed action: 'centred' a = a^A + (1-u) a^N "
-                       "(docs/spec.md §3.2) or 'eq7' a = u a^A + (1-u) a^N (as printed)", choices=("centred", "eq7"))
-    learn_actor_bias: bool = param(True, "train the actor bias with eq. 18, feature = 1 "
-                                   "(docs/spec.md §3.1; printed eq. 18 has no bias update)")
-    learn_critic_bias: bool = param(False, "train the critic bias with eq. 22, feature = 1 "
-                                    "(off in both presets, as printed)")
-    eq16_posterior: str = param("h_t", "posterior in eq. 16: 'h_t' (docs/spec.md §3.3) or 'h_t-1' "
-                                "(as printed)", choices=("h_t", "h_t-1"))
-    freeze_scope: str = param("other_tasks", "Sec. 2.3.7 freezing keyed on the prior of "
-                              "'other_tasks' (already trained; frozen experts leave the eq. 17 "
-                              "ranking, docs/spec.md §3.4) or of the 'current_task' (literal)",
-                              choices=("other_tasks", "current_task"))
-    bootstrap_timeout: bool = param(False, "v_T = v(s_T) at timeout instead of 0 (eqs. 12-13 "
-                                    "set 0)")
+    learning_ranks: int = param(
+        4,
+        "ranks 0 .. learning_ranks-1 learn, eq. 17 "
+        "(4 gives the paper's 0.834, 0.139, 0.023, 0.004, 0, ...)",
+        ">= 1",
+        lambda x: x >= 1,
+    )
+    freeze_threshold: float = param(
+        0.9,
+        "prior above which an expert's learning rate is 0 (Sec. 2.3.7)",
+        "in (0, 1]",
+        lambda x: 0 < x <= 1,
+    )
+    noise: str = param(
+        "centred",
+        "executed action: 'centred' a = a^A + (1-u) a^N "
+        "(docs/spec.md §3.2) or 'eq7' a = u a^A + (1-u) a^N (as printed)",
+        choices=("centred", "eq7"),
+    )
+    learn_actor_bias: bool = param(
+        True,
+        "train the actor bias with eq. 18, feature = 1 "
+        "(docs/spec.md §3.1; printed eq. 18 has no bias update)",
+    )
+    learn_critic_bias: bool = param(
+        False, "train the critic bias with eq. 22, feature = 1 (off in both presets, as printed)"
+    )
+    eq16_posterior: str = param(
+        "h_t",
+        "posterior in eq. 16: 'h_t' (docs/spec.md §3.3) or 'h_t-1' (as printed)",
+        choices=("h_t", "h_t-1"),
+    )
+    freeze_scope: str = param(
+        "other_tasks",
+        "Sec. 2.3.7 freezing keyed on the prior of "
+        "'other_tasks' (already trained; frozen experts leave the eq. 17 "
+        "ranking, docs/spec.md §3.4) or of the 'current_task' (literal)",
+        choices=("other_tasks", "current_task"),
+    )
+    bootstrap_timeout: bool = param(
+        False, "v_T = v(s_T) at timeout instead of 0 (eqs. 12-13 set 0)"
+    )
     noise_reset: bool = param(True, "reset the noise generator a^N to 0 at each trial start")
-    recruit_copy: bool = param(True, "after a failed learning trial of a task that fails most "
-                               "of its trials (recruit_failure_rate), a task whose prior "
-                               "concentrates (> freeze_threshold) on an expert frozen for another "
-                               "task copies it into the free expert least used by other tasks "
-                               "and learns on the copy (D37; needs freeze_scope "
-                               "'other_tasks')")
-    failure_memory: float = param(0.1, "lambda of each task's running failure rate phi over its "
-                                  "learning trials, phi <- phi + lambda (failed - phi) "
-                                  "(D39b; 1 = the last trial only)", "in (0, 1]",
-                                  lambda x: 0 < x <= 1)
-    failure_exploration: bool = param(False, "each task's exploitation phase shrinks with its "
-                                      "failure rate phi: u_t = v only for t <= M (1 - phi), so "
-                                      "the exploration phase of Sec. 2.3.8 starts early in the "
-                                      "trials of a task that keeps failing, short trials "
-                                      "included (D62)")
-    failure_clock: bool = param(True, "the clock of Sec. 2.3.8's exploitation phase runs on "
-                                "across a task's learning trials that end by an event without "
-                                "reward (an obstacle, another target): the next trial starts "
-                                "as many steps into the schedule as that run of trials lasted, "
-                                "at most M (D71; no effect where trials end only on "
-                                "success or timeout, as in 2D)")
-    recruit_failure_rate: float = param(0.2, "recruit_copy acts only while the task's failure "
-                                        "rate phi exceeds this (D39b; 0.2 releases "
-                                        "near-miss lock-ins, D75)", "in [0, 1)",
-                                        lambda x: 0 <= x < 1)
-    gating_distance: str = param("unit", "units of eq. 14's distance ||a - a^A_e||: 'unit', "
-                                 "the actor's [0, 1] outputs, or 'plant', the plant's action "
-                                 "units (radians of desired joint angle on both arms; a Gymnasium "
-                                 "env's Box units), in which sigma_AG^2 is then read (D75)",
-                                 choices=("unit", "plant"))
-    baseline_rate: str = param("main_expert", "g^L of SIM's and EXP's one expert per task: 'one' or "
-                               "'main_expert', eq. 17's rank-0 share as TERL's main expert "
-                               "(0.834; D38)", choices=("one", "main_expert"))
-    actor_weight_init: float = param(0.2, "TERL/SIM/EXP actor weights ~ U[-x, x]", ">= 0",
-                                     _non_negative)
-    actor_bias_init: float = param(0.1, "TERL/SIM/EXP actor biases ~ U[-x, x]", ">= 0",
-                                   _non_negative)
-    scattered_bias_init: float = param(1.0, "TERLs actor biases ~ U[-x, x] (weights 0)", ">= 0",
-                                       _non_negative)
+    recruit_copy: bool = param(
+        True,
+        "after a failed learning trial of a task that fails most "
+        "of its trials (recruit_failure_rate), a task whose prior "
+        "concentrates (> freeze_threshold) on an expert frozen for another "
+        "task copies it into the free expert least used by other tasks "
+        "and learns on the copy (D37; needs freeze_scope "
+        "'other_tasks')",
+    )
+    failure_memory: float = param(
+        0.1,
+        "lambda of each task's running failure rate phi over its "
+        "learning trials, phi <- phi + lambda (failed - phi) "
+        "(D39b; 1 = the last trial only)",
+        "in (0, 1]",
+        lambda x: 0 < x <= 1,
+    )
+    failure_exploration: bool = param(
+        False,
+        "each task's exploitation phase shrinks with its "
+        "failure rate phi: u_t = v only for t <= M (1 - phi), so "
+        "the exploration phase of Sec. 2.3.8 starts early in the "
+        "trials of a task that keeps failing, short trials "
+        "included (D62)",
+    )
+    failure_clock: bool = param(
+        True,
+        "the clock of Sec. 2.3.8's exploitation phase runs on "
+        "across a task's learning trials that end by an event without "
+        "reward (an obstacle, another target): the next trial starts "
+        "as many steps into the schedule as that run of trials lasted, "
+        "at most M (D71; no effect where trials end only on "
+        "success or timeout, as in 2D)",
+    )
+    recruit_failure_rate: float = param(
+        0.2,
+        "recruit_copy acts only while the task's failure "
+        "rate phi exceeds this (D39b; 0.2 releases "
+        "near-miss lock-ins, D75)",
+        "in [0, 1)",
+        lambda x: 0 <= x < 1,
+    )
+    gating_distance: str = param(
+        "unit",
+        "units of eq. 14's distance ||a - a^A_e||: 'unit', "
+        "the actor's [0, 1] outputs, or 'plant', the plant's action "
+        "units (radians of desired joint angle on both arms; a Gymnasium "
+        "env's Box units), in which sigma_AG^2 is then read (D75)",
+        choices=("unit", "plant"),
+    )
+    baseline_rate: str = param(
+        "main_expert",
+        "g^L of SIM's and EXP's one expert per task: 'one' or "
+        "'main_expert', eq. 17's rank-0 share as TERL's main expert "
+        "(0.834; D38)",
+        choices=("one", "main_expert"),
+    )
+    actor_weight_init: float = param(
+        0.2, "TERL/SIM/EXP actor weights ~ U[-x, x]", ">= 0", _non_negative
+    )
+    actor_bias_init: float = param(
+        0.1, "TERL/SIM/EXP actor biases ~ U[-x, x]", ">= 0", _non_negative
+    )
+    scattered_bias_init: float = param(
+        1.0, "TERLs actor biases ~ U[-x, x] (weights 0)", ">= 0", _non_negative
+    )
 
     def __post_init__(self):
         super().__post_init__()
         if self.recruit_copy and self.freeze_scope != "other_tasks":
-            raise ConfigError(f"agent.recruit_copy = true is not allowed with agent.freeze_scope "
-                              f"= {self.freeze_scope!r}: copies recruit experts frozen for other "
-                              f"tasks (freeze_scope 'other_tasks'); set agent.recruit_copy = false")
+            raise ConfigError(
+                f"agent.recruit_copy = true is not allowed with agent.freeze_scope "
+                f"= {self.freeze_scope!r}: copies recruit experts frozen for other "
+                f"tasks (freeze_scope 'other_tasks'); set agent.recruit_copy = false"
+            )
 
 
 def _four(x):
@@ -279,30 +366,48 @@ class ICubConfig(_Section):
     y right, z up [m]; angles in degrees; joints J0-J3 = shoulder pitch, roll, yaw, elbow."""
 
     _name = "icub"
-    variant: str = param("iCubGenova04", "icub-models robot variant (iCubGazeboV2_5 pads small "
-                         "inertias)")
-    action_low_deg: tuple = param((-80.0, 10.0, -10.0, 20.0), "J0-J3 desired angle for action 0",
-                                  "4 numbers", _four)
-    action_high_deg: tuple = param((-15.0, 110.0, 75.0, 85.0), "J0-J3 desired angle for action 1",
-                                   "4 numbers", _four)
-    start_posture_deg: tuple = param((-90.0, 100.0, 90.0, 6.0), "J0-J3 at every trial start "
-                                     "(Sec. 3.5)", "4 numbers", _four)
-    kp: tuple = param((1.25, 1.25, 0.625, 0.5), "PD position gains of J0-J3 [N m/rad] "
-                      "(critically damped; D67)", "4 numbers > 0",
-                      lambda x: _four(x) and min(x) > 0)
+    variant: str = param(
+        "iCubGenova04", "icub-models robot variant (iCubGazeboV2_5 pads small inertias)"
+    )
+    action_low_deg: tuple = param(
+        (-80.0, 10.0, -10.0, 20.0), "J0-J3 desired angle for action 0", "4 numbers", _four
+    )
+    action_high_deg: tuple = param(
+        (-15.0, 110.0, 75.0, 85.0), "J0-J3 desired angle for action 1", "4 numbers", _four
+    )
+    start_posture_deg: tuple = param(
+        (-90.0, 100.0, 90.0, 6.0), "J0-J3 at every trial start (Sec. 3.5)", "4 numbers", _four
+    )
+    kp: tuple = param(
+        (1.25, 1.25, 0.625, 0.5),
+        "PD position gains of J0-J3 [N m/rad] (critically damped; D67)",
+        "4 numbers > 0",
+        lambda x: _four(x) and min(x) > 0,
+    )
     timestep: float = param(0.002, "MuJoCo time step [s]", "in (0, 0.01]", lambda x: 0 < x <= 0.01)
-    substeps: int = param(5, "MuJoCo steps per control step (5 x 2 ms = the paper's 10 ms)",
-                          ">= 1", lambda x: x >= 1)
-    sphere_A: tuple = param((-0.413, 0.191, 0.185), "obstacle sphere A centre [m] (D63)",
-                            "3 numbers", _three)
-    sphere_B: tuple = param((-0.407, 0.023, 0.148), "target sphere B centre [m] (D63)",
-                            "3 numbers", _three)
-    sphere_C: tuple = param((-0.448, 0.125, 0.205), "target sphere C centre [m] (D76: "
-                            "beside B's trained route)", "3 numbers", _three)
+    substeps: int = param(
+        5, "MuJoCo steps per control step (5 x 2 ms = the paper's 10 ms)", ">= 1", lambda x: x >= 1
+    )
+    sphere_A: tuple = param(
+        (-0.413, 0.191, 0.185), "obstacle sphere A centre [m] (D63)", "3 numbers", _three
+    )
+    sphere_B: tuple = param(
+        (-0.407, 0.023, 0.148), "target sphere B centre [m] (D63)", "3 numbers", _three
+    )
+    sphere_C: tuple = param(
+        (-0.448, 0.125, 0.205),
+        "target sphere C centre [m] (D76: beside B's trained route)",
+        "3 numbers",
+        _three,
+    )
     sphere_radius: float = param(0.0175, "sphere radius [m] (diameter 3.5 cm)", "> 0", _positive)
-    touch: str = param("palm", "what touches a sphere: 'palm' (a sphere of palm_radius at the "
-                       "hand frame) or 'hand_mesh' (the hand and wrist collision hulls, which "
-                       "cannot tell B from C)", choices=("palm", "hand_mesh"))
+    touch: str = param(
+        "palm",
+        "what touches a sphere: 'palm' (a sphere of palm_radius at the "
+        "hand frame) or 'hand_mesh' (the hand and wrist collision hulls, which "
+        "cannot tell B from C)",
+        choices=("palm", "hand_mesh"),
+    )
     palm_radius: float = param(0.02, "radius of the palm touch sphere [m]", "> 0", _positive)
     obstacle_reward: float = param(-0.5, "reward for touching the obstacle A (Sec. 3.5)")
     timeout: int = param(800, "trial timeout T' [steps] (Table 2, 3D)", ">= 1", lambda x: x >= 1)
@@ -320,30 +425,53 @@ class GymConfig(_Section):
     ``Box`` entries); TERL's [0, 1] outputs are mapped onto the ``Box`` action space."""
 
     _name = "gym"
-    env_id: str = param("", "Gymnasium id of the environment ('module:Name-v0' imports "
-                        "module first, which registers it); needed with plant 'gym'")
+    env_id: str = param(
+        "",
+        "Gymnasium id of the environment ('module:Name-v0' imports "
+        "module first, which registers it); needed with plant 'gym'",
+    )
     task_option: str = param("task", "the reset option that names the task")
-    timeout: int = param(200, "trial timeout T' [steps] (the env is made with this "
-                         "max_episode_steps)", ">= 1", lambda x: x >= 1)
-    feature_low: tuple = param((), "low end of eq. 1's grid per observation entry (empty: "
-                               "the observation space's bounds, which must then be finite)",
-                               "a list of finite numbers", _numbers)
-    feature_high: tuple = param((), "high end of eq. 1's grid per observation entry (empty: "
-                                "the observation space's bounds)", "a list of finite numbers",
-                                _numbers)
+    timeout: int = param(
+        200,
+        "trial timeout T' [steps] (the env is made with this max_episode_steps)",
+        ">= 1",
+        lambda x: x >= 1,
+    )
+    feature_low: tuple = param(
+        (),
+        "low end of eq. 1's grid per observation entry (empty: "
+        "the observation space's bounds, which must then be finite)",
+        "a list of finite numbers",
+        _numbers,
+    )
+    feature_high: tuple = param(
+        (),
+        "high end of eq. 1's grid per observation entry (empty: the observation space's bounds)",
+        "a list of finite numbers",
+        _numbers,
+    )
 
     def __post_init__(self):
         super().__post_init__()
         if len(self.feature_low) != len(self.feature_high):
-            raise ConfigError(f"gym.feature_low and gym.feature_high need the same length; got "
-                              f"{len(self.feature_low)} and {len(self.feature_high)}")
+            raise ConfigError(
+                f"gym.feature_low and gym.feature_high need the same length; got "
+                f"{len(self.feature_low)} and {len(self.feature_high)}"
+            )
 
 
 #: Preset name -> the agent fields that define it (docs/spec.md §0, §3): a preset sets these and
 #: nothing else.  ``reproduce`` is also the agent defaults.
-_PAPER = {"noise": "eq7", "epsilon": 20.0, "learn_actor_bias": False,
-          "eq16_posterior": "h_t-1", "freeze_scope": "current_task", "recruit_copy": False,
-          "baseline_rate": "one", "failure_clock": False}
+_PAPER = {
+    "noise": "eq7",
+    "epsilon": 20.0,
+    "learn_actor_bias": False,
+    "eq16_posterior": "h_t-1",
+    "freeze_scope": "current_task",
+    "recruit_copy": False,
+    "baseline_rate": "one",
+    "failure_clock": False,
+}
 PRESETS: dict[str, dict[str, Any]] = {
     "reproduce": {key: AgentConfig.__dataclass_fields__[key].default for key in _PAPER},
     "paper": _PAPER,
@@ -364,9 +492,11 @@ def preset_label(agent: AgentConfig, declared: str, experiment: str = "") -> str
 
     def matches(name):
         return all(getattr(agent, k) == v for k, v in {**PRESETS[name], **protocol}.items())
+
     if declared in PRESETS and matches(declared):
         return declared
     return next((name for name in PRESETS if matches(name)), CUSTOM)
+
 
 MODELS = ("SIM", "EXP", "TERL", "TERLs")
 
@@ -384,45 +514,91 @@ class ExperimentConfig(_Section):
     """Which tasks, in which order, for how many trials, models and seeds (docs/spec.md §5)."""
 
     _name = "experiment"
-    name: str = param("similar", "experiment name (a protocol: same, similar, different, "
-                      "six-tasks, interleaved)", PATH_PART_ALLOWED, is_path_part)
-    plant: str = param("planar", "the arm: 'planar' (Sec. 3.2), 'icub' (Sec. 3.5; tasks B "
-                       "and C, the [icub] section) or 'gym' (any Gymnasium environment, the "
-                       "[gym] section)", choices=("planar", "icub", "gym"))
-    schedule: str = param("sequential", "'sequential': the tasks in blocks, in order; "
-                          "'interleaved': one block whose trials each draw a task uniformly",
-                          choices=("sequential", "interleaved"))
-    tasks: tuple = param(("C", "D"), "task (target) names, in order",
-                         f"a non-empty list of target names, each of {PATH_PART_ALLOWED}",
-                         lambda x: len(x) >= 1 and all(map(is_path_part, x)))
-    trials_per_task: tuple = param((400, 400), "learning trials of each task (interleaved: "
-                                   "one entry, the total number of trials)",
-                                   "a list of whole numbers >= 1",
-                                   lambda x: len(x) >= 1 and all(n >= 1 for n in x))
-    forgetting_trials: int = param(50, "frozen trials of every learned task after each task "
-                                   "(Fig. 4; 0 = no forgetting test)", ">= 0", _non_negative)
-    models: tuple = param(MODELS, "models to run", f"distinct names among {', '.join(MODELS)}",
-                          _known_models)
-    seeds: tuple = param(tuple(range(10)), "seeds, one lane per seed and model",
-                         "distinct whole numbers >= 0", _seed_list)
+    name: str = param(
+        "similar",
+        "experiment name (a protocol: same, similar, different, six-tasks, interleaved)",
+        PATH_PART_ALLOWED,
+        is_path_part,
+    )
+    plant: str = param(
+        "planar",
+        "the arm: 'planar' (Sec. 3.2), 'icub' (Sec. 3.5; tasks B "
+        "and C, the [icub] section) or 'gym' (any Gymnasium environment, the "
+        "[gym] section)",
+        choices=("planar", "icub", "gym"),
+    )
+    schedule: str = param(
+        "sequential",
+        "'sequential': the tasks in blocks, in order; "
+        "'interleaved': one block whose trials each draw a task uniformly",
+        choices=("sequential", "interleaved"),
+    )
+    tasks: tuple = param(
+        ("C", "D"),
+        "task (target) names, in order",
+        f"a non-empty list of target names, each of {PATH_PART_ALLOWED}",
+        lambda x: len(x) >= 1 and all(map(is_path_part, x)),
+    )
+    trials_per_task: tuple = param(
+        (400, 400),
+        "learning trials of each task (interleaved: one entry, the total number of trials)",
+        "a list of whole numbers >= 1",
+        lambda x: len(x) >= 1 and all(n >= 1 for n in x),
+    )
+    forgetting_trials: int = param(
+        50,
+        "frozen trials of every learned task after each task (Fig. 4; 0 = no forgetting test)",
+        ">= 0",
+        _non_negative,
+    )
+    models: tuple = param(
+        MODELS, "models to run", f"distinct names among {', '.join(MODELS)}", _known_models
+    )
+    seeds: tuple = param(
+        tuple(range(10)),
+        "seeds, one lane per seed and model",
+        "distinct whole numbers >= 0",
+        _seed_list,
+    )
 
 
 #: docs/spec.md §1: the four-target tests (A = B: same mapping; C-D 8.1 cm; A-D 28 cm).
 FOUR_TARGETS = {"A": (0.35, 0.01), "B": (0.35, 0.01), "C": (0.39, 0.31), "D": (0.46, 0.27)}
 #: docs/spec.md §1: the six-target test (Fig. 6) as read from the text alone, clusters {A, C, E}
 #: and {B, D, F}.
-SIX_TARGETS_SPEC = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.41, 0.045),
-                    "D": (0.39, 0.30), "E": (0.35, 0.08), "F": (0.40, 0.23)}
+SIX_TARGETS_SPEC = {
+    "A": (0.35, 0.01),
+    "B": (0.46, 0.27),
+    "C": (0.41, 0.045),
+    "D": (0.39, 0.30),
+    "E": (0.35, 0.08),
+    "F": (0.40, 0.23),
+}
 #: D74: the six targets derived from the paper's transfer structure
 #: (:func:`terl.analysis.transfer_geometry.derive_six_targets`, tools/six_task_targets.py)
-SIX_TARGETS_TRANSFER = {"A": (0.35, 0.01), "B": (0.46, 0.27), "C": (0.362, -0.079),
-                        "D": (0.372, 0.359), "E": (0.286, 0.07), "F": (0.52, 0.211)}
+SIX_TARGETS_TRANSFER = {
+    "A": (0.35, 0.01),
+    "B": (0.46, 0.27),
+    "C": (0.362, -0.079),
+    "D": (0.372, 0.359),
+    "E": (0.286, 0.07),
+    "F": (0.52, 0.211),
+}
 #: named target sets (``--targets NAME``)
-TARGET_SETS = {"four": FOUR_TARGETS, "six-spec": SIX_TARGETS_SPEC,
-               "six-transfer": SIX_TARGETS_TRANSFER}
+TARGET_SETS = {
+    "four": FOUR_TARGETS,
+    "six-spec": SIX_TARGETS_SPEC,
+    "six-transfer": SIX_TARGETS_TRANSFER,
+}
 
-SECTIONS = {"experiment": ExperimentConfig, "arm": ArmConfig, "features": FeatureConfig,
-            "agent": AgentConfig, "icub": ICubConfig, "gym": GymConfig}
+SECTIONS = {
+    "experiment": ExperimentConfig,
+    "arm": ArmConfig,
+    "features": FeatureConfig,
+    "agent": AgentConfig,
+    "icub": ICubConfig,
+    "gym": GymConfig,
+}
 
 
 @dataclass(frozen=True)
@@ -440,47 +616,65 @@ class Config:
 
     def __post_init__(self):
         if self.preset not in (*PRESETS, CUSTOM):
-            raise ConfigError(f"preset = {self.preset!r} is not allowed: choose one of "
-                              f"{', '.join(map(repr, PRESETS))} (or {CUSTOM!r})")
+            raise ConfigError(
+                f"preset = {self.preset!r} is not allowed: choose one of "
+                f"{', '.join(map(repr, PRESETS))} (or {CUSTOM!r})"
+            )
         # the label always tells the truth about the defining fields (e.g. after a --set)
-        object.__setattr__(self, "preset", preset_label(self.agent, self.preset,
-                                                        self.experiment.name))
+        object.__setattr__(
+            self, "preset", preset_label(self.agent, self.preset, self.experiment.name)
+        )
         targets = {}
         for name, xy in self.targets.items():
             check_path_part(name, "target name")
             if isinstance(xy, (str, bytes)) or len(xy) != 2 or not all(map(_is_number, xy)):
-                raise ConfigError(f"targets.{name} = {xy!r} is not allowed: must be [x, y] in metres")
+                raise ConfigError(
+                    f"targets.{name} = {xy!r} is not allowed: must be [x, y] in metres"
+                )
             targets[name] = (float(xy[0]), float(xy[1]))
             self._check_reachable(name, targets[name])
         object.__setattr__(self, "targets", targets)
         exp = self.experiment
         names = ("B", "C") if exp.plant == "icub" else tuple(targets)
         if exp.plant == "gym" and not self.gym.env_id:
-            raise ConfigError("experiment.plant = 'gym' needs gym.env_id, the Gymnasium id of "
-                              "the environment")
+            raise ConfigError(
+                "experiment.plant = 'gym' needs gym.env_id, the Gymnasium id of the environment"
+            )
         for task in exp.tasks if exp.plant != "gym" else ():  # a gym env names its own tasks
             if task not in names:
-                raise ConfigError(f"experiment.tasks contains {task!r}, which is not a target: "
-                                  f"defined targets are {', '.join(names)}")
+                raise ConfigError(
+                    f"experiment.tasks contains {task!r}, which is not a target: "
+                    f"defined targets are {', '.join(names)}"
+                )
         if exp.schedule == "sequential" and len(exp.trials_per_task) != len(exp.tasks):
-            raise ConfigError(f"experiment.trials_per_task = {list(exp.trials_per_task)} is not "
-                              f"allowed: needs one entry per task ({len(exp.tasks)})")
+            raise ConfigError(
+                f"experiment.trials_per_task = {list(exp.trials_per_task)} is not "
+                f"allowed: needs one entry per task ({len(exp.tasks)})"
+            )
         if exp.schedule == "interleaved" and len(exp.trials_per_task) != 1:
-            raise ConfigError(f"experiment.trials_per_task = {list(exp.trials_per_task)} is not "
-                              f"allowed with schedule 'interleaved': needs one entry, the total "
-                              f"number of trials")
+            raise ConfigError(
+                f"experiment.trials_per_task = {list(exp.trials_per_task)} is not "
+                f"allowed with schedule 'interleaved': needs one entry, the total "
+                f"number of trials"
+            )
 
     def _check_reachable(self, name, xy):
         arm = self.arm
         ik = inverse_kinematics(arm.L_s, arm.L_e, *xy)
         lo_s, hi_s = arm.shoulder_range_deg
         lo_e, hi_e = arm.elbow_range_deg
-        ok = ik is not None and lo_s <= math.degrees(ik[0]) <= hi_s and lo_e <= math.degrees(ik[1]) <= hi_e
+        ok = (
+            ik is not None
+            and lo_s <= math.degrees(ik[0]) <= hi_s
+            and lo_e <= math.degrees(ik[1]) <= hi_e
+        )
         if not ok:
-            raise ConfigError(f"targets.{name} = {list(xy)} is not allowed: it is outside the "
-                              f"arm's reach (links {arm.L_s} + {arm.L_e} m, shoulder "
-                              f"{list(arm.shoulder_range_deg)} deg, elbow "
-                              f"{list(arm.elbow_range_deg)} deg)")
+            raise ConfigError(
+                f"targets.{name} = {list(xy)} is not allowed: it is outside the "
+                f"arm's reach (links {arm.L_s} + {arm.L_e} m, shoulder "
+                f"{list(arm.shoulder_range_deg)} deg, elbow "
+                f"{list(arm.elbow_range_deg)} deg)"
+            )
 
     @property
     def timeout(self) -> int:
@@ -496,8 +690,10 @@ class Config:
     def to_dict(self) -> dict:
         out = {"preset": self.preset}
         for name in SECTIONS:
-            out[name] = {f.name: _plain(getattr(getattr(self, name), f.name))
-                         for f in dataclasses.fields(getattr(self, name))}
+            out[name] = {
+                f.name: _plain(getattr(getattr(self, name), f.name))
+                for f in dataclasses.fields(getattr(self, name))
+            }
         out["targets"] = {k: list(v) for k, v in self.targets.items()}
         return out
 
@@ -505,27 +701,31 @@ class Config:
         return tomli_w.dumps(self.to_dict())
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Config":
+    def from_dict(cls, data: dict) -> Config:
         data = dict(data)
         unknown = set(data) - set(SECTIONS) - {"targets", "preset"}
         if unknown:
-            raise ConfigError(f"unknown config section(s) {sorted(unknown)}; allowed: "
-                              f"{', '.join([*SECTIONS, 'targets', 'preset'])}")
+            raise ConfigError(
+                f"unknown config section(s) {sorted(unknown)}; allowed: "
+                f"{', '.join([*SECTIONS, 'targets', 'preset'])}"
+            )
         kwargs = {"preset": data.get("preset", "reproduce")}
         for name, section in SECTIONS.items():
             values = data.get(name, {})
             names = {f.name for f in dataclasses.fields(section)}
             for key in values:
                 if key not in names:
-                    raise ConfigError(f"unknown config key '{name}.{key}'; allowed keys of "
-                                      f"[{name}]: {', '.join(sorted(names))}")
+                    raise ConfigError(
+                        f"unknown config key '{name}.{key}'; allowed keys of "
+                        f"[{name}]: {', '.join(sorted(names))}"
+                    )
             kwargs[name] = section(**values)
         if "targets" in data:
             kwargs["targets"] = data["targets"]
         return cls(**kwargs)
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "Config":
+    def from_toml(cls, path: str | Path) -> Config:
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text())
@@ -543,8 +743,9 @@ def _plain(value):
 def parse_assignment(text: str) -> tuple[str, str, Any]:
     """``section.key=value`` -> (section, key, value); value parsed as TOML, else a string."""
     if "=" not in text or "." not in text.split("=", 1)[0]:
-        raise ConfigError(f"--set {text!r} is not allowed: use section.key=value, e.g. "
-                          f"agent.eta_actor=1.0")
+        raise ConfigError(
+            f"--set {text!r} is not allowed: use section.key=value, e.g. agent.eta_actor=1.0"
+        )
     key, raw = text.split("=", 1)
     section, name = key.strip().split(".", 1)
     try:
@@ -563,16 +764,19 @@ def apply_overrides(config: Config, assignments) -> Config:
             data["targets"][name] = value
             continue
         if section not in SECTIONS:
-            raise ConfigError(f"unknown config section {section!r} in --set {text!r}; allowed: "
-                              f"{', '.join([*SECTIONS, 'targets'])}")
+            raise ConfigError(
+                f"unknown config section {section!r} in --set {text!r}; allowed: "
+                f"{', '.join([*SECTIONS, 'targets'])}"
+            )
         data[section][name] = value
     return Config.from_dict(data)
 
 
 def _check_preset(preset: str) -> None:
     if preset not in PRESETS:
-        raise ConfigError(f"preset = {preset!r} is not allowed: choose one of "
-                          f"{', '.join(map(repr, PRESETS))}")
+        raise ConfigError(
+            f"preset = {preset!r} is not allowed: choose one of {', '.join(map(repr, PRESETS))}"
+        )
 
 
 def with_preset(config: Config, preset: str) -> Config:
@@ -594,8 +798,10 @@ def preset_conflicts(config: Config, preset: str) -> list[str]:
     for key, value in PRESETS[preset].items():
         current = getattr(config.agent, key)
         if current != value and current != own[key]:
-            lines.append(f"--preset {preset} sets agent.{key} = {value!r}, replacing the "
-                         f"config's {current!r}")
+            lines.append(
+                f"--preset {preset} sets agent.{key} = {value!r}, replacing the "
+                f"config's {current!r}"
+            )
     return lines
 
 
@@ -610,8 +816,20 @@ def field_docs() -> list[tuple[str, str, str]]:
             if f.metadata.get("choices"):
                 doc += f"; one of {', '.join(f.metadata['choices'])}"
             rows.append((f"{name}.{f.name}", repr(_plain(f.default)), doc))
-    rows.append(("targets.NAME", "A..D of docs/spec.md §1", "target centre [x, y] in metres (shoulder frame)"))
-    rows.append(("preset", "'reproduce'", f"label of the preset-defining agent fields: one of "
-                 f"{', '.join(PRESETS)}, or {CUSTOM} when they match no preset (set "
-                 f"automatically)"))
+    rows.append(
+        (
+            "targets.NAME",
+            "A..D of docs/spec.md §1",
+            "target centre [x, y] in metres (shoulder frame)",
+        )
+    )
+    rows.append(
+        (
+            "preset",
+            "'reproduce'",
+            f"label of the preset-defining agent fields: one of "
+            f"{', '.join(PRESETS)}, or {CUSTOM} when they match no preset (set "
+            f"automatically)",
+        )
+    )
     return rows

@@ -17,7 +17,7 @@ returning ``False`` stops training after that trial.
 
 from __future__ import annotations
 
-from typing import Callable, Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
 import pyarrow as pa
@@ -56,8 +56,10 @@ def _callbacks(callback) -> list[Callback]:
         return [_FunctionCallback(callback)]
     if isinstance(callback, Iterable):
         return [c for item in callback for c in _callbacks(item)]
-    raise TypeError(f"callback {callback!r} is not allowed: give a terl.Callback, a function "
-                    f"of the trial record, or a list of them")
+    raise TypeError(
+        f"callback {callback!r} is not allowed: give a terl.Callback, a function "
+        f"of the trial record, or a list of them"
+    )
 
 
 def agent_record(agent, task_index: int) -> dict:
@@ -75,27 +77,41 @@ def run_trial(agent, env, task, task_index: int, reset_options: dict | None = No
     Returns steps, the sum of rewards and the outcome, in the lanes' vocabulary
     (:data:`terl.engine.records.OUTCOMES`): ``info["outcome"]`` of the last step where the
     env gives one of them, else ``timeout`` for a truncation and ``other``."""
-    steps, total, outcome = run_episode(env, {"options": {**(reset_options or {}), "task": task}},
-                                        lambda obs: agent.start(obs, task=task_index),
-                                        agent.step)
+    steps, total, outcome = run_episode(
+        env,
+        {"options": {**(reset_options or {}), "task": task}},
+        lambda obs: agent.start(obs, task=task_index),
+        agent.step,
+    )
     return {"steps": steps, "reward": total, "outcome": OUTCOMES[outcome]}
 
 
-def train(agent, env, tasks, trials, callback=None, progress: bool = True,
-          task_index: dict | None = None, experiment: str | None = None) -> pa.Table:
+def train(
+    agent,
+    env,
+    tasks,
+    trials,
+    callback=None,
+    progress: bool = True,
+    task_index: dict | None = None,
+    experiment: str | None = None,
+) -> pa.Table:
     """Run the schedule ``tasks`` x ``trials`` (learning if ``agent.learning``, else frozen
     test trials) and return its per-trial table (:data:`terl.experiments.store.SCHEMA`)."""
     tasks = list(tasks)
     trials = [int(trials)] * len(tasks) if np.isscalar(trials) else [int(n) for n in trials]
     if len(trials) != len(tasks) or any(n < 1 for n in trials):
-        raise ValueError(f"trials = {trials} is not allowed: one whole number >= 1 per task "
-                         f"({len(tasks)} tasks)")
+        raise ValueError(
+            f"trials = {trials} is not allowed: one whole number >= 1 per task ({len(tasks)} tasks)"
+        )
     distinct = list(dict.fromkeys(tasks))
     index = dict(task_index) if task_index is not None else {t: k for k, t in enumerate(distinct)}
     for t in distinct:
         if t not in index or not 0 <= index[t] < agent.n_tasks:
-            raise ValueError(f"task {t!r} has no agent task index in 0 .. {agent.n_tasks - 1} "
-                             f"(task_index = {index})")
+            raise ValueError(
+                f"task {t!r} has no agent task index in 0 .. {agent.n_tasks - 1} "
+                f"(task_index = {index})"
+            )
     hooks = _callbacks(callback)
     name = experiment or (env.spec.id if getattr(env, "spec", None) else type(env).__name__)
     phase = "learn" if agent.learning else "test"
@@ -106,9 +122,18 @@ def train(agent, env, tasks, trials, callback=None, progress: bool = True,
             block_rows = []
             for trial in range(n):
                 result = run_trial(agent, env, task, index[task])
-                record = {"experiment": name, "preset": agent.preset, "model": agent.model,
-                          "seed": agent.seed, "phase": phase, "block": block, "task": str(task),
-                          "trial": trial, **result, **agent_record(agent, index[task])}
+                record = {
+                    "experiment": name,
+                    "preset": agent.preset,
+                    "model": agent.model,
+                    "seed": agent.seed,
+                    "phase": phase,
+                    "block": block,
+                    "task": str(task),
+                    "trial": trial,
+                    **result,
+                    **agent_record(agent, index[task]),
+                }
                 rows.append(record)
                 block_rows.append(record)
                 if bar is not None:

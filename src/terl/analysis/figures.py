@@ -7,12 +7,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pyarrow as pa  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pyarrow as pa
 
-from .stats import t_band  # noqa: E402
-from .summary import curves, forgetting_table  # noqa: E402
+from .stats import t_band
+from .summary import curves, forgetting_table
 
 COLOURS = {"SIM": "tab:orange", "EXP": "tab:blue", "TERL": "tab:green", "TERLs": "tab:purple"}
 
@@ -46,10 +46,18 @@ def draw_learning_curves(axes, table: pa.Table, window: int = 10, models=None) -
     for ax, (block, task) in zip(axes, learning_panels(data)):
         for (model, b, t), steps in data.items():
             if (b, t) == (block, task) and (models is None or model in models):
-                band(ax, np.arange(1, steps.shape[1] + 1), smooth(steps, window),
-                      COLOURS.get(model, "k"), f"{model} (n={steps.shape[0]})")
-        ax.set_title(f"{experiment}: task {task}" + (f" (block {block + 1})" if block else "")
-                     if experiment != "interleaved" else f"interleaved: task {task}")
+                band(
+                    ax,
+                    np.arange(1, steps.shape[1] + 1),
+                    smooth(steps, window),
+                    COLOURS.get(model, "k"),
+                    f"{model} (n={steps.shape[0]})",
+                )
+        ax.set_title(
+            f"{experiment}: task {task}" + (f" (block {block + 1})" if block else "")
+            if experiment != "interleaved"
+            else f"interleaved: task {task}"
+        )
         ax.set_xlabel("trial" if experiment != "interleaved" else f"trial of task {task}")
         ax.grid(alpha=0.3)
 
@@ -59,10 +67,24 @@ def draw_forgetting(ax, table: pa.Table) -> None:
     rows = forgetting_table(table).to_pylist()
     if rows:
         x = np.arange(len(rows))
-        ax.bar(x - 0.2, [r["before"] for r in rows], 0.4, yerr=[r["before_ci"] for r in rows],
-               color="0.75", label="before", capsize=3)
-        ax.bar(x + 0.2, [r["after"] for r in rows], 0.4, yerr=[r["after_ci"] for r in rows],
-               color=[COLOURS.get(r["model"], "k") for r in rows], label="after", capsize=3)
+        ax.bar(
+            x - 0.2,
+            [r["before"] for r in rows],
+            0.4,
+            yerr=[r["before_ci"] for r in rows],
+            color="0.75",
+            label="before",
+            capsize=3,
+        )
+        ax.bar(
+            x + 0.2,
+            [r["after"] for r in rows],
+            0.4,
+            yerr=[r["after_ci"] for r in rows],
+            color=[COLOURS.get(r["model"], "k") for r in rows],
+            label="after",
+            capsize=3,
+        )
         ax.set_xticks(x, [f"{r['model']}\ntask {r['task']}" for r in rows])
         ax.legend(fontsize=8)
     else:
@@ -83,8 +105,9 @@ def save(fig, path: str | Path) -> Path:
 def plot_learning_curves(table: pa.Table, path: str | Path, window: int = 10) -> Path:
     """Reaching time per trial of each learning block, mean +/- 95% CI over seeds (Fig. 3)."""
     panels = learning_panels(curves(table))
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False,
-                             sharey=True)
+    fig, axes = plt.subplots(
+        1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False, sharey=True
+    )
     draw_learning_curves(axes[0], table, window)
     axes[0, 0].set_ylabel(f"reaching time [steps], {window}-trial mean")
     axes[0, -1].legend(fontsize=8)

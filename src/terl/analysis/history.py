@@ -22,8 +22,13 @@ import pyarrow.parquet as pq
 from ..experiments.store import lane_path, verify_lane
 
 #: columns written since the lane files record freezing and learning (older runs lack them)
-DIAGNOSTIC_COLUMNS = ("actor_frozen", "critic_frozen", "actor_learning", "critic_learning",
-                      "copied")
+DIAGNOSTIC_COLUMNS = (
+    "actor_frozen",
+    "critic_frozen",
+    "actor_learning",
+    "critic_learning",
+    "copied",
+)
 LOCK_IN_STEPS = 150  #: last-50 mean reaching time above which a task counts as not learned
 
 
@@ -50,21 +55,25 @@ class TaskHistory:
         return self.actor_prior.shape[1]
 
 
-def load_history(run_dir, model: str, seed: int, task: str,
-                 freeze_threshold: float | None = None) -> TaskHistory:
+def load_history(
+    run_dir, model: str, seed: int, task: str, freeze_threshold: float | None = None
+) -> TaskHistory:
     """The learning trials of ``task`` in the lane (``model``, ``seed``) of ``run_dir``."""
     path = lane_path(Path(run_dir), model, seed)
     if not path.exists():
         lanes = sorted(p.name.removesuffix(".parquet") for p in path.parent.glob("*.parquet"))
-        raise FileNotFoundError(f"no lane {model} seed {seed} in {run_dir}: lanes there are "
-                                f"{', '.join(lanes) or 'none'}")
+        raise FileNotFoundError(
+            f"no lane {model} seed {seed} in {run_dir}: lanes there are "
+            f"{', '.join(lanes) or 'none'}"
+        )
     verify_lane(path)  # its checksums (docs/faults.md)
     data = pq.read_table(path).to_pydict()
     learn = [i for i, phase in enumerate(data["phase"]) if phase == "learn"]
     tasks = list(dict.fromkeys(data["task"][i] for i in learn))
     if task not in tasks:
-        raise ValueError(f"task {task!r} has no learning trials in {path}: its tasks are "
-                         f"{', '.join(tasks)}")
+        raise ValueError(
+            f"task {task!r} has no learning trials in {path}: its tasks are {', '.join(tasks)}"
+        )
     rows = [i for i in learn if data["task"][i] == task]
     has = all(k in data for k in DIAGNOSTIC_COLUMNS)
 
@@ -72,18 +81,26 @@ def load_history(run_dir, model: str, seed: int, task: str,
         return np.array([data[key][i] for i in rows], dtype=dtype) if has else None
 
     threshold = freeze_threshold if freeze_threshold is not None else _threshold(run_dir)
-    return TaskHistory(model, seed, task, np.array([data["trial"][i] for i in rows]),
-                       np.array([data["steps"][i] for i in rows]),
-                       np.array([data["actor_prior"][i] for i in rows]),
-                       np.array([data["critic_prior"][i] for i in rows]),
-                       column("actor_frozen", bool), column("critic_frozen", bool),
-                       column("actor_learning"), column("critic_learning"),
-                       column("copied", np.int64),
-                       _frozen_for(data, learn, rows, task, threshold))
+    return TaskHistory(
+        model,
+        seed,
+        task,
+        np.array([data["trial"][i] for i in rows]),
+        np.array([data["steps"][i] for i in rows]),
+        np.array([data["actor_prior"][i] for i in rows]),
+        np.array([data["critic_prior"][i] for i in rows]),
+        column("actor_frozen", bool),
+        column("critic_frozen", bool),
+        column("actor_learning"),
+        column("critic_learning"),
+        column("copied", np.int64),
+        _frozen_for(data, learn, rows, task, threshold),
+    )
 
 
 def _threshold(run_dir) -> float:
     from ..config import AgentConfig, Config
+
     config = Path(run_dir) / "config.toml"
     return (Config.from_toml(config).agent if config.exists() else AgentConfig()).freeze_threshold
 
@@ -95,9 +112,13 @@ def _frozen_for(data, learn, rows, task, threshold) -> list:
     out = []
     for i in learn:
         if i in wanted:
-            out.append({int(e): sorted(k for k, g in latest.items() if g[e] > threshold)
-                        for e in range(len(data["actor_prior"][i]))
-                        if any(g[e] > threshold for g in latest.values())})
+            out.append(
+                {
+                    int(e): sorted(k for k, g in latest.items() if g[e] > threshold)
+                    for e in range(len(data["actor_prior"][i]))
+                    if any(g[e] > threshold for g in latest.values())
+                }
+            )
         elif data["task"][i] != task:
             latest[data["task"][i]] = data["actor_prior"][i]
     return out
@@ -136,9 +157,11 @@ def lock_in(history: TaskHistory) -> str | None:
     main = int(np.argmax(history.actor_prior[-1]))
     owners = history.frozen_for[-1].get(main, [])
     if owners:
-        return (f"locked in: the last 50 trials average {last:.0f} steps while the task's main "
-                f"actor expert e{main} (prior {history.actor_prior[-1, main]:.3f}) is frozen "
-                f"for task {', '.join(owners)}")
+        return (
+            f"locked in: the last 50 trials average {last:.0f} steps while the task's main "
+            f"actor expert e{main} (prior {history.actor_prior[-1, main]:.3f}) is frozen "
+            f"for task {', '.join(owners)}"
+        )
     return f"not learned: the last 50 trials average {last:.0f} steps (main actor expert e{main})"
 
 
@@ -147,15 +170,17 @@ def summary_rows(history: TaskHistory, every: int) -> list[dict]:
     rows = []
     for start in range(0, len(history.steps), every):
         i = min(start + every, len(history.steps)) - 1
-        row = {"trials": f"{history.trial[start]}-{history.trial[i]}",
-               "steps": float(history.steps[start:i + 1].mean()),
-               "actor_top": top_experts(history.actor_prior[i]),
-               "critic_top": top_experts(history.critic_prior[i]),
-               "frozen_for": history.frozen_for[i]}
+        row = {
+            "trials": f"{history.trial[start]}-{history.trial[i]}",
+            "steps": float(history.steps[start : i + 1].mean()),
+            "actor_top": top_experts(history.actor_prior[i]),
+            "critic_top": top_experts(history.critic_prior[i]),
+            "frozen_for": history.frozen_for[i],
+        }
         if history.actor_learning is not None:
             row["actor_learns"] = learners(history.actor_learning[i])
             row["actor_frozen"] = [int(e) for e in np.flatnonzero(history.actor_frozen[i])]
-            copies = history.copied[start:i + 1]
+            copies = history.copied[start : i + 1]
             row["copies"] = [(int(a), int(b)) for a, b in copies[:, :2] if a >= 0]
         rows.append(row)
     return rows
@@ -168,23 +193,41 @@ def _pairs(pairs, digits=3) -> str:
 def print_history(history: TaskHistory, console, every: int = 25) -> None:
     from rich.table import Table
 
-    table = Table(title=f"{history.model} seed {history.seed}, task {history.task}: "
-                        f"{len(history.steps)} learning trials, {history.n_experts} experts")
-    for name in ("trials", "steps", "acting (actor top priors)", "critic top priors",
-                 "learning (actor g^L)", "frozen (for task)", "copies"):
+    table = Table(
+        title=f"{history.model} seed {history.seed}, task {history.task}: "
+        f"{len(history.steps)} learning trials, {history.n_experts} experts"
+    )
+    for name in (
+        "trials",
+        "steps",
+        "acting (actor top priors)",
+        "critic top priors",
+        "learning (actor g^L)",
+        "frozen (for task)",
+        "copies",
+    ):
         table.add_column(name)
     for row in summary_rows(history, every):
         frozen = " ".join(f"e{e}({','.join(ks)})" for e, ks in row["frozen_for"].items()) or "—"
-        table.add_row(row["trials"], f"{row['steps']:.0f}", _pairs(row["actor_top"]),
-                      _pairs(row["critic_top"]),
-                      _pairs(row.get("actor_learns", []), 2) if "actor_learns" in row else "n/a",
-                      frozen, " ".join(f"e{a}→e{b}" for a, b in row.get("copies", [])) or "—")
+        table.add_row(
+            row["trials"],
+            f"{row['steps']:.0f}",
+            _pairs(row["actor_top"]),
+            _pairs(row["critic_top"]),
+            _pairs(row.get("actor_learns", []), 2) if "actor_learns" in row else "n/a",
+            frozen,
+            " ".join(f"e{a}→e{b}" for a, b in row.get("copies", [])) or "—",
+        )
     console.print(table)
     if history.actor_learning is None:
-        console.print("this lane file predates the freezing/learning records: learning shares "
-                      "and copies are not available (frozen-for is derived from the priors)")
-    console.print(lock_in(history) or
-                  f"learned: the last 50 trials average {history.steps[-50:].mean():.0f} steps")
+        console.print(
+            "this lane file predates the freezing/learning records: learning shares "
+            "and copies are not available (frozen-for is derived from the priors)"
+        )
+    console.print(
+        lock_in(history)
+        or f"learned: the last 50 trials average {history.steps[-50:].mean():.0f} steps"
+    )
 
 
 def plot_history(history: TaskHistory, path: Path, window: int = 10) -> Path:
@@ -199,9 +242,10 @@ def plot_history(history: TaskHistory, path: Path, window: int = 10) -> Path:
     axes[0].plot(x, history.steps, color="0.75", lw=0.6)
     axes[0].plot(x, smooth(history.steps[None, :].astype(float), window)[0], color="k")
     axes[0].set_ylabel("reaching time [steps]")
-    for ax, prior, frozen, name in ((axes[1], history.actor_prior, history.actor_frozen, "actor"),
-                                    (axes[2], history.critic_prior, history.critic_frozen,
-                                     "critic")):
+    for ax, prior, frozen, name in (
+        (axes[1], history.actor_prior, history.actor_frozen, "actor"),
+        (axes[2], history.critic_prior, history.critic_frozen, "critic"),
+    ):
         for e in np.flatnonzero(prior.max(axis=0) > 0.05):
             colour = plt.cm.tab20(e % 20)
             ax.plot(x, prior[:, e], color=colour, lw=1.2, label=f"e{e}")
@@ -215,7 +259,6 @@ def plot_history(history: TaskHistory, path: Path, window: int = 10) -> Path:
         for i in np.flatnonzero(history.copied[:, 0] >= 0):
             for ax in axes:
                 ax.axvline(i, color="tab:red", lw=0.6, ls="--")
-    axes[2].set_xlabel(f"trial of task {history.task} (× frozen that trial; dashed: a copy, "
-                       f"D37)")
+    axes[2].set_xlabel(f"trial of task {history.task} (× frozen that trial; dashed: a copy, D37)")
     axes[0].set_title(f"{history.model} seed {history.seed}, task {history.task}")
     return save(fig, path)

@@ -45,6 +45,7 @@ def pd_move(scene, posture_deg, steps: int = 400, stop_on_touch: bool = True):
 def segment_gaps(scene, q0, q1, n: int = 24):
     """Palm gaps (n, 3) to A, B, C along the straight joint-space segment q0 -> q1 [rad]."""
     import mujoco
+
     model, data = scene.model, scene.data
     site = model.site(HAND_SITE).id
     reach = scene.icub.sphere_radius + scene.icub.palm_radius
@@ -73,7 +74,7 @@ def detour_clearance(scene, q_target, target: int, other: int, grid: int = 6):
             continue
         if not len(hit) and gaps[-1, target] > 0:
             continue
-        best = (length, float(gaps[:end + 1, other].min()))
+        best = (length, float(gaps[: end + 1, other].min()))
     return best
 
 
@@ -101,16 +102,23 @@ def scene_geometry(config: Config) -> dict:
     start = np.array(icub.start_posture_deg)
     posture = {k: touch_posture(scene, centre[k], start) for k in ("B", "C")}
     nearest_c = touch_posture(scene, centre["C"], posture["B"])
-    detour = {k: detour_clearance(scene, np.radians(posture[k]), SPHERES.index(k),
-                                  SPHERES.index(o)) for k, o in (("B", "C"), ("C", "B"))}
-    return {"posture_B": posture["B"].round(1).tolist(),
-            "posture_C": posture["C"].round(1).tolist(),
-            "direct_B": pd_move(scene, posture["B"])[0], "direct_C": pd_move(scene, posture["C"])[0],
-            "bc_distance_m": float(np.linalg.norm(centre["B"] - centre["C"])),
-            "touch_both_possible": bool(np.linalg.norm(centre["B"] - centre["C"]) <=
-                                        2 * (icub.sphere_radius + icub.palm_radius)),
-            "joint_distance_deg": float(np.linalg.norm(posture["B"] - nearest_c)),
-            "detour_B_clearance_m": detour["B"][1], "detour_C_clearance_m": detour["C"][1]}
+    detour = {
+        k: detour_clearance(scene, np.radians(posture[k]), SPHERES.index(k), SPHERES.index(o))
+        for k, o in (("B", "C"), ("C", "B"))
+    }
+    return {
+        "posture_B": posture["B"].round(1).tolist(),
+        "posture_C": posture["C"].round(1).tolist(),
+        "direct_B": pd_move(scene, posture["B"])[0],
+        "direct_C": pd_move(scene, posture["C"])[0],
+        "bc_distance_m": float(np.linalg.norm(centre["B"] - centre["C"])),
+        "touch_both_possible": bool(
+            np.linalg.norm(centre["B"] - centre["C"]) <= 2 * (icub.sphere_radius + icub.palm_radius)
+        ),
+        "joint_distance_deg": float(np.linalg.norm(posture["B"] - nearest_c)),
+        "detour_B_clearance_m": detour["B"][1],
+        "detour_C_clearance_m": detour["C"][1],
+    }
 
 
 def move_dynamics(config: Config, steps: int = 300) -> dict:
@@ -119,8 +127,10 @@ def move_dynamics(config: Config, steps: int = 300) -> dict:
     _, path = hand_path(ICubScene(config.icub), np.full(4, 0.5), steps)
     dt = config.icub.timestep * config.icub.substeps
     speed = np.linalg.norm(np.diff(path, axis=0), axis=1) / dt
-    return {"peak_hand_speed_m_s": float(speed.max()),
-            "settle_1cm_s": float(settle_steps(path) * dt)}
+    return {
+        "peak_hand_speed_m_s": float(speed.max()),
+        "settle_1cm_s": float(settle_steps(path) * dt),
+    }
 
 
 def icub_movement_steps(config: Config, moves: int = 200, seed: int = 0) -> float:

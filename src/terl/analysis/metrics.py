@@ -59,24 +59,40 @@ def task_metrics(table: pa.Table, timeout: int) -> list[dict]:
     before, after = curves(table, "before"), curves(table, "after")
     rows = []
     for (model, block, task), steps in learn.items():
-        row = {"model": model, "block": block, "task": task, "seeds": steps.shape[0],
-               "trials": steps.shape[1]}
+        row = {
+            "model": model,
+            "block": block,
+            "task": task,
+            "seeds": steps.shape[0],
+            "trials": steps.shape[1],
+        }
         _with_ci(row, "first50", steps[:, :WINDOW].mean(axis=1))
         _with_ci(row, "last50", steps[:, -WINDOW:].mean(axis=1))
         perf_auc = auc(normalised_performance(steps, timeout))
         _with_ci(row, "auc", perf_auc)
         baseline = learn.get(("EXP", block, task))
         if baseline is not None and baseline.shape == steps.shape:
-            _with_ci(row, "jumpstart", baseline[:, :JUMPSTART_TRIALS].mean(axis=1)
-                     - steps[:, :JUMPSTART_TRIALS].mean(axis=1))
-            _with_ci(row, "forward_transfer", forward_transfer(
-                perf_auc, auc(normalised_performance(baseline, timeout))))
+            _with_ci(
+                row,
+                "jumpstart",
+                baseline[:, :JUMPSTART_TRIALS].mean(axis=1)
+                - steps[:, :JUMPSTART_TRIALS].mean(axis=1),
+            )
+            _with_ci(
+                row,
+                "forward_transfer",
+                forward_transfer(perf_auc, auc(normalised_performance(baseline, timeout))),
+            )
         own = before.get((model, block, task))
         later = [k for k in after if k[0] == model and k[2] == task and k[1] > block]
         if own is not None and later:
             last = max(later, key=lambda k: k[1])  # the end of the sequence
             row["forgetting_after_block"] = last[1]
-            _with_ci(row, "forgetting", normalised_performance(own, timeout).mean(axis=1)
-                     - normalised_performance(after[last], timeout).mean(axis=1))
+            _with_ci(
+                row,
+                "forgetting",
+                normalised_performance(own, timeout).mean(axis=1)
+                - normalised_performance(after[last], timeout).mean(axis=1),
+            )
         rows.append(row)
     return rows

@@ -52,7 +52,8 @@ def _planar_movement_steps(arm_section, moves: int, seed: int) -> float:
         path = [hand_position(arm, theta_s, theta_e)]
         for _ in range(arm_section.timeout):
             theta_s, theta_e, dtheta_s, dtheta_e = arm_step(
-                arm, theta_s, theta_e, dtheta_s, dtheta_e, action[0], action[1])
+                arm, theta_s, theta_e, dtheta_s, dtheta_e, action[0], action[1]
+            )
             path.append(hand_position(arm, theta_s, theta_e))
         times.append(settle_steps(np.array(path)))
     return float(np.median(times))

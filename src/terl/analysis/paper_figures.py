@@ -16,8 +16,15 @@ from ..engine.records import OUTCOMES, trace_width
 from ..envs.planar_arm import desired_posture, hand_position
 from ..experiments.lane import Lane
 from ..experiments.store import agent_path
-from .figures import COLOURS, band, draw_forgetting, draw_learning_curves, learning_panels, \
-    save, smooth
+from .figures import (
+    COLOURS,
+    band,
+    draw_forgetting,
+    draw_learning_curves,
+    learning_panels,
+    save,
+    smooth,
+)
 from .stats import bootstrap_interval
 from .summary import curves, model_order
 
@@ -52,24 +59,36 @@ def fig5(tables: dict[str, pa.Table], path, seed: int = 0, model: str = "TERL") 
     serving both tasks shows reuse, distinct experts show separate skills.
     """
     tests = [t for t in SEQUENTIAL if t in tables]
-    fig, axes = plt.subplots(1, len(tests), figsize=(3.6 * len(tests), 3.4), squeeze=False,
-                             sharey=True)
+    fig, axes = plt.subplots(
+        1, len(tests), figsize=(3.6 * len(tests), 3.4), squeeze=False, sharey=True
+    )
     for ax, test in zip(axes[0], tests):
         table = tables[test]
-        c = {k: np.asarray(table.column(k).to_pylist(), dtype=object) for k in
-             ("model", "seed", "phase", "block", "task")}
+        c = {
+            k: np.asarray(table.column(k).to_pylist(), dtype=object)
+            for k in ("model", "seed", "phase", "block", "task")
+        }
         priors = table.column("actor_prior").to_pylist()
         panels = learning_panels(curves(table))
-        for x, (block, task) in enumerate(panels):
-            rows = np.flatnonzero((c["model"] == model) & (c["seed"] == seed)
-                                  & (c["phase"] == "learn") & (c["block"] == block))
+        for x, (block, _task) in enumerate(panels):
+            rows = np.flatnonzero(
+                (c["model"] == model)
+                & (c["seed"] == seed)
+                & (c["phase"] == "learn")
+                & (c["block"] == block)
+            )
             if not len(rows):
                 continue
             g = np.asarray(priors[rows[-1]])
             for rank, e in enumerate(np.argsort(-g)[:3]):
                 ax.scatter(x, g[e], s=60 - 15 * rank, color=plt.cm.tab10(e % 10), zorder=3)
-                ax.annotate(f"e{e}", (x, g[e]), xytext=(6, -3 + 8 * rank),
-                            textcoords="offset points", fontsize=8)
+                ax.annotate(
+                    f"e{e}",
+                    (x, g[e]),
+                    xytext=(6, -3 + 8 * rank),
+                    textcoords="offset points",
+                    fontsize=8,
+                )
             ax.set_xticks(range(len(panels)), [f"task {t}" for _, t in panels])
         ax.set_title(f"{test}: {model} seed {seed}")
         ax.set_xlim(-0.5, 1.5)
@@ -93,10 +112,11 @@ def _panel_grid(table, path, window):
     panels = learning_panels(curves(table))
     cols = 3
     rows = math.ceil(len(panels) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.1 * rows), squeeze=False,
-                             sharey=True)
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(4.2 * cols, 3.1 * rows), squeeze=False, sharey=True
+    )
     draw_learning_curves(axes.ravel(), table, window)
-    for ax in axes.ravel()[len(panels):]:
+    for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
     axes[0, 0].set_ylabel("reaching time [steps]")
     axes[0, -1].legend(fontsize=7)
@@ -113,8 +133,16 @@ def overall_performance(table: pa.Table) -> list[dict]:
         per_seed = sum(steps.sum(axis=1) for (m, _, _), steps in data.items() if m == model)
         trials = sum(steps.shape[1] for (m, _, _), steps in data.items() if m == model)
         mean, low, high = bootstrap_interval(per_seed)
-        rows.append({"model": model, "total_steps": mean, "total_steps_low": low,
-                     "total_steps_high": high, "mean_steps": mean / trials, "trials": trials})
+        rows.append(
+            {
+                "model": model,
+                "total_steps": mean,
+                "total_steps_low": low,
+                "total_steps_high": high,
+                "mean_steps": mean / trials,
+                "trials": trials,
+            }
+        )
     return rows
 
 
@@ -124,8 +152,12 @@ def fig9(table: pa.Table, path) -> Path:
     fig, ax = plt.subplots(figsize=(5, 3.6))
     x = np.arange(len(rows))
     means = np.array([r["total_steps"] for r in rows])
-    err = np.array([[r["total_steps"] - r["total_steps_low"] for r in rows],
-                    [r["total_steps_high"] - r["total_steps"] for r in rows]])
+    err = np.array(
+        [
+            [r["total_steps"] - r["total_steps_low"] for r in rows],
+            [r["total_steps_high"] - r["total_steps"] for r in rows],
+        ]
+    )
     ax.bar(x, means, yerr=err, capsize=4, color=[COLOURS.get(r["model"], "k") for r in rows])
     ax.set_xticks(x, [r["model"] for r in rows])
     ax.set_ylabel("sum over tasks of reaching time [steps]\n(lower is better)")
@@ -136,10 +168,14 @@ def fig9(table: pa.Table, path) -> Path:
 
 # --- the arm, drawn ------------------------------------------------------------
 
+
 def _arm_points(arm, theta_s, theta_e):
     elbow = (arm.L_s * math.cos(theta_s), arm.L_s * math.sin(theta_s))
-    return [0.0, elbow[0], hand_position(arm, theta_s, theta_e)[0]], \
-        [0.0, elbow[1], hand_position(arm, theta_s, theta_e)[1]]
+    return [0.0, elbow[0], hand_position(arm, theta_s, theta_e)[0]], [
+        0.0,
+        elbow[1],
+        hand_position(arm, theta_s, theta_e)[1],
+    ]
 
 
 def _draw_arm(ax, arm, theta, **style):
@@ -159,11 +195,20 @@ def draw_snapshot(ax, lane: Lane, row: np.ndarray, task: int, title: str):
     """
     arm = lane.plant.arm
     for name, (x, y) in zip(lane.task_names, lane.plant.targets):
-        ax.add_patch(Circle((x, y), lane.config.arm.reach_radius,
-                            color="tab:red" if name == lane.task_names[task] else "0.8"))
-    experts = [(_draw_arm(ax, arm, (0.0, 0.0), color="0.6", lw=0.8),
-                ax.annotate(str(e), (0.0, 0.0), fontsize=7, color="0.3"))
-               for e in range(lane.n_experts)]
+        ax.add_patch(
+            Circle(
+                (x, y),
+                lane.config.arm.reach_radius,
+                color="tab:red" if name == lane.task_names[task] else "0.8",
+            )
+        )
+    experts = [
+        (
+            _draw_arm(ax, arm, (0.0, 0.0), color="0.6", lw=0.8),
+            ax.annotate(str(e), (0.0, 0.0), fontsize=7, color="0.3"),
+        )
+        for e in range(lane.n_experts)
+    ]
     mix = _draw_arm(ax, arm, (0.0, 0.0), color="tab:blue", lw=2, ls="--", label="MIX")
     ghost = _draw_arm(ax, arm, (0.0, 0.0), color="tab:orange", lw=2, ls=":", label="GHOST")
     current = _draw_arm(ax, arm, (0.0, 0.0), color="k", lw=3, marker="o", label="current")
@@ -173,7 +218,7 @@ def draw_snapshot(ax, lane: Lane, row: np.ndarray, task: int, title: str):
 
     def update(row: np.ndarray, title: str) -> None:
         for e, (line, label) in enumerate(experts):
-            theta = _desired(arm, row[6 + 2 * e: 8 + 2 * e])
+            theta = _desired(arm, row[6 + 2 * e : 8 + 2 * e])
             line.set_data(*_arm_points(arm, *theta))
             label.xy = label.xyann = hand_position(arm, *theta)
         mix.set_data(*_arm_points(arm, *_desired(arm, row[4:6])))
@@ -185,8 +230,9 @@ def draw_snapshot(ax, lane: Lane, row: np.ndarray, task: int, title: str):
     return update
 
 
-def _trace_lane(config: Config, model: str, seed: int, task: int, trained_trials: int,
-                learning_trace: bool):
+def _trace_lane(
+    config: Config, model: str, seed: int, task: int, trained_trials: int, learning_trace: bool
+):
     lane = Lane(config, model, seed)
     if trained_trials:
         lane.trials(np.full(trained_trials, task), learning=True)
@@ -201,14 +247,16 @@ def fig7(config: Config, path, seed: int = 0, trained_trials: int = 3, step: int
     for ax, model in zip(axes, ("TERL", "TERLs")):
         lane, trace = _trace_lane(config, model, seed, 0, trained_trials, learning_trace=True)
         t = min(step, len(trace) - 1)
-        draw_snapshot(ax, lane, trace[t], 0, f"{model}, trial {trained_trials + 1}, step {t} "
-                                              f"(seed {seed})")
+        draw_snapshot(
+            ax, lane, trace[t], 0, f"{model}, trial {trained_trials + 1}, step {t} (seed {seed})"
+        )
     axes[1].legend(fontsize=7, loc="lower left")
     return save(fig, path)
 
 
-def reaching_gif(config: Config, path, seed: int = 0, trained_trials: int = 150,
-                 every: int = 2) -> Path:
+def reaching_gif(
+    config: Config, path, seed: int = 0, trained_trials: int = 150, every: int = 2
+) -> Path:
     """An animated GIF of a trained TERL reaching (frozen trial), expert postures shown."""
     lane, trace = _trace_lane(config, "TERL", seed, 0, trained_trials, learning_trace=False)
     fig, ax = plt.subplots(figsize=(4, 4), dpi=70)
@@ -232,6 +280,7 @@ def reaching_gif(config: Config, path, seed: int = 0, trained_trials: int = 150,
 
 # --- the iCub experiment (Sec. 3.5) ---------------------------------------------
 
+
 def _icub_panels(table, value: str, label: str, path, window: int) -> Path:
     """(a) TERL on B then C, one axis; (b) TERL vs EXP on C — ``value`` per trial."""
     data = curves(table, value=value)
@@ -241,17 +290,28 @@ def _icub_panels(table, value: str, label: str, path, window: int) -> Path:
         if model != "TERL":
             continue
         x = offset + np.arange(1, values.shape[1] + 1)
-        band(left, x, smooth(values, window), COLOURS["TERL"], f"TERL, task {task}",
-             alpha=1.0 if block else 0.6)
+        band(
+            left,
+            x,
+            smooth(values, window),
+            COLOURS["TERL"],
+            f"TERL, task {task}",
+            alpha=1.0 if block else 0.6,
+        )
         offset += values.shape[1]
     left.set_title("TERL: task B, then task C")
     second = sorted({(b, t) for _, b, t in data if b > 0})
     for model in ("TERL", "EXP"):
-        for (block, task) in second[:1]:
+        for block, task in second[:1]:
             if (model, block, task) in data:
                 values = data[(model, block, task)]
-                band(right, np.arange(1, values.shape[1] + 1), smooth(values, window),
-                     COLOURS[model], f"{model} (n={values.shape[0]})")
+                band(
+                    right,
+                    np.arange(1, values.shape[1] + 1),
+                    smooth(values, window),
+                    COLOURS[model],
+                    f"{model} (n={values.shape[0]})",
+                )
                 right.set_title(f"task {task}: TERL vs EXP")
     for ax in (left, right):
         ax.set_xlabel("trial")
@@ -275,8 +335,10 @@ def fig14_lanes(config: Config, run_dir: Path) -> list[tuple[str, int]]:
     """The (model, seed) lanes Fig. 14 draws, one per model (TERL first, then the run's
     models in order): each model's first finished seed; empty if no lane has finished."""
     models = sorted(config.experiment.models, key=lambda m: m != "TERL")
-    chosen = (next((s for s in config.experiment.seeds if agent_path(run_dir, m, s).exists()),
-                   None) for m in models)
+    chosen = (
+        next((s for s in config.experiment.seeds if agent_path(run_dir, m, s).exists()), None)
+        for m in models
+    )
     return [(m, s) for m, s in zip(models, chosen) if s is not None]
 
 
@@ -289,16 +351,24 @@ def _hand_paths(ax, config: Config, run_dir: Path, model: str, seed: int) -> Non
     for name, colour in (("A", "tab:red"), ("B", "tab:green"), ("C", "tab:blue")):
         c = np.array(getattr(icub, f"sphere_{name}"))
         r = icub.sphere_radius
-        ax.plot_surface(c[0] + r * np.outer(np.cos(u), np.sin(w)),
-                        c[1] + r * np.outer(np.sin(u), np.sin(w)),
-                        c[2] + r * np.outer(np.ones_like(u), np.cos(w)), color=colour, alpha=0.5)
-        ax.text(*(c + [0, 0, 0.03]), name)
+        ax.plot_surface(
+            c[0] + r * np.outer(np.cos(u), np.sin(w)),
+            c[1] + r * np.outer(np.sin(u), np.sin(w)),
+            c[2] + r * np.outer(np.ones_like(u), np.cos(w)),
+            color=colour,
+            alpha=0.5,
+        )
+        ax.text(*(c + np.array([0.0, 0.0, 0.03])), name)  # the label 3 cm above the centre
     for k, (task, colour) in enumerate((("B", "tab:green"), ("C", "tab:blue"))):
         hand = np.full((icub.timeout + 1, 3), np.nan)
         out = lane.trials(np.full(1, k), learning=False, hand=hand)
         path_xyz = hand[: out["steps"][0] + 1]
-        ax.plot(*path_xyz.T, color=colour, lw=2,
-                label=f"task {task}: {OUTCOMES[out['outcome'][0]]} in {out['steps'][0]} steps")
+        ax.plot(
+            *path_xyz.T,
+            color=colour,
+            lw=2,
+            label=f"task {task}: {OUTCOMES[out['outcome'][0]]} in {out['steps'][0]} steps",
+        )
     ax.scatter(*path_xyz[0], color="k", s=20, label="start")
     limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
     ax.set_box_aspect(limits[:, 1] - limits[:, 0])  # metres are metres on every axis
@@ -318,8 +388,9 @@ def fig14(config: Config, run_dir: Path, path) -> Path | None:
         return None
     fig = plt.figure(figsize=(6 * len(lanes), 5))
     for i, (model, seed) in enumerate(lanes):
-        _hand_paths(fig.add_subplot(1, len(lanes), i + 1, projection="3d"), config, run_dir,
-                    model, seed)
+        _hand_paths(
+            fig.add_subplot(1, len(lanes), i + 1, projection="3d"), config, run_dir, model, seed
+        )
     fig.suptitle("hand trajectories of trained lanes (frozen trials)")
     return save(fig, path)
 

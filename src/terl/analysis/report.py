@@ -24,16 +24,28 @@ def print_tables(summary: pa.Table, forgetting: pa.Table, console: Console) -> N
     for col in ("model", "block", "task", "seeds", "first 50", "last 50"):
         t.add_column(col, justify="right" if col not in ("model", "task") else "left")
     for r in summary.to_pylist():
-        t.add_row(r["model"], str(r["block"] + 1), r["task"], str(r["seeds"]),
-                  _fmt(r["first50"], r["first50_ci"]), _fmt(r["last50"], r["last50_ci"]))
+        t.add_row(
+            r["model"],
+            str(r["block"] + 1),
+            r["task"],
+            str(r["seeds"]),
+            _fmt(r["first50"], r["first50_ci"]),
+            _fmt(r["last50"], r["last50_ci"]),
+        )
     console.print(t)
     if forgetting.num_rows:
         f = Table(title="Forgetting: frozen trials of an earlier task, before -> after")
         for col in ("model", "task", "after block", "before", "after", "after - before"):
             f.add_column(col, justify="right" if col not in ("model", "task") else "left")
         for r in forgetting.to_pylist():
-            f.add_row(r["model"], r["task"], str(r["after_block"] + 1), _fmt(r["before"], r["before_ci"]),
-                      _fmt(r["after"], r["after_ci"]), _fmt(r["forgetting"], r["forgetting_ci"]))
+            f.add_row(
+                r["model"],
+                r["task"],
+                str(r["after_block"] + 1),
+                _fmt(r["before"], r["before_ci"]),
+                _fmt(r["after"], r["after_ci"]),
+                _fmt(r["forgetting"], r["forgetting_ci"]),
+            )
         console.print(f)
 
 
@@ -60,5 +72,6 @@ def report(run_dir: str | Path, console: Console | None = None, window: int = 10
     config = Config.from_toml(run_dir / "config.toml")
     if config.experiment.plant == "icub":
         from .reproduction import icub_figures
+
         paths.update(icub_figures(run_dir, table, config, run_dir))
     return paths

@@ -64,8 +64,9 @@ def paired(after, before) -> tuple[float, float]:
     return float(t), float(p)
 
 
-def bootstrap_interval(values, level: float = CONFIDENCE,
-                       resamples: int = BOOTSTRAP_RESAMPLES) -> tuple[float, float, float]:
+def bootstrap_interval(
+    values, level: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES
+) -> tuple[float, float, float]:
     """(mean, low, high): the mean over seeds with its BCa bootstrap interval.
 
     Identical values give a zero-width interval; a single value no interval (nan)."""
@@ -77,8 +78,14 @@ def bootstrap_interval(values, level: float = CONFIDENCE,
         return mean, float("nan"), float("nan")
     if np.ptp(values) == 0:
         return mean, mean, mean
-    result = _scipy.bootstrap((values,), np.mean, n_resamples=resamples, confidence_level=level,
-                              method="BCa", rng=np.random.default_rng(BOOTSTRAP_SEED))
+    result = _scipy.bootstrap(
+        (values,),
+        np.mean,
+        n_resamples=resamples,
+        confidence_level=level,
+        method="BCa",
+        rng=np.random.default_rng(BOOTSTRAP_SEED),
+    )
     return mean, float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
@@ -93,6 +100,7 @@ def _score_matrix(scores) -> np.ndarray:
 
 def _rliable():
     from rliable import library, metrics  # imported when used: ~2 s
+
     return library, metrics
 
 
@@ -121,8 +129,12 @@ def _stratified_bootstrap(score_dict, func, level, resamples):
     library, _ = _rliable()
     with _reproducible_rliable():
         return library.get_interval_estimates(
-            score_dict, func, reps=resamples, confidence_interval_size=level,
-            random_state=np.random.RandomState(BOOTSTRAP_SEED))
+            score_dict,
+            func,
+            reps=resamples,
+            confidence_interval_size=level,
+            random_state=np.random.RandomState(BOOTSTRAP_SEED),
+        )
 
 
 def iqm(scores) -> float:
@@ -130,8 +142,9 @@ def iqm(scores) -> float:
     return float(_rliable()[1].aggregate_iqm(_score_matrix(scores)))
 
 
-def iqm_interval(scores, level: float = CONFIDENCE,
-                 resamples: int = BOOTSTRAP_RESAMPLES) -> tuple[float, float, float]:
+def iqm_interval(
+    scores, level: float = CONFIDENCE, resamples: int = BOOTSTRAP_RESAMPLES
+) -> tuple[float, float, float]:
     """(IQM, low, high): the IQM of a (runs, tasks) score matrix with rliable's
     stratified-bootstrap interval (runs resampled within each task)."""
     scores = _score_matrix(scores)
@@ -139,7 +152,8 @@ def iqm_interval(scores, level: float = CONFIDENCE,
     if scores.shape[0] < 2:
         return float(metrics.aggregate_iqm(scores)), float("nan"), float("nan")
     point, interval = _stratified_bootstrap(
-        {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), level, resamples)
+        {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), level, resamples
+    )
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
@@ -151,8 +165,13 @@ def _improvement(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean(greater + ties / 2))
 
 
-def probability_of_improvement(x, y, lower_is_better: bool = True, level: float = CONFIDENCE,
-                               resamples: int = BOOTSTRAP_RESAMPLES) -> tuple[float, float, float]:
+def probability_of_improvement(
+    x,
+    y,
+    lower_is_better: bool = True,
+    level: float = CONFIDENCE,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+) -> tuple[float, float, float]:
     """(P, low, high): the probability that a run of X beats a run of Y on a task, averaged
     over tasks, with rliable's stratified-bootstrap interval.  ``x`` and ``y`` are
     (runs, tasks) score matrices with the same tasks."""
@@ -169,8 +188,13 @@ def probability_of_improvement(x, y, lower_is_better: bool = True, level: float 
     return point, float(low), float(high)
 
 
-def performance_profile(scores, taus, lower_is_better: bool = True, level: float = CONFIDENCE,
-                        resamples: int = PROFILE_RESAMPLES):
+def performance_profile(
+    scores,
+    taus,
+    lower_is_better: bool = True,
+    level: float = CONFIDENCE,
+    resamples: int = PROFILE_RESAMPLES,
+):
     """rliable's performance profile (score distribution) of a (runs, tasks) score matrix:
     per threshold tau, the fraction of (run, task) scores better than tau (lower is
     better: below tau), with its stratified-bootstrap interval.  Returns (fraction, low,
@@ -181,6 +205,6 @@ def performance_profile(scores, taus, lower_is_better: bool = True, level: float
     library, _ = _rliable()
     with _reproducible_rliable():
         profiles, intervals = library.create_performance_profile(
-            {"x": scores}, taus, reps=resamples, confidence_interval_size=level)
+            {"x": scores}, taus, reps=resamples, confidence_interval_size=level
+        )
     return profiles["x"], intervals["x"][0], intervals["x"][1]
-

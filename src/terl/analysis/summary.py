@@ -6,6 +6,8 @@ Every statistic is computed per seed first, then averaged over seeds with a
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -50,14 +52,15 @@ def curves(table: pa.Table, phase: str = "learn", value: str = "steps") -> dict:
     values = t.column(value).to_numpy(zero_copy_only=False)[order]
     groups = {}
     starts = _starts(model, block, task)
-    for lo, hi in zip(starts[:-1], starts[1:]):
+    for lo, hi in itertools.pairwise(starts):
         if models[model[lo]] not in MODELS:
             continue
         cut = _starts(seed[lo:hi]) + lo
-        rows = [values[a:b] for a, b in zip(cut[:-1], cut[1:])]
+        rows = [values[a:b] for a, b in itertools.pairwise(cut)]
         n = min(len(r) for r in rows)
-        groups[(models[model[lo]], int(block[lo]), str(tasks[task[lo]]))] = \
-            np.stack([r[:n] for r in rows])
+        groups[(models[model[lo]], int(block[lo]), str(tasks[task[lo]]))] = np.stack(
+            [r[:n] for r in rows]
+        )
     return {k: groups[k] for k in sorted(groups, key=lambda k: (MODELS.index(k[0]), k[1], k[2]))}
 
 
@@ -68,10 +71,20 @@ def summary_table(table: pa.Table) -> pa.Table:
     for (model, block, task), steps in curves(table).items():
         first, first_ci = t_interval(steps[:, :WINDOW].mean(axis=1))
         last, last_ci = t_interval(steps[:, -WINDOW:].mean(axis=1))
-        rows.append({"experiment": experiment, "model": model, "block": block, "task": task,
-                     "seeds": steps.shape[0], "trials": steps.shape[1],
-                     "first50": first, "first50_ci": first_ci,
-                     "last50": last, "last50_ci": last_ci})
+        rows.append(
+            {
+                "experiment": experiment,
+                "model": model,
+                "block": block,
+                "task": task,
+                "seeds": steps.shape[0],
+                "trials": steps.shape[1],
+                "first50": first,
+                "first50_ci": first_ci,
+                "last50": last,
+                "last50_ci": last_ci,
+            }
+        )
     return pa.Table.from_pylist(rows)
 
 
@@ -91,7 +104,18 @@ def forgetting_table(table: pa.Table) -> pa.Table:
         mb, cb = t_interval(b)
         ma, ca = t_interval(a)
         md, cd = t_interval(a - b)
-        rows.append({"model": model, "task": task, "after_block": block,
-                     "seeds": len(a), "before": mb, "before_ci": cb,
-                     "after": ma, "after_ci": ca, "forgetting": md, "forgetting_ci": cd})
+        rows.append(
+            {
+                "model": model,
+                "task": task,
+                "after_block": block,
+                "seeds": len(a),
+                "before": mb,
+                "before_ci": cb,
+                "after": ma,
+                "after_ci": ca,
+                "forgetting": md,
+                "forgetting_ci": cd,
+            }
+        )
     return pa.Table.from_pylist(rows)

@@ -46,9 +46,11 @@ def score_matrices(table: pa.Table) -> dict[str, dict[str, np.ndarray]]:
         if second and len(blocks) > 1:
             scores["second_first50"] = second[0][:, :WINDOW].mean(axis=1)[:, None]
         last = max(blocks)
-        columns = [after[(model, last, t)].mean(axis=1) - before[(model, b, t)].mean(axis=1)
-                   for (b, t) in sorted(mine) if b < last and (model, last, t) in after
-                   and (model, b, t) in before]
+        columns = [
+            after[(model, last, t)].mean(axis=1) - before[(model, b, t)].mean(axis=1)
+            for (b, t) in sorted(mine)
+            if b < last and (model, last, t) in after and (model, b, t) in before
+        ]
         if columns:
             scores["forgetting"] = np.column_stack(columns)
         scores["overall"] = np.column_stack([mine[k].mean(axis=1) for k in sorted(mine)])
@@ -67,15 +69,29 @@ def summary_rows(sweep, matrices: dict[str, dict]) -> list[dict]:
         for model, scores in per_model.items():
             for measure, matrix in scores.items():
                 point, low, high = iqm_interval(matrix)
-                row = {"variant": name, "model": model, "measure": measure,
-                       "fields": fields.get(name, {}), "seeds": int(matrix.shape[0]),
-                       "tasks": int(matrix.shape[1]), "iqm": point, "low": low, "high": high,
-                       "poi": None, "poi_low": None, "poi_high": None}
+                row = {
+                    "variant": name,
+                    "model": model,
+                    "measure": measure,
+                    "fields": fields.get(name, {}),
+                    "seeds": int(matrix.shape[0]),
+                    "tasks": int(matrix.shape[1]),
+                    "iqm": point,
+                    "low": low,
+                    "high": high,
+                    "poi": None,
+                    "poi_low": None,
+                    "poi_high": None,
+                }
                 reference = base.get(model, {}).get(measure)
-                if name != sweep.baseline_name and reference is not None \
-                        and reference.shape[1] == matrix.shape[1]:
-                    row["poi"], row["poi_low"], row["poi_high"] = \
-                        probability_of_improvement(matrix, reference)
+                if (
+                    name != sweep.baseline_name
+                    and reference is not None
+                    and reference.shape[1] == matrix.shape[1]
+                ):
+                    row["poi"], row["poi_low"], row["poi_high"] = probability_of_improvement(
+                        matrix, reference
+                    )
                 rows.append(row)
     return rows
 
@@ -88,24 +104,38 @@ def _number(x, digits=0) -> str:
 
 
 def summary_markdown(sweep, rows: list[dict]) -> str:
-    lines = [f"# Sweep: {sweep.experiment} ({len(sweep.variants)} variants)", "",
-             f"Per variant and model: the interquartile mean (IQM) over seeds x tasks with its "
-             f"95% stratified-bootstrap interval, and the probability of improvement P(variant "
-             f"better than `{sweep.baseline_name}`) with its interval (rliable; lower reaching "
-             f"time and forgetting are better). Swept: "
-             f"{', '.join(sweep.swept_fields) or 'nothing (presets only)'}.", ""]
+    lines = [
+        f"# Sweep: {sweep.experiment} ({len(sweep.variants)} variants)",
+        "",
+        f"Per variant and model: the interquartile mean (IQM) over seeds x tasks with its "
+        f"95% stratified-bootstrap interval, and the probability of improvement P(variant "
+        f"better than `{sweep.baseline_name}`) with its interval (rliable; lower reaching "
+        f"time and forgetting are better). Swept: "
+        f"{', '.join(sweep.swept_fields) or 'nothing (presets only)'}.",
+        "",
+    ]
     for measure, title in MEASURES.items():
         selected = [r for r in rows if r["measure"] == measure]
         if not selected:
             continue
-        lines += [f"## {title}", "", "| variant | model | seeds x tasks | IQM [95% CI] | "
-                  f"P(better than {sweep.baseline_name}) [95% CI] |", "|---|---|---|---|---|"]
+        lines += [
+            f"## {title}",
+            "",
+            "| variant | model | seeds x tasks | IQM [95% CI] | "
+            f"P(better than {sweep.baseline_name}) [95% CI] |",
+            "|---|---|---|---|---|",
+        ]
         for r in selected:
-            poi = "baseline" if r["variant"] == sweep.baseline_name else \
-                f"{_number(r['poi'], 2)} [{_number(r['poi_low'], 2)}, {_number(r['poi_high'], 2)}]"
-            lines.append(f"| {r['variant']} | {r['model']} | {r['seeds']} x {r['tasks']} | "
-                         f"{_number(r['iqm'])} [{_number(r['low'])}, {_number(r['high'])}] | "
-                         f"{poi} |")
+            poi = (
+                "baseline"
+                if r["variant"] == sweep.baseline_name
+                else f"{_number(r['poi'], 2)} [{_number(r['poi_low'], 2)}, {_number(r['poi_high'], 2)}]"
+            )
+            lines.append(
+                f"| {r['variant']} | {r['model']} | {r['seeds']} x {r['tasks']} | "
+                f"{_number(r['iqm'])} [{_number(r['low'])}, {_number(r['high'])}] | "
+                f"{poi} |"
+            )
         lines.append("")
     return "\n".join(lines)
 
@@ -117,23 +147,42 @@ def plot_summary(sweep, rows: list[dict], path: Path) -> Path:
     measures = [m for m in MEASURES if any(r["measure"] == m for r in rows)]
     names = [v.name for v in sweep.variants if any(r["variant"] == v.name for r in rows)]
     models = model_order({r["model"] for r in rows})
-    fig, axes = plt.subplots(len(measures), 1, figsize=(max(5.0, 0.6 * len(names) + 2),
-                                                        2.6 * len(measures)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(measures),
+        1,
+        figsize=(max(5.0, 0.6 * len(names) + 2), 2.6 * len(measures)),
+        squeeze=False,
+    )
     for ax, measure in zip(axes[:, 0], measures):
         for i, model in enumerate(models):
-            found = {r["variant"]: r for r in rows if r["measure"] == measure
-                     and r["model"] == model}
+            found = {
+                r["variant"]: r for r in rows if r["measure"] == measure and r["model"] == model
+            }
             x = [j + (i - (len(models) - 1) / 2) * 0.15 for j, n in enumerate(names) if n in found]
             mid = np.array([found[n]["iqm"] for n in names if n in found])
-            err = np.array([[found[n]["iqm"] - found[n]["low"], found[n]["high"] - found[n]["iqm"]]
-                            for n in names if n in found]).T
-            ax.errorbar(x, mid, yerr=np.nan_to_num(err), fmt="o", ms=4, capsize=2,
-                        color=COLOURS.get(model), label=model)
+            err = np.array(
+                [
+                    [found[n]["iqm"] - found[n]["low"], found[n]["high"] - found[n]["iqm"]]
+                    for n in names
+                    if n in found
+                ]
+            ).T
+            ax.errorbar(
+                x,
+                mid,
+                yerr=np.nan_to_num(err),
+                fmt="o",
+                ms=4,
+                capsize=2,
+                color=COLOURS.get(model),
+                label=model,
+            )
         ax.set_ylabel("IQM [steps]")
         ax.set_title(MEASURES[measure], fontsize=9)
         ax.set_xticks(range(len(names)))
-        ax.set_xticklabels(names if ax is axes[-1, 0] else [""] * len(names), rotation=30,
-                           ha="right", fontsize=7)
+        ax.set_xticklabels(
+            names if ax is axes[-1, 0] else [""] * len(names), rotation=30, ha="right", fontsize=7
+        )
     axes[0, 0].legend(fontsize=7)
     return save(fig, path)
 
@@ -148,14 +197,19 @@ def plot_profiles(sweep, matrices: dict[str, dict], path: Path, measure: str = "
     from .stats import performance_profile
 
     models = model_order({m for per_model in matrices.values() for m in per_model})
-    found = [(name, model, matrices[name][model][measure]) for name in matrices
-             for model in models if measure in matrices[name].get(model, {})]
+    found = [
+        (name, model, matrices[name][model][measure])
+        for name in matrices
+        for model in models
+        if measure in matrices[name].get(model, {})
+    ]
     if not found:
         return None
     values = np.concatenate([m.ravel() for _, _, m in found])
     taus = np.linspace(values.min(), values.max(), PROFILE_POINTS)
-    fig, axes = plt.subplots(1, len(models), figsize=(4.0 * len(models), 3.2), squeeze=False,
-                             sharey=True)
+    fig, axes = plt.subplots(
+        1, len(models), figsize=(4.0 * len(models), 3.2), squeeze=False, sharey=True
+    )
     colours = plt.cm.viridis(np.linspace(0, 0.9, max(len(matrices), 1)))
     for ax, model in zip(axes[0], models):
         for i, name in enumerate(matrices):
@@ -194,13 +248,21 @@ def plot_heatmap(sweep, rows: list[dict], path: Path) -> Path | None:
         for r in rows:
             if r["measure"] == measure and r["model"] == model:
                 grid[ys.index(repr(r["fields"][ky])), xs.index(repr(r["fields"][kx]))] = r["iqm"]
-        image = ax.imshow(grid, origin="lower", cmap="viridis_r", vmin=vmin, vmax=vmax,
-                          aspect="auto")
+        image = ax.imshow(
+            grid, origin="lower", cmap="viridis_r", vmin=vmin, vmax=vmax, aspect="auto"
+        )
         for (i, j), value in np.ndenumerate(grid):
             if value == value:
                 light = (value - vmin) < 0.5 * (vmax - vmin)  # viridis_r: low is yellow
-                ax.text(j, i, f"{value:.0f}", ha="center", va="center", fontsize=7,
-                        color="k" if light else "w")
+                ax.text(
+                    j,
+                    i,
+                    f"{value:.0f}",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="k" if light else "w",
+                )
         ax.set_xticks(range(len(xs)), xs, fontsize=7)
         ax.set_yticks(range(len(ys)), ys, fontsize=7)
         ax.set_xlabel(kx, fontsize=8)

@@ -86,15 +86,21 @@ def geometry_rows(targets: dict, order, arm: ArmConfig = ArmConfig()) -> list[di
         if source is None:
             continue
         earlier = {t: distance(postures[task], postures[t]) for t in order[:i]}
-        rows.append({"task": task, "source": source,
-                     "to_source": earlier[source],
-                     "to_untrained": distance(postures[task], UNTRAINED_POSTURE),
-                     "nearest_earlier": min(earlier, key=earlier.get)})
+        rows.append(
+            {
+                "task": task,
+                "source": source,
+                "to_source": earlier[source],
+                "to_untrained": distance(postures[task], UNTRAINED_POSTURE),
+                "nearest_earlier": min(earlier, key=earlier.get),
+            }
+        )
     return rows
 
 
-def check_six_targets(targets: dict, order=tuple("ABCDEF"),
-                      arm: ArmConfig = ArmConfig()) -> list[str]:
+def check_six_targets(
+    targets: dict, order=tuple("ABCDEF"), arm: ArmConfig = ArmConfig()
+) -> list[str]:
     """D74's checks; the list of those that fail (empty when the targets pass)."""
     failures = []
     postures = {k: posture(v, arm) for k, v in targets.items()}
@@ -103,15 +109,19 @@ def check_six_targets(targets: dict, order=tuple("ABCDEF"),
             failures.append(f"{name}'s posture {p} is outside the action box")
     names = list(targets)
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        for b in names[i + 1 :]:
             if distance(targets[a], targets[b]) < 2 * arm.reach_radius:
                 failures.append(f"the reach discs of {a} and {b} overlap")
     for row in geometry_rows(targets, order, arm):
         if row["to_untrained"] < MIN_UNTRAINED_RATIO * row["to_source"]:
-            failures.append(f"{row['task']} is {row['to_untrained']:.3f} from u0, less than "
-                            f"{MIN_UNTRAINED_RATIO} x {row['to_source']:.3f} from "
-                            f"{row['source']}")
+            failures.append(
+                f"{row['task']} is {row['to_untrained']:.3f} from u0, less than "
+                f"{MIN_UNTRAINED_RATIO} x {row['to_source']:.3f} from "
+                f"{row['source']}"
+            )
         if row["nearest_earlier"] != row["source"]:
-            failures.append(f"{row['task']}'s nearest earlier posture is "
-                            f"{row['nearest_earlier']}, not its source {row['source']}")
+            failures.append(
+                f"{row['task']}'s nearest earlier posture is "
+                f"{row['nearest_earlier']}, not its source {row['source']}"
+            )
     return failures

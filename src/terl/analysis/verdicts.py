@@ -36,12 +36,18 @@ VERDICT_MODELS = ("SIM", "EXP", "TERL")
 
 #: Table 1 of the paper: (test, model) -> (learning speed, catastrophic forgetting).
 PAPER_TABLE1 = {
-    ("same", "SIM"): ("G", "G"), ("same", "EXP"): ("N", "G"), ("same", "TERL"): ("G", "G"),
-    ("similar", "SIM"): ("G", "B"), ("similar", "EXP"): ("N", "G"), ("similar", "TERL"): ("G", "G"),
-    ("different", "SIM"): ("B", "B"), ("different", "EXP"): ("N", "G"),
+    ("same", "SIM"): ("G", "G"),
+    ("same", "EXP"): ("N", "G"),
+    ("same", "TERL"): ("G", "G"),
+    ("similar", "SIM"): ("G", "B"),
+    ("similar", "EXP"): ("N", "G"),
+    ("similar", "TERL"): ("G", "G"),
+    ("different", "SIM"): ("B", "B"),
+    ("different", "EXP"): ("N", "G"),
     ("different", "TERL"): ("N", "G"),
     # Sec. 3.5 (Figs. 12-13): TERL learns C much faster than EXP and keeps B.
-    ("icub", "EXP"): ("N", "G"), ("icub", "TERL"): ("G", "G"),
+    ("icub", "EXP"): ("N", "G"),
+    ("icub", "TERL"): ("G", "G"),
 }
 
 
@@ -49,8 +55,9 @@ def finite_or_none(x: float) -> float | None:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def learning_letter(model_first50, exp_first50, alpha: float = ALPHA,
-                    higher_is_better: bool = False) -> tuple[str, float, float]:
+def learning_letter(
+    model_first50, exp_first50, alpha: float = ALPHA, higher_is_better: bool = False
+) -> tuple[str, float, float]:
     """(letter, Welch t statistic, p-value); G = significantly better than EXP (lower
     reaching time, or higher reward with ``higher_is_better``)."""
     t, p = welch(model_first50, exp_first50)
@@ -79,8 +86,11 @@ def table1(tables: dict[str, pa.Table]) -> list[dict]:
         if test not in tables:
             continue
         measure, window, higher = LEARNING_MEASURES.get(test, ("steps", WINDOW, False))
-        learn, before, after = curves(tables[test]), curves(tables[test], "before"), \
-            curves(tables[test], "after")
+        learn, before, after = (
+            curves(tables[test]),
+            curves(tables[test], "before"),
+            curves(tables[test], "after"),
+        )
         speed = learn if measure == "steps" else curves(tables[test], value=measure)
         for model in VERDICT_MODELS:
             if (test, model) not in PAPER_TABLE1:
@@ -96,19 +106,39 @@ def table1(tables: dict[str, pa.Table]) -> list[dict]:
                     statistic = "none: EXP is the learning-from-scratch reference (N by definition)"
                 else:
                     letter, t, p = learning_letter(m, e, higher_is_better=higher)
-                    statistic = (f"Welch t ({measure}, second task, first {window} trials vs "
-                                 f"EXP)")
-                cells.append(_cell(test, model, "learning speed", letter, paper_l, statistic, t,
-                                   p, {"model_mean": float(m.mean()), "exp_mean": float(e.mean())},
-                                   by_definition=yardstick))
+                    statistic = f"Welch t ({measure}, second task, first {window} trials vs EXP)"
+                cells.append(
+                    _cell(
+                        test,
+                        model,
+                        "learning speed",
+                        letter,
+                        paper_l,
+                        statistic,
+                        t,
+                        p,
+                        {"model_mean": float(m.mean()), "exp_mean": float(e.mean())},
+                        by_definition=yardstick,
+                    )
+                )
             first_task = _task(learn, 0)
             b, a = before.get((model, 0, first_task)), after.get((model, 1, first_task))
             if b is not None and a is not None:
                 bm, am = b.mean(axis=1), a.mean(axis=1)
                 letter, t, p = forgetting_letter(bm, am)
-                cells.append(_cell(test, model, "forgetting", letter, paper_c,
-                                   "paired t (first task after vs before, frozen trials)", t, p,
-                                   {"before_mean": float(bm.mean()), "after_mean": float(am.mean())}))
+                cells.append(
+                    _cell(
+                        test,
+                        model,
+                        "forgetting",
+                        letter,
+                        paper_c,
+                        "paired t (first task after vs before, frozen trials)",
+                        t,
+                        p,
+                        {"before_mean": float(bm.mean()), "after_mean": float(am.mean())},
+                    )
+                )
     return cells
 
 
@@ -116,10 +146,20 @@ def _task(learn: dict, block: int) -> str | None:
     return next((task for (_, b, task) in learn if b == block), None)
 
 
-def _cell(test, model, criterion, ours, paper, statistic, t, p, values,
-          by_definition: bool = False) -> dict:
+def _cell(
+    test, model, criterion, ours, paper, statistic, t, p, values, by_definition: bool = False
+) -> dict:
     """A Table 1 cell; a ``by_definition`` cell (EXP's learning speed) is not a finding, so its
     ``match`` is None."""
-    return {"test": test, "model": model, "criterion": criterion, "ours": ours, "paper": paper,
-            "match": None if by_definition else ours == paper, "statistic": statistic,
-            "t": finite_or_none(t), "p_value": finite_or_none(p), **values}
+    return {
+        "test": test,
+        "model": model,
+        "criterion": criterion,
+        "ours": ours,
+        "paper": paper,
+        "match": None if by_definition else ours == paper,
+        "statistic": statistic,
+        "t": finite_or_none(t),
+        "p_value": finite_or_none(p),
+        **values,
+    }

@@ -68,8 +68,7 @@ class LaneStepper:
     def __init__(self, lane, task: int, learning: bool, rng_agent, trace, entries):
         self.plant, self.buf, self.trace = lane.plant, lane.buf, trace
         self.entry_start, self.entry_step = entries
-        self.args = (lane.agent, lane.hp, lane.grid, int(task), bool(learning), lane.buf,
-                     rng_agent)
+        self.args = (lane.agent, lane.hp, lane.grid, int(task), bool(learning), lane.buf, rng_agent)
 
     def start(self, obs):
         self.buf.theta[:] = self.plant.inputs(obs)
@@ -83,8 +82,9 @@ class LaneStepper:
         self.cur = 1 - self.cur
         if not terminated:
             self.buf.theta[:] = self.plant.inputs(obs)
-        status, self.u = self.entry_step(*self.args, self.t, self.cur, reward, terminated,
-                                         truncated, float(self.u), self.trace)
+        status, self.u = self.entry_step(
+            *self.args, self.t, self.cur, reward, terminated, truncated, float(self.u), self.trace
+        )
         if status != STATUS_OK:
             raise NonFinite(status, self.t)
         return None if terminated or truncated else self.plant.action(self.buf.a[self.cur])
@@ -94,12 +94,15 @@ def run_trial(lane, task: int, learning: bool, rng_env, rng_agent, trace, entrie
     """One lane trial of ``task`` (:func:`run_episode` with a :class:`LaneStepper`); returns
     (steps, reward, outcome, status)."""
     plant = lane.plant
-    reset = {"seed": int(rng_env.integers(SEED_BOUND)),
-             "options": {plant.task_option: plant.task_names[task]}}
+    reset = {
+        "seed": int(rng_env.integers(SEED_BOUND)),
+        "options": {plant.task_option: plant.task_names[task]},
+    }
     stepper = LaneStepper(lane, task, learning, rng_agent, trace, entries)
     try:
-        steps, total, outcome = run_episode(plant.env, reset, stepper.start, stepper.step,
-                                            plant.timeout)
+        steps, total, outcome = run_episode(
+            plant.env, reset, stepper.start, stepper.step, plant.timeout
+        )
     except NonFinite as stop:
         return stop.t, 0.0, OUTCOME_TIMEOUT, stop.status
     return steps, total, outcome, STATUS_OK
@@ -107,6 +110,12 @@ def run_trial(lane, task: int, learning: bool, rng_env, rng_agent, trace, entrie
 
 def run_trials(lane, tasks, learning, rng_env, rng_agent, out, trace):
     """The Gymnasium counterpart of :func:`terl.engine.planar.run_trials` (same records)."""
-    return run_python_trials(lane, tasks, learning, rng_agent, out, trace,
-                             lambda k, entries: run_trial(lane, k, learning, rng_env, rng_agent,
-                                                          trace, entries))
+    return run_python_trials(
+        lane,
+        tasks,
+        learning,
+        rng_agent,
+        out,
+        trace,
+        lambda k, entries: run_trial(lane, k, learning, rng_env, rng_agent, trace, entries),
+    )

@@ -9,8 +9,8 @@ inlines (:func:`terl.kernel.equations.agent_start`, :func:`terl.kernel.equations
 from __future__ import annotations
 
 from .._jit import jit
-from ..kernel.equations import STATUS_OK, agent_start, agent_step
 from ..envs.icub import NO_TOUCH, OBSTACLE, scene_reset, scene_step, touch_reward
+from ..kernel.equations import STATUS_OK, agent_start, agent_step
 from .records import OUTCOME_TARGET, OUTCOME_TIMEOUT, record_step, record_trial
 
 OUTCOME_OBSTACLE = 2  #: OUTCOMES[2]
@@ -34,8 +34,22 @@ def record_hand(hand, t, plant):
 
 
 @jit(nrt=False)
-def run_trial(api, plant, agent, hp, grid, task, target, timeout, obstacle_reward, learning,
-              rng_agent, buf, trace, hand):
+def run_trial(
+    api,
+    plant,
+    agent,
+    hp,
+    grid,
+    task,
+    target,
+    timeout,
+    obstacle_reward,
+    learning,
+    rng_agent,
+    buf,
+    trace,
+    hand,
+):
     """One trial of ``task`` (target sphere index ``target``) from the start posture;
     returns (steps, reward, outcome, status).
 
@@ -56,8 +70,9 @@ def run_trial(api, plant, agent, hp, grid, task, target, timeout, obstacle_rewar
         reward += r
         record_hand(hand, t, plant)
         ended = touched != NO_TOUCH
-        status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r,
-                               ended, t == timeout, u)
+        status, u = agent_step(
+            agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, t == timeout, u
+        )
         if status != STATUS_OK:
             return t, reward, OUTCOME_TIMEOUT, status
         if ended:
@@ -67,15 +82,44 @@ def run_trial(api, plant, agent, hp, grid, task, target, timeout, obstacle_rewar
 
 
 @jit(nrt=False)
-def run_trials(api, plant, agent, hp, grid, targets, timeout, obstacle_reward, tasks, learning,
-               rng_agent, buf, out, trace, hand):
+def run_trials(
+    api,
+    plant,
+    agent,
+    hp,
+    grid,
+    targets,
+    timeout,
+    obstacle_reward,
+    tasks,
+    learning,
+    rng_agent,
+    buf,
+    out,
+    trace,
+    hand,
+):
     """One trial per entry of ``tasks`` (task k reaches sphere ``targets[k]``), records into
     ``out``; ``trace`` and ``hand`` record the last trial.  Returns ``(n_done, status,
     step)`` as :func:`terl.engine.planar.run_trials`."""
     for i in range(tasks.shape[0]):
         k = tasks[i]
-        n, r, outcome, status = run_trial(api, plant, agent, hp, grid, k, targets[k], timeout,
-                                          obstacle_reward, learning, rng_agent, buf, trace, hand)
+        n, r, outcome, status = run_trial(
+            api,
+            plant,
+            agent,
+            hp,
+            grid,
+            k,
+            targets[k],
+            timeout,
+            obstacle_reward,
+            learning,
+            rng_agent,
+            buf,
+            trace,
+            hand,
+        )
         if status != STATUS_OK:
             return i, status, n
         record_trial(agent, hp, k, buf, out, i, n, r, outcome)

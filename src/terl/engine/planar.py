@@ -10,14 +10,28 @@ it holds no physics or learning rule of its own.
 from __future__ import annotations
 
 from .._jit import jit
-from ..kernel.equations import STATUS_OK, agent_start, agent_step
 from ..envs.planar_arm import arm_step, reach_reward, sample_start_posture, target_reached
+from ..kernel.equations import STATUS_OK, agent_start, agent_step
 from .records import OUTCOME_TARGET, OUTCOME_TIMEOUT, record_step, record_trial
 
 
 @jit(nrt=False)
-def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, learning,
-              rng_env, rng_agent, buf, trace):
+def run_trial(
+    agent,
+    hp,
+    arm,
+    grid,
+    target_x,
+    target_y,
+    radius,
+    timeout,
+    task,
+    learning,
+    rng_env,
+    rng_agent,
+    buf,
+    trace,
+):
     """One trial from a random start posture; returns (steps, reward, outcome, status).
 
     ``trace`` (rows, 3J + EJ) receives the trial step by step (:func:`record_step`)
@@ -36,14 +50,16 @@ def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, l
         prev = cur
         cur = 1 - cur
         theta_s, theta_e, dtheta_s, dtheta_e = arm_step(
-            arm, theta_s, theta_e, dtheta_s, dtheta_e, buf.a[prev, 0], buf.a[prev, 1])
+            arm, theta_s, theta_e, dtheta_s, dtheta_e, buf.a[prev, 0], buf.a[prev, 1]
+        )
         reached = target_reached(arm, theta_s, theta_e, target_x, target_y, radius)
         r = reach_reward(reached)
         reward += r
         buf.theta[0] = theta_s
         buf.theta[1] = theta_e
-        status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r,
-                               reached, t == timeout, u)
+        status, u = agent_step(
+            agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, reached, t == timeout, u
+        )
         if status != STATUS_OK:
             return t, reward, OUTCOME_TIMEOUT, status
         if reached:
@@ -53,8 +69,22 @@ def run_trial(agent, hp, arm, grid, target_x, target_y, radius, timeout, task, l
 
 
 @jit(nrt=False)
-def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
-               rng_env, rng_agent, buf, out, trace):
+def run_trials(
+    agent,
+    hp,
+    arm,
+    grid,
+    targets,
+    radius,
+    timeout,
+    tasks,
+    learning,
+    rng_env,
+    rng_agent,
+    buf,
+    out,
+    trace,
+):
     """Run one trial per entry of ``tasks``; write per-trial records into ``out``
     (:class:`TrialRecords`).
 
@@ -64,9 +94,22 @@ def run_trials(agent, hp, arm, grid, targets, radius, timeout, tasks, learning,
     """
     for i in range(tasks.shape[0]):
         k = tasks[i]
-        n, r, outcome, status = run_trial(agent, hp, arm, grid, targets[k, 0], targets[k, 1],
-                                          radius, timeout, k, learning, rng_env, rng_agent, buf,
-                                          trace)
+        n, r, outcome, status = run_trial(
+            agent,
+            hp,
+            arm,
+            grid,
+            targets[k, 0],
+            targets[k, 1],
+            radius,
+            timeout,
+            k,
+            learning,
+            rng_env,
+            rng_agent,
+            buf,
+            trace,
+        )
         if status != STATUS_OK:
             return i, status, n
         record_trial(agent, hp, k, buf, out, i, n, r, outcome)

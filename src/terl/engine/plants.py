@@ -15,8 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..adapters import MAX_FEATURES, action_bounds, inputs_from_spec, observation_inputs, \
-    to_action_space
+from ..adapters import (
+    MAX_FEATURES,
+    action_bounds,
+    inputs_from_spec,
+    observation_inputs,
+    to_action_space,
+)
 from ..config import Config, ConfigError
 from ..envs.planar_arm import arm_params
 from .planar import run_trials
@@ -48,9 +53,22 @@ class PlanarPlant:
     def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
         if hand is not None:
             raise ValueError("hand trajectories are recorded for the iCub plant only")
-        return run_trials(lane.agent, lane.hp, self.arm, lane.grid, self.targets, self.radius,
-                          self.timeout, tasks, learning, rng_env, rng_agent, lane.buf, out,
-                          trace)
+        return run_trials(
+            lane.agent,
+            lane.hp,
+            self.arm,
+            lane.grid,
+            self.targets,
+            self.radius,
+            self.timeout,
+            tasks,
+            learning,
+            rng_env,
+            rng_agent,
+            lane.buf,
+            out,
+            trace,
+        )
 
 
 class ICubPlant:
@@ -72,16 +90,31 @@ class ICubPlant:
     def validate(config: Config) -> None:
         """Build the model (variant, joint ranges) and check every sphere can be touched."""
         from ..envs.icub import ICubScene, check_spheres_reachable
+
         check_spheres_reachable(ICubScene(config.icub))
 
     sizes = PlanarPlant.sizes
 
     def run(self, lane, tasks, learning, rng_env, rng_agent, out, trace, hand=None):
         from .icub import run_trials as run_icub_trials
-        return run_icub_trials(self.scene.api, self.scene.plant, lane.agent, lane.hp, lane.grid,
-                               self.targets, self.timeout, self.obstacle_reward, tasks,
-                               learning, rng_agent, lane.buf, out, trace,
-                               np.zeros((0, 3)) if hand is None else hand)
+
+        return run_icub_trials(
+            self.scene.api,
+            self.scene.plant,
+            lane.agent,
+            lane.hp,
+            lane.grid,
+            self.targets,
+            self.timeout,
+            self.obstacle_reward,
+            tasks,
+            learning,
+            rng_agent,
+            lane.buf,
+            out,
+            trace,
+            np.zeros((0, 3)) if hand is None else hand,
+        )
 
 
 class GymPlant:
@@ -112,9 +145,11 @@ class GymPlant:
             env.close()
         n = config.features.grid_size ** len(low)
         if n > MAX_FEATURES:
-            raise ConfigError(f"features.grid_size = {config.features.grid_size} over {len(low)} "
-                              f"observation entries gives {n} features, more than "
-                              f"{MAX_FEATURES}: lower features.grid_size or use fewer entries")
+            raise ConfigError(
+                f"features.grid_size = {config.features.grid_size} over {len(low)} "
+                f"observation entries gives {n} features, more than "
+                f"{MAX_FEATURES}: lower features.grid_size or use fewer entries"
+            )
 
     @staticmethod
     def sizes(config: Config) -> tuple[int, int]:
@@ -129,6 +164,7 @@ class GymPlant:
         if hand is not None:
             raise ValueError("hand trajectories are recorded for the iCub plant only")
         from .gym_loop import run_trials as run_gym_trials
+
         return run_gym_trials(lane, tasks, learning, rng_env, rng_agent, out, trace)
 
 
@@ -148,8 +184,9 @@ def make_gym_env(config: Config):
         spec, low, high = observation_inputs(env.observation_space, feature_range)
     except ConfigError as err:
         env.close()
-        raise ConfigError(f"gym.env_id = {g.env_id!r}: {err} (gym.feature_low / "
-                          f"gym.feature_high set the range)") from None
+        raise ConfigError(
+            f"gym.env_id = {g.env_id!r}: {err} (gym.feature_low / gym.feature_high set the range)"
+        ) from None
     return env, spec, low, high
 
 

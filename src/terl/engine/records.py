@@ -32,10 +32,18 @@ class TrialRecords(NamedTuple):
 
 def trial_records(n: int, n_experts: int) -> TrialRecords:
     E = n_experts
-    return TrialRecords(np.zeros(n, np.int64), np.zeros(n), np.zeros(n, np.int64),
-                        np.zeros((n, E)), np.zeros((n, E)), np.zeros((n, E), np.bool_),
-                        np.zeros((n, E), np.bool_), np.zeros((n, E)), np.zeros((n, E)),
-                        np.full((n, 4), -1, np.int64))
+    return TrialRecords(
+        np.zeros(n, np.int64),
+        np.zeros(n),
+        np.zeros(n, np.int64),
+        np.zeros((n, E)),
+        np.zeros((n, E)),
+        np.zeros((n, E), np.bool_),
+        np.zeros((n, E), np.bool_),
+        np.zeros((n, E)),
+        np.zeros((n, E)),
+        np.full((n, 4), -1, np.int64),
+    )
 
 
 @jit

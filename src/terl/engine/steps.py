@@ -19,8 +19,9 @@ def start(agent, hp, grid, task, learning, buf, rng_agent):
 @jit(nrt=False)
 def step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, timed_out, u, trace):
     """Compiled entry point of :func:`terl.kernel.equations.agent_step` (and the trace row)."""
-    status, u = agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended,
-                           timed_out, u)
+    status, u = agent_step(
+        agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, timed_out, u
+    )
     if not (ended or timed_out):
         record_step(trace, t, buf, cur)
     return status, u
@@ -49,8 +50,10 @@ def trial_entries(agent, hp, grid, learning: bool, buf, rng_agent, trace):
     ``task``, ``t``, ``cur`` as int, ``learning``, ``ended``, ``timed_out`` as bool and
     ``r``, ``u`` as float."""
     head = (agent, hp, grid, 0, bool(learning), buf, rng_agent)
-    return (compiled_entry(start, head),
-            compiled_entry(step, (*head, 1, 1, 0.0, False, False, 0.0, trace)))
+    return (
+        compiled_entry(start, head),
+        compiled_entry(step, (*head, 1, 1, 0.0, False, False, 0.0, trace)),
+    )
 
 
 def run_python_trials(lane, tasks, learning, rng_agent, out, trace, trial):
@@ -58,12 +61,10 @@ def run_python_trials(lane, tasks, learning, rng_agent, out, trace, trial):
     of :func:`terl.engine.planar.run_trials` (same records, same return value):
     ``trial(task, entries)`` runs one trial with the compiled (start, step) ``entries`` of
     :func:`trial_entries` and returns (steps, reward, outcome, status)."""
-    entries = trial_entries(lane.agent, lane.hp, lane.grid, learning, lane.buf, rng_agent,
-                            trace)
+    entries = trial_entries(lane.agent, lane.hp, lane.grid, learning, lane.buf, rng_agent, trace)
     for i, k in enumerate(tasks):
         n, r, outcome, status = trial(int(k), entries)
         if status != STATUS_OK:
             return i, status, n
         record_trial(lane.agent, lane.hp, int(k), lane.buf, out, i, n, r, outcome)
     return len(tasks), STATUS_OK, 0
-

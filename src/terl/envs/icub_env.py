@@ -55,28 +55,39 @@ class ICubReachEnv(gym.Env):
     * v0: first version (docs/spec.md §7).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 100,
-                "paper_name": "A Reinforcement Learning Architecture that Transfers Knowledge "
-                              "between Skills when Solving Multiple Tasks (TERL), Sec. 3.5",
-                "tags": ["reaching", "iCub", "obstacle avoidance", "mujoco"]}
+    metadata = {
+        "render_modes": ["rgb_array"],
+        "render_fps": 100,
+        "paper_name": "A Reinforcement Learning Architecture that Transfers Knowledge "
+        "between Skills when Solving Multiple Tasks (TERL), Sec. 3.5",
+        "tags": ["reaching", "iCub", "obstacle avoidance", "mujoco"],
+    }
 
-    def __init__(self, config: Config | None = None, task: int | str = 0,
-                 render_mode: str | None = None):
+    def __init__(
+        self, config: Config | None = None, task: int | str = 0, render_mode: str | None = None
+    ):
         self.config = config if config is not None else Config()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode = {render_mode!r} is not allowed: use 'rgb_array' or None")
+            raise ValueError(
+                f"render_mode = {render_mode!r} is not allowed: use 'rgb_array' or None"
+            )
         self.render_mode = render_mode
         self.scene = ICubScene(self.config.icub, visual=render_mode is not None)
-        limits = self.scene.model.jnt_range[[self.scene.model.joint(j).id for j in
-                                             ("r_shoulder_pitch", "r_shoulder_roll",
-                                              "r_shoulder_yaw", "r_elbow")]]
+        limits = self.scene.model.jnt_range[
+            [
+                self.scene.model.joint(j).id
+                for j in ("r_shoulder_pitch", "r_shoulder_roll", "r_shoulder_yaw", "r_elbow")
+            ]
+        ]
         self.limits_deg = np.degrees(limits)
         self.action_space = spaces.Box(0.0, 1.0, (4,), np.float32)
-        self.observation_space = spaces.Dict({
-            "angles": spaces.Box(limits[:, 0], limits[:, 1], (4,), np.float64),
-            "velocities": spaces.Box(-np.inf, np.inf, (4,), np.float64),
-            "task": spaces.Discrete(len(TASKS)),
-        })
+        self.observation_space = spaces.Dict(
+            {
+                "angles": spaces.Box(limits[:, 0], limits[:, 1], (4,), np.float64),
+                "velocities": spaces.Box(-np.inf, np.inf, (4,), np.float64),
+                "task": spaces.Discrete(len(TASKS)),
+            }
+        )
         self.default_task = self._task_index(task)
         self.task = self.default_task
         self._angles = self.scene.reset()
@@ -93,13 +104,23 @@ class ICubReachEnv(gym.Env):
         return int(task)
 
     def _observation(self):
-        return {"angles": np.clip(self._angles, self.observation_space["angles"].low,
-                                  self.observation_space["angles"].high),
-                "velocities": self._velocities.copy(), "task": self.task}
+        return {
+            "angles": np.clip(
+                self._angles,
+                self.observation_space["angles"].low,
+                self.observation_space["angles"].high,
+            ),
+            "velocities": self._velocities.copy(),
+            "task": self.task,
+        }
 
     def _info(self, touched):
         outcome = touch_outcome(touched, TASKS[self.task])
-        return {"hand": tuple(map(float, self.scene.hand())), "touched": touched, "outcome": outcome}
+        return {
+            "hand": tuple(map(float, self.scene.hand())),
+            "touched": touched,
+            "outcome": outcome,
+        }
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -108,10 +129,15 @@ class ICubReachEnv(gym.Env):
         posture = options.get("posture")
         if posture is not None:
             posture = np.asarray(posture, dtype=float)
-            if posture.shape != (4,) or np.any(posture < self.limits_deg[:, 0]) \
-                    or np.any(posture > self.limits_deg[:, 1]):
-                raise ValueError(f"posture {posture.tolist()} deg is not allowed: J0-J3 within "
-                                 f"{np.round(self.limits_deg, 1).tolist()} deg")
+            if (
+                posture.shape != (4,)
+                or np.any(posture < self.limits_deg[:, 0])
+                or np.any(posture > self.limits_deg[:, 1])
+            ):
+                raise ValueError(
+                    f"posture {posture.tolist()} deg is not allowed: J0-J3 within "
+                    f"{np.round(self.limits_deg, 1).tolist()} deg"
+                )
         self._angles = self.scene.reset(posture)
         self._velocities = np.zeros(4)
         self._steps = 0
@@ -120,9 +146,13 @@ class ICubReachEnv(gym.Env):
     def step(self, action):
         self._angles, self._velocities, touched = self.scene.step(np.asarray(action, np.float64))
         info = self._info(touched)
-        reward = float(touch_reward(NO_TOUCH if touched is None else SPHERES.index(touched),
-                                    SPHERES.index(TASKS[self.task]),
-                                    self.config.icub.obstacle_reward))
+        reward = float(
+            touch_reward(
+                NO_TOUCH if touched is None else SPHERES.index(touched),
+                SPHERES.index(TASKS[self.task]),
+                self.config.icub.obstacle_reward,
+            )
+        )
         self._steps += 1
         truncated = touched is None and self._steps >= self.config.icub.timeout
         return self._observation(), reward, touched is not None, truncated, info

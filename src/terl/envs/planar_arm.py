@@ -43,13 +43,24 @@ class ArmParams(NamedTuple):
 def arm_params(config, enforce_limits: bool = True) -> ArmParams:
     """The :class:`ArmParams` of a :class:`terl.config.Config`'s ``arm`` section."""
     a = config.arm
-    return ArmParams(L_s=a.L_s, L_e=a.L_e, S_e=a.S_e, M_e=a.M_e, I_s=a.I_s, I_e=a.I_e,
-                     B_s=a.B_s, B_e=a.B_e, K_p=a.K_p, K_d=a.K_d, dt=a.dt,
-                     shoulder_min=math.radians(a.shoulder_range_deg[0]),
-                     shoulder_max=math.radians(a.shoulder_range_deg[1]),
-                     elbow_min=math.radians(a.elbow_range_deg[0]),
-                     elbow_max=math.radians(a.elbow_range_deg[1]),
-                     enforce_limits=enforce_limits)
+    return ArmParams(
+        L_s=a.L_s,
+        L_e=a.L_e,
+        S_e=a.S_e,
+        M_e=a.M_e,
+        I_s=a.I_s,
+        I_e=a.I_e,
+        B_s=a.B_s,
+        B_e=a.B_e,
+        K_p=a.K_p,
+        K_d=a.K_d,
+        dt=a.dt,
+        shoulder_min=math.radians(a.shoulder_range_deg[0]),
+        shoulder_max=math.radians(a.shoulder_range_deg[1]),
+        elbow_min=math.radians(a.elbow_range_deg[0]),
+        elbow_max=math.radians(a.elbow_range_deg[1]),
+        enforce_limits=enforce_limits,
+    )
 
 
 @jit
@@ -102,17 +113,40 @@ def rk4_step(arm, theta_s, theta_e, dtheta_s, dtheta_e, des_s, des_e, dt):
     The PD torque (eq. 25) is re-evaluated inside every sub-stage (docs/spec.md §1).
     """
     k1 = state_derivative(arm, theta_s, theta_e, dtheta_s, dtheta_e, des_s, des_e)
-    k2 = state_derivative(arm, theta_s + 0.5 * dt * k1[0], theta_e + 0.5 * dt * k1[1],
-                          dtheta_s + 0.5 * dt * k1[2], dtheta_e + 0.5 * dt * k1[3], des_s, des_e)
-    k3 = state_derivative(arm, theta_s + 0.5 * dt * k2[0], theta_e + 0.5 * dt * k2[1],
-                          dtheta_s + 0.5 * dt * k2[2], dtheta_e + 0.5 * dt * k2[3], des_s, des_e)
-    k4 = state_derivative(arm, theta_s + dt * k3[0], theta_e + dt * k3[1],
-                          dtheta_s + dt * k3[2], dtheta_e + dt * k3[3], des_s, des_e)
+    k2 = state_derivative(
+        arm,
+        theta_s + 0.5 * dt * k1[0],
+        theta_e + 0.5 * dt * k1[1],
+        dtheta_s + 0.5 * dt * k1[2],
+        dtheta_e + 0.5 * dt * k1[3],
+        des_s,
+        des_e,
+    )
+    k3 = state_derivative(
+        arm,
+        theta_s + 0.5 * dt * k2[0],
+        theta_e + 0.5 * dt * k2[1],
+        dtheta_s + 0.5 * dt * k2[2],
+        dtheta_e + 0.5 * dt * k2[3],
+        des_s,
+        des_e,
+    )
+    k4 = state_derivative(
+        arm,
+        theta_s + dt * k3[0],
+        theta_e + dt * k3[1],
+        dtheta_s + dt * k3[2],
+        dtheta_e + dt * k3[3],
+        des_s,
+        des_e,
+    )
     w = dt / 6.0
-    return (theta_s + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-            theta_e + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-            dtheta_s + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-            dtheta_e + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]))
+    return (
+        theta_s + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        theta_e + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        dtheta_s + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        dtheta_e + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+    )
 
 
 @jit
@@ -130,8 +164,10 @@ def desired_posture(arm, action_s, action_e):
     """Map an action in [0, 1]^2 (clipped) linearly onto the joint ranges [rad]."""
     a_s = min(max(action_s, 0.0), 1.0)
     a_e = min(max(action_e, 0.0), 1.0)
-    return (arm.shoulder_min + a_s * (arm.shoulder_max - arm.shoulder_min),
-            arm.elbow_min + a_e * (arm.elbow_max - arm.elbow_min))
+    return (
+        arm.shoulder_min + a_s * (arm.shoulder_max - arm.shoulder_min),
+        arm.elbow_min + a_e * (arm.elbow_max - arm.elbow_min),
+    )
 
 
 @jit
@@ -139,7 +175,8 @@ def arm_step(arm, theta_s, theta_e, dtheta_s, dtheta_e, action_s, action_e):
     """One control step: action -> desired posture -> RK4 over ``arm.dt`` -> limits."""
     des_s, des_e = desired_posture(arm, action_s, action_e)
     theta_s, theta_e, dtheta_s, dtheta_e = rk4_step(
-        arm, theta_s, theta_e, dtheta_s, dtheta_e, des_s, des_e, arm.dt)
+        arm, theta_s, theta_e, dtheta_s, dtheta_e, des_s, des_e, arm.dt
+    )
     if arm.enforce_limits:
         theta_s, dtheta_s = clamp_joint(theta_s, dtheta_s, arm.shoulder_min, arm.shoulder_max)
         theta_e, dtheta_e = clamp_joint(theta_e, dtheta_e, arm.elbow_min, arm.elbow_max)
@@ -180,6 +217,6 @@ def sample_start_posture(arm, rng, target_x, target_y, radius):
 def mechanical_energy(arm, theta_e, dtheta_s, dtheta_e):
     """Kinetic energy 1/2 dtheta^T H dtheta [J]: the planar arm has no potential."""
     H_ss, H_se, H_ee = inertia_matrix(arm, theta_e)
-    return 0.5 * (H_ss * dtheta_s * dtheta_s + 2.0 * H_se * dtheta_s * dtheta_e
-                  + H_ee * dtheta_e * dtheta_e)
-
+    return 0.5 * (
+        H_ss * dtheta_s * dtheta_s + 2.0 * H_se * dtheta_s * dtheta_e + H_ee * dtheta_e * dtheta_e
+    )

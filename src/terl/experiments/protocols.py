@@ -5,8 +5,19 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 
-from ..config import FOUR_TARGETS, MODELS, PROTOCOL_AGENT_FIELDS, SIX_TARGETS_TRANSFER, \
-    TARGET_SETS, AgentConfig, Config, ConfigError, ExperimentConfig, apply_overrides, with_preset
+from ..config import (
+    FOUR_TARGETS,
+    MODELS,
+    PROTOCOL_AGENT_FIELDS,
+    SIX_TARGETS_TRANSFER,
+    TARGET_SETS,
+    AgentConfig,
+    Config,
+    ConfigError,
+    ExperimentConfig,
+    apply_overrides,
+    with_preset,
+)
 
 
 @dataclass(frozen=True)
@@ -29,36 +40,80 @@ class Protocol:
 
 
 PROTOCOLS = {
-    "same": Protocol("same", ("A", "B"), (200, 200), "Fig. 3a, 4a, 5a",
-                     "A then B: the same sensorimotor mapping (same target, new task id)"),
-    "similar": Protocol("similar", ("C", "D"), (400, 400), "Fig. 3b, 4b, 5b",
-                        "C then D: similar mappings (targets 8.1 cm apart)"),
-    "different": Protocol("different", ("A", "D"), (700, 700), "Fig. 3c, 4c, 5c",
-                          "A then D: different mappings (targets 28 cm apart)"),
-    "six-tasks": Protocol("six-tasks", ("A", "B", "C", "D", "E", "F"), (500,) * 6, "Fig. 6-9",
-                          "six targets in two clusters (D74), learned in order, E = 30",
-                          targets=dict(SIX_TARGETS_TRANSFER), n_experts=30),
-    "interleaved": Protocol("interleaved", ("A", "B", "C", "D", "E", "F"), (1500,), "Fig. 10",
-                            "the six targets (D74), one task drawn uniformly per trial, E = 30",
-                            targets=dict(SIX_TARGETS_TRANSFER), n_experts=30,
-                            schedule="interleaved",
-                            forgetting_trials=0),
-    "icub": Protocol("icub", ("B", "C"), (5000, 5000), "Fig. 11-14",
-                     "iCub right arm: reach B then C around obstacle A, TERL vs EXP",
-                     models=("TERL", "EXP"), plant="icub",
-                     # Table 2's 3D column; D65 (tolerance), D66 (no actor bias) and
-                     # D72 (M for this arm's movement time, terl.analysis.movement)
-                     overrides=("features.grid_size=8", "features.tolerance=1e-8",
-                                "agent.sigma2_actor_gating=0.3", "agent.sigma2_critic_gating=0.3",
-                                "agent.eta_actor=2.0", "agent.eta_critic=0.2",
-                                "agent.exploitation_steps=220",
-                                *(f"agent.{k}={json.dumps(v)}" for k, v in
-                                  PROTOCOL_AGENT_FIELDS["icub"].items()))),
+    "same": Protocol(
+        "same",
+        ("A", "B"),
+        (200, 200),
+        "Fig. 3a, 4a, 5a",
+        "A then B: the same sensorimotor mapping (same target, new task id)",
+    ),
+    "similar": Protocol(
+        "similar",
+        ("C", "D"),
+        (400, 400),
+        "Fig. 3b, 4b, 5b",
+        "C then D: similar mappings (targets 8.1 cm apart)",
+    ),
+    "different": Protocol(
+        "different",
+        ("A", "D"),
+        (700, 700),
+        "Fig. 3c, 4c, 5c",
+        "A then D: different mappings (targets 28 cm apart)",
+    ),
+    "six-tasks": Protocol(
+        "six-tasks",
+        ("A", "B", "C", "D", "E", "F"),
+        (500,) * 6,
+        "Fig. 6-9",
+        "six targets in two clusters (D74), learned in order, E = 30",
+        targets=dict(SIX_TARGETS_TRANSFER),
+        n_experts=30,
+    ),
+    "interleaved": Protocol(
+        "interleaved",
+        ("A", "B", "C", "D", "E", "F"),
+        (1500,),
+        "Fig. 10",
+        "the six targets (D74), one task drawn uniformly per trial, E = 30",
+        targets=dict(SIX_TARGETS_TRANSFER),
+        n_experts=30,
+        schedule="interleaved",
+        forgetting_trials=0,
+    ),
+    "icub": Protocol(
+        "icub",
+        ("B", "C"),
+        (5000, 5000),
+        "Fig. 11-14",
+        "iCub right arm: reach B then C around obstacle A, TERL vs EXP",
+        models=("TERL", "EXP"),
+        plant="icub",
+        # Table 2's 3D column; D65 (tolerance), D66 (no actor bias) and
+        # D72 (M for this arm's movement time, terl.analysis.movement)
+        overrides=(
+            "features.grid_size=8",
+            "features.tolerance=1e-8",
+            "agent.sigma2_actor_gating=0.3",
+            "agent.sigma2_critic_gating=0.3",
+            "agent.eta_actor=2.0",
+            "agent.eta_critic=0.2",
+            "agent.exploitation_steps=220",
+            *(f"agent.{k}={json.dumps(v)}" for k, v in PROTOCOL_AGENT_FIELDS["icub"].items()),
+        ),
+    ),
 }
 
 
-def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=None, models=None,
-                overrides=(), base: Config | None = None, targets: str | None = None) -> Config:
+def make_config(
+    experiment: str = "similar",
+    preset: str = "reproduce",
+    seeds=None,
+    models=None,
+    overrides=(),
+    base: Config | None = None,
+    targets: str | None = None,
+) -> Config:
     """The validated config of ``experiment`` with the given preset, seeds, models and
     ``section.key=value`` overrides (applied last).  ``base`` (e.g. a loaded TOML)
     replaces the protocol defaults; ``preset`` then sets only its defining fields
@@ -68,14 +123,23 @@ def make_config(experiment: str = "similar", preset: str = "reproduce", seeds=No
     protocol_overrides: tuple[str, ...] = ()
     if base is None:
         if experiment not in PROTOCOLS:
-            raise ConfigError(f"experiment {experiment!r} is not allowed: choose one of "
-                              f"{', '.join(PROTOCOLS)}")
+            raise ConfigError(
+                f"experiment {experiment!r} is not allowed: choose one of {', '.join(PROTOCOLS)}"
+            )
         protocol = PROTOCOLS[experiment]
-        base = Config(experiment=ExperimentConfig(
-            name=protocol.name, plant=protocol.plant, schedule=protocol.schedule,
-            tasks=protocol.tasks, trials_per_task=protocol.trials_per_task,
-            forgetting_trials=protocol.forgetting_trials, models=protocol.models),
-            targets=protocol.targets, agent=AgentConfig(n_experts=protocol.n_experts))
+        base = Config(
+            experiment=ExperimentConfig(
+                name=protocol.name,
+                plant=protocol.plant,
+                schedule=protocol.schedule,
+                tasks=protocol.tasks,
+                trials_per_task=protocol.trials_per_task,
+                forgetting_trials=protocol.forgetting_trials,
+                models=protocol.models,
+            ),
+            targets=protocol.targets,
+            agent=AgentConfig(n_experts=protocol.n_experts),
+        )
         protocol_overrides = protocol.overrides
     config = with_preset(base, preset) if preset is not None else base
     config = apply_overrides(config, protocol_overrides)
@@ -92,8 +156,9 @@ def target_overrides(name: str | None) -> tuple[str, ...]:
     if name is None:
         return ()
     if name not in TARGET_SETS:
-        raise ConfigError(f"--targets {name!r} is not allowed: choose one of "
-                          f"{', '.join(TARGET_SETS)}")
+        raise ConfigError(
+            f"--targets {name!r} is not allowed: choose one of {', '.join(TARGET_SETS)}"
+        )
     return tuple(f"targets.{k}={list(v)}" for k, v in TARGET_SETS[name].items())
 
 
@@ -124,21 +189,30 @@ def parse_choices(text: str | None, option: str, allowed, default=None):
     names = tuple(n.strip() for n in text.split(",") if n.strip())
     for name in names:
         if name not in allowed:
-            raise ConfigError(f"{option} contains {name!r}, which is not allowed: choose among "
-                              f"{', '.join(allowed)}")
+            raise ConfigError(
+                f"{option} contains {name!r}, which is not allowed: choose among "
+                f"{', '.join(allowed)}"
+            )
     return names
 
 
-def trial_overrides(name: str, trials_per_task: int | None,
-                    base: Config | None = None) -> tuple[str, ...]:
+def trial_overrides(
+    name: str, trials_per_task: int | None, base: Config | None = None
+) -> tuple[str, ...]:
     """``--trials-per-task N``: every task of ``name`` (or of the config ``base``, e.g. a
     ``--config`` file) gets N trials (interleaved: N x tasks)."""
     if trials_per_task is None:
         return ()
     if trials_per_task < 1:
         raise ConfigError(f"--trials-per-task {trials_per_task} is not allowed: must be >= 1")
-    tasks, schedule = (base.experiment.tasks, base.experiment.schedule) if base is not None \
+    tasks, schedule = (
+        (base.experiment.tasks, base.experiment.schedule)
+        if base is not None
         else (PROTOCOLS[name].tasks, PROTOCOLS[name].schedule)
-    counts = [trials_per_task * len(tasks)] if schedule == "interleaved" \
+    )
+    counts = (
+        [trials_per_task * len(tasks)]
+        if schedule == "interleaved"
         else [trials_per_task] * len(tasks)
+    )
     return (f"experiment.trials_per_task={counts}",)

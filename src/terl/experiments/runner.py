@@ -33,17 +33,33 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, \
-    TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
-from ..kernel.models import n_experts
 from ..config import Config, ConfigError
 from ..engine.plants import PLANTS
+from ..kernel.models import n_experts
 from .lane import check_lane_memory, lane_trial_count, run_lane_with_agent
-from .store import CorruptLaneError, StorageError, directory_lock, lane_path, load_results, \
-    now, prepare_run_dir, previous_lane_seconds, unchecked_lanes_warning, verify_lane, \
-    write_finished_lane, write_metadata
-
+from .store import (
+    CorruptLaneError,
+    StorageError,
+    directory_lock,
+    lane_path,
+    load_results,
+    now,
+    prepare_run_dir,
+    previous_lane_seconds,
+    unchecked_lanes_warning,
+    verify_lane,
+    write_finished_lane,
+    write_metadata,
+)
 
 EXECUTORS = ("local", "ray")
 #: Ray task retries when a worker dies (a node lost, a process killed); a lane that raises
@@ -58,8 +74,9 @@ class ExecutorError(ConfigError):
 def check_executor(executor: str, address: str | None = None) -> None:
     """Before any work: the executor exists, and Ray is installed when chosen."""
     if executor not in EXECUTORS:
-        raise ExecutorError(f"executor {executor!r} is not allowed: choose one of "
-                            f"{', '.join(EXECUTORS)}")
+        raise ExecutorError(
+            f"executor {executor!r} is not allowed: choose one of {', '.join(EXECUTORS)}"
+        )
     if address is not None and executor != "ray":
         raise ExecutorError(f"an address ({address!r}) is only used by the 'ray' executor")
     if executor == "ray":
@@ -71,8 +88,9 @@ def import_ray():
     try:
         import ray
     except ImportError:
-        raise ExecutorError("the 'ray' executor needs Ray, an optional extra: "
-                            "pip install 'terl[ray]'") from None
+        raise ExecutorError(
+            "the 'ray' executor needs Ray, an optional extra: pip install 'terl[ray]'"
+        ) from None
     return ray
 
 
@@ -134,8 +152,13 @@ def _run_and_store(config: Config, model: str, seed: int, out_dir: Path | None, 
 def _lane_job(config_dict: dict, model: str, seed: int, out_dir: str | None):
     """Worker entry point."""
     report = (lambda n: _progress_queue.put(n)) if _progress_queue is not None else None
-    return _run_and_store(Config.from_dict(config_dict), model, seed,
-                          Path(out_dir) if out_dir is not None else None, report)
+    return _run_and_store(
+        Config.from_dict(config_dict),
+        model,
+        seed,
+        Path(out_dir) if out_dir is not None else None,
+        report,
+    )
 
 
 def default_workers() -> int:
@@ -158,13 +181,27 @@ class _Job:
 
     def save_metadata(self, workers, finished=None):
         if self.run_dir is not None:
-            write_metadata(self.run_dir, self.config, self.started, finished, self.done,
-                           self.errors, workers, self.seconds)
+            write_metadata(
+                self.run_dir,
+                self.config,
+                self.started,
+                finished,
+                self.done,
+                self.errors,
+                workers,
+                self.seconds,
+            )
 
 
-def run_experiment(config: Config, out_dir: str | Path | None = None, workers: int | None = None,
-                   progress: bool = True, allow_code_change: bool = False,
-                   executor: str = "local", address: str | None = None) -> pa.Table:
+def run_experiment(
+    config: Config,
+    out_dir: str | Path | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    allow_code_change: bool = False,
+    executor: str = "local",
+    address: str | None = None,
+) -> pa.Table:
     """Run all lanes of ``config``; return the per-trial table of every lane.
 
     With ``out_dir`` the run is stored there (and resumed if it already holds
@@ -172,14 +209,26 @@ def run_experiment(config: Config, out_dir: str | Path | None = None, workers: i
     ``workers`` defaults to the number of cores.  Resuming a run started by a
     different package source is refused unless ``allow_code_change``.
     """
-    return run_many([(config, out_dir)], workers, progress,
-                    allow_code_change=allow_code_change, executor=executor, address=address)[0]
+    return run_many(
+        [(config, out_dir)],
+        workers,
+        progress,
+        allow_code_change=allow_code_change,
+        executor=executor,
+        address=address,
+    )[0]
 
 
-def run_many(runs, workers: int | None = None, progress: bool = True,
-             label: str | None = None, allow_code_change: bool = False,
-             executor: str = "local", address: str | None = None,
-             labels: list[str] | None = None) -> list[pa.Table]:
+def run_many(
+    runs,
+    workers: int | None = None,
+    progress: bool = True,
+    label: str | None = None,
+    allow_code_change: bool = False,
+    executor: str = "local",
+    address: str | None = None,
+    labels: list[str] | None = None,
+) -> list[pa.Table]:
     """Run several ``(config, out_dir)`` pairs through one executor and one progress bar
     (trials and lanes done, ETA).  ``labels`` name each run in failure messages [default:
     its directory, else its experiment].  ``workers``: parallel lanes of the local
@@ -189,8 +238,9 @@ def run_many(runs, workers: int | None = None, progress: bool = True,
         for _, out_dir in runs:
             if out_dir is not None:
                 locks.enter_context(directory_lock(Path(out_dir)))
-        return _run_locked(runs, workers, progress, label, allow_code_change, executor,
-                           address, labels)
+        return _run_locked(
+            runs, workers, progress, label, allow_code_change, executor, address, labels
+        )
 
 
 def check_runs(configs, executor: str = "local", address: str | None = None) -> None:
@@ -224,15 +274,21 @@ def _run_locked(runs, workers, progress, label, allow_code_change, executor, add
     jobs = []
     for i, (config, out_dir) in enumerate(runs):
         run_dir = Path(out_dir) if out_dir is not None else None
-        name = labels[i] if labels is not None else \
-            str(run_dir) if run_dir is not None else config.experiment.name
+        name = (
+            labels[i]
+            if labels is not None
+            else str(run_dir)
+            if run_dir is not None
+            else config.experiment.name
+        )
         job = _Job(config, run_dir, name, started=now())
         lanes = [(m, s) for m in config.experiment.models for s in config.experiment.seeds]
         if job.run_dir is not None:
             prepare_run_dir(job.run_dir, config, allow_code_change)
             job.done = finished_lanes(job.run_dir, lanes)
-            job.seconds = {k: v for k, v in previous_lane_seconds(job.run_dir).items()
-                           if k in job.done}
+            job.seconds = {
+                k: v for k, v in previous_lane_seconds(job.run_dir).items() if k in job.done
+            }
         job.todo = [(m, s) for m, s in lanes if f"{m}__seed{s}" not in job.done]
         jobs.append(job)
     n_todo = sum(len(j.todo) for j in jobs)
@@ -240,13 +296,23 @@ def _run_locked(runs, workers, progress, label, allow_code_change, executor, add
     for job in jobs:
         job.save_metadata(workers)
     if label is None:
-        label = f"{jobs[0].config.experiment.name} [{jobs[0].config.preset}]" if len(jobs) == 1 \
+        label = (
+            f"{jobs[0].config.experiment.name} [{jobs[0].config.preset}]"
+            if len(jobs) == 1
             else f"{len(jobs)} experiments"
+        )
     total = sum(lane_trial_count(j.config) * len(j.todo) for j in jobs)
     lanes = sum(len(j.todo) for j in jobs)
-    with Progress(TextColumn(label), BarColumn(), MofNCompleteColumn(), TextColumn("trials"),
-                  TextColumn("lanes {task.fields[lanes]}"), TimeElapsedColumn(),
-                  TimeRemainingColumn(), disable=not progress) as bar:
+    with Progress(
+        TextColumn(label),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("trials"),
+        TextColumn("lanes {task.fields[lanes]}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not progress,
+    ) as bar:
         task = bar.add_task("trials", total=total, lanes=f"0/{lanes}")
         count = {"done": 0}
 
@@ -277,8 +343,9 @@ def _run_locked(runs, workers, progress, label, allow_code_change, executor, add
             for job in jobs:
                 for model, seed in job.todo:
                     try:
-                        result = _run_and_store(job.config, model, seed, job.run_dir,
-                                                lambda n: bar.advance(task, n))
+                        result = _run_and_store(
+                            job.config, model, seed, job.run_dir, lambda n: bar.advance(task, n)
+                        )
                     except StorageError:  # no other lane could be stored either
                         raise
                     except Exception as err:  # reported; the other lanes go on
@@ -292,8 +359,12 @@ def _run_locked(runs, workers, progress, label, allow_code_change, executor, add
     errors = [e for job in jobs for e in job.errors]
     if errors:
         raise LaneErrors(errors)
-    return [load_results(j.run_dir) if j.run_dir is not None
-            else pa.concat_tables([j.tables[lane] for lane in j.todo]) for j in jobs]
+    return [
+        load_results(j.run_dir)
+        if j.run_dir is not None
+        else pa.concat_tables([j.tables[lane] for lane in j.todo])
+        for j in jobs
+    ]
 
 
 def lanes_longest_first(jobs) -> list[tuple[int, str, int]]:
@@ -301,12 +372,14 @@ def lanes_longest_first(jobs) -> list[tuple[int, str, int]]:
     a proxy of its time), so that the last lanes to start are short ones and no worker
     idles long at the end.  The order changes no result: each lane depends on its seed
     alone."""
+
     def cost(lane):
         config = jobs[lane[0]].config
         return lane_trial_count(config) * n_experts(lane[1], config.agent, len(config.tasks))
 
-    return sorted(((i, m, s) for i, job in enumerate(jobs) for m, s in job.todo), key=cost,
-                  reverse=True)
+    return sorted(
+        ((i, m, s) for i, job in enumerate(jobs) for m, s in job.todo), key=cost, reverse=True
+    )
 
 
 def _lane_submissions(jobs, absolute=False):
@@ -316,8 +389,9 @@ def _lane_submissions(jobs, absolute=False):
     config_dicts = [job.config.to_dict() for job in jobs]
     for i, model, seed in lanes_longest_first(jobs):
         job = jobs[i]
-        out = None if job.run_dir is None else str(job.run_dir.resolve() if absolute
-                                                   else job.run_dir)
+        out = (
+            None if job.run_dir is None else str(job.run_dir.resolve() if absolute else job.run_dir)
+        )
         yield (config_dicts[i], model, seed, out), (job, model, seed)
 
 
@@ -332,8 +406,9 @@ def _run_pool(jobs, workers, bar, task, finished, failed):
             except queue_module.Empty:
                 return
 
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(progress_queue,)) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue,)
+    ) as pool:
         futures = {pool.submit(_lane_job, *args): key for args, key in _lane_submissions(jobs)}
         pending = set(futures)
         try:
@@ -368,8 +443,11 @@ def _run_ray(jobs, workers, address, bar, task, finished, failed):
     started_here = not ray.is_initialized()
     if started_here:
         try:
-            ray.init(**({"address": address} if address else {"num_cpus": workers}),
-                     include_dashboard=False, logging_level="WARNING")
+            ray.init(
+                **({"address": address} if address else {"num_cpus": workers}),
+                include_dashboard=False,
+                logging_level="WARNING",
+            )
         except (ConnectionError, RuntimeError) as err:
             raise ExecutorError(f"cannot start or reach Ray (address {address!r}): {err}") from None
     with stop_on_signals():  # ray.init replaced the SIGTERM handler with its own

@@ -136,14 +136,39 @@ def make_scratch(n_experts: int, grid, n_actions: int | None = None) -> Scratch:
     E, I, D = n_experts, grid.start.shape[0], grid.n_features
     J = I if n_actions is None else n_actions
     z = np.zeros
-    return Scratch(z(I), z(I), z((3, I), np.int64), z((I, grid.n_per_dim)), z((2, D), np.uint64),
-                   z((2, D)),
-                   z(2, np.int64), z((2, E)), z((2, E)), z((2, E)), z((2, E, J)), z((2, J)),
-                   z((2, E)), z(2), z(J), z(J), z(1), z(E), z(E), z(E), z(E), z(E),
-                   z(E, np.bool_), z(E, np.bool_), z(E), z(E), np.full(4, -1, np.int64))
+    return Scratch(
+        z(I),
+        z(I),
+        z((3, I), np.int64),
+        z((I, grid.n_per_dim)),
+        z((2, D), np.uint64),
+        z((2, D)),
+        z(2, np.int64),
+        z((2, E)),
+        z((2, E)),
+        z((2, E)),
+        z((2, E, J)),
+        z((2, J)),
+        z((2, E)),
+        z(2),
+        z(J),
+        z(J),
+        z(1),
+        z(E),
+        z(E),
+        z(E),
+        z(E),
+        z(E),
+        z(E, np.bool_),
+        z(E, np.bool_),
+        z(E),
+        z(E),
+        np.full(4, -1, np.int64),
+    )
 
 
 # --- gating networks: functioning -------------------------------------------
+
 
 @jit(inline=True)
 def prior(gating_row, kappa, out):
@@ -170,6 +195,7 @@ def fixed_prior(expert, out):
 
 
 # --- experts: functioning ---------------------------------------------------
+
 
 @jit(inline=True)
 def logistic(p):
@@ -241,6 +267,7 @@ def mix_values(g, v_E):
 
 # --- noise generator and executed action (Sec. 2.3.8) ------------------------
 
+
 @jit(inline=True)
 def noise_step(a_N, tau, epsilon, rng):
     """Eq. 23: a^N_t = a^N_{t-1} + tau (-a^N_{t-1} + n_t), n_t ~ U[-eps, eps]^J."""
@@ -298,6 +325,7 @@ def executed_action(a_A, a_N, u, centred, out):
 
 # --- critic: TD errors --------------------------------------------------------
 
+
 @jit(inline=True)
 def td_error(t, terminal, r, v_t, v_prev, gamma):
     """Eqs. 12-13: 0 at t = 0; r_t - v_{t-1} at t = T; else r_t + gamma v_t - v_{t-1}."""
@@ -309,6 +337,7 @@ def td_error(t, terminal, r, v_t, v_prev, gamma):
 
 
 # --- gating networks: learning ------------------------------------------------
+
 
 @jit(inline=True)
 def actor_likelihood(a, a_E, sigma2, scale, out):
@@ -382,8 +411,9 @@ def learning_responsibility(g, frozen, tie_rank, zeta, n_ranks, exclude_frozen, 
         for e in range(n_experts):
             if exclude_frozen and frozen[e]:
                 continue
-            if above >= 0 and not (g[above] > g[e] or (g[above] == g[e]
-                                                        and tie_rank[above] < tie_rank[e])):
+            if above >= 0 and not (
+                g[above] > g[e] or (g[above] == g[e] and tie_rank[above] < tie_rank[e])
+            ):
                 continue  # not below the expert of rank r - 1
             if best < 0 or g[e] > g[best] or (g[e] == g[best] and tie_rank[e] < tie_rank[best]):
                 best = e
@@ -454,6 +484,7 @@ def recruit_copy(W, b, gating, trained, task, kappa, threshold, frozen, g, usage
 
 # --- experts: learning --------------------------------------------------------
 
+
 @jit(inline=True)
 def actor_expert_update(W_A, b_A, rate, g_L, a, a_E, index, value, nnz, learn_bias):
     """Eq. 18: w^A_ejd += eta^A delta_t g^L_e m_ejd, m_ejd = (a_j - a_ej) a_ej (1 - a_ej) f_d.
@@ -486,6 +517,7 @@ def critic_expert_update(W_C, b_C, eta, td_E, g_L, index, value, nnz, learn_bias
 
 
 # --- one agent step -----------------------------------------------------------
+
 
 @jit(inline=True)
 def current_priors(agent, hp, task, g_A, g_C):
@@ -537,19 +569,40 @@ def learn(agent, hp, task, buf, prev, cur, delta):
             frozen_by_current_task(g_C, hp.freeze_threshold, buf.frozen_C)
         exclude = hp.freeze_scope_other_tasks
         tie_rank = agent.tie_rank[task]
-        learning_responsibility(g_A, buf.frozen_A, tie_rank, hp.zeta, hp.learning_ranks,
-                                exclude, buf.g_LA)
-        learning_responsibility(g_C, buf.frozen_C, tie_rank, hp.zeta, hp.learning_ranks,
-                                exclude, buf.g_LC)
+        learning_responsibility(
+            g_A, buf.frozen_A, tie_rank, hp.zeta, hp.learning_ranks, exclude, buf.g_LA
+        )
+        learning_responsibility(
+            g_C, buf.frozen_C, tie_rank, hp.zeta, hp.learning_ranks, exclude, buf.g_LC
+        )
     else:  # SIM/EXP: their one expert per task, at g^L = hp.baseline_rate (D38)
         for e in range(buf.g_LA.shape[0]):
             buf.g_LA[e] = hp.baseline_rate * g_A[e]
             buf.g_LC[e] = hp.baseline_rate * g_C[e]
     nnz, index, value = buf.nnz[prev], buf.index[prev], buf.value[prev]
-    actor_expert_update(agent.W_A, agent.b_A, hp.eta_actor * delta, buf.g_LA, a_prev, a_E,
-                        index, value, nnz, hp.learn_actor_bias)
-    critic_expert_update(agent.W_C, agent.b_C, hp.eta_critic, buf.td_E, buf.g_LC, index, value,
-                         nnz, hp.learn_critic_bias)
+    actor_expert_update(
+        agent.W_A,
+        agent.b_A,
+        hp.eta_actor * delta,
+        buf.g_LA,
+        a_prev,
+        a_E,
+        index,
+        value,
+        nnz,
+        hp.learn_actor_bias,
+    )
+    critic_expert_update(
+        agent.W_C,
+        agent.b_C,
+        hp.eta_critic,
+        buf.td_E,
+        buf.g_LC,
+        index,
+        value,
+        nnz,
+        hp.learn_critic_bias,
+    )
 
 
 @jit(inline=True)
@@ -561,10 +614,12 @@ def begin_trial(agent, hp, task, learning, buf):
     if hp.freezing and hp.freeze_scope_other_tasks:
         # other tasks' gating rows do not change during this trial (eq. 16 and 21
         # touch only the current task's row), so the masks hold for the whole trial.
-        frozen_by_other_tasks(agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold,
-                              buf.tmp, buf.frozen_A)
-        frozen_by_other_tasks(agent.W_CG, agent.trained, task, hp.kappa, hp.freeze_threshold,
-                              buf.tmp, buf.frozen_C)
+        frozen_by_other_tasks(
+            agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold, buf.tmp, buf.frozen_A
+        )
+        frozen_by_other_tasks(
+            agent.W_CG, agent.trained, task, hp.kappa, hp.freeze_threshold, buf.tmp, buf.frozen_C
+        )
     if learning:
         agent.trained[task] = True
     if hp.noise_reset:
@@ -583,11 +638,31 @@ def recruit_after_failure(agent, hp, task, buf):
     trials (D39b): a task whose prior concentrates on an expert frozen for another
     task learns from then on on a copy of it."""
     buf.copied[0], buf.copied[1] = recruit_copy(
-        agent.W_A, agent.b_A, agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold,
-        buf.frozen_A, buf.likelihood, buf.usage, buf.tmp)
+        agent.W_A,
+        agent.b_A,
+        agent.W_AG,
+        agent.trained,
+        task,
+        hp.kappa,
+        hp.freeze_threshold,
+        buf.frozen_A,
+        buf.likelihood,
+        buf.usage,
+        buf.tmp,
+    )
     buf.copied[2], buf.copied[3] = recruit_copy(
-        agent.W_C, agent.b_C, agent.W_CG, agent.trained, task, hp.kappa, hp.freeze_threshold,
-        buf.frozen_C, buf.likelihood, buf.usage, buf.tmp)
+        agent.W_C,
+        agent.b_C,
+        agent.W_CG,
+        agent.trained,
+        task,
+        hp.kappa,
+        hp.freeze_threshold,
+        buf.frozen_C,
+        buf.likelihood,
+        buf.usage,
+        buf.tmp,
+    )
 
 
 STATUS_OK = 0
@@ -602,9 +677,11 @@ class NumericalError(RuntimeError):
 
 
 #: status code -> the quantity that became NaN or inf (for error messages)
-NONFINITE_QUANTITY = {STATUS_NONFINITE_DELTA: "TD error delta_t (eq. 12)",
-                      STATUS_NONFINITE_ACTION: "actor action a^A_t (eq. 6)",
-                      STATUS_NONFINITE_POSTURE: "posture s_t (after the executed action a_{t-1})"}
+NONFINITE_QUANTITY = {
+    STATUS_NONFINITE_DELTA: "TD error delta_t (eq. 12)",
+    STATUS_NONFINITE_ACTION: "actor action a^A_t (eq. 6)",
+    STATUS_NONFINITE_POSTURE: "posture s_t (after the executed action a_{t-1})",
+}
 
 
 @jit(inline=True)
@@ -654,13 +731,19 @@ def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended
         if ended or timed_out:
             # failed: a timeout, or an end without reward (the iCub's obstacle, other target)
             failed = timed_out if not ended else r <= 0.0
-            agent.failure_rate[task] = update_failure_rate(agent.failure_rate[task], failed,
-                                                           hp.failure_memory)
+            agent.failure_rate[task] = update_failure_rate(
+                agent.failure_rate[task], failed, hp.failure_memory
+            )
             if hp.failure_clock:
                 agent.failure_steps[task] = update_failure_steps(
-                    agent.failure_steps[task], ended and failed, t, hp.exploitation_steps)
-            if hp.recruit_copy and hp.freezing and failed and \
-                    agent.failure_rate[task] > hp.recruit_failure_rate:
+                    agent.failure_steps[task], ended and failed, t, hp.exploitation_steps
+                )
+            if (
+                hp.recruit_copy
+                and hp.freezing
+                and failed
+                and agent.failure_rate[task] > hp.recruit_failure_rate
+            ):
                 recruit_after_failure(agent, hp, task, buf)
     if not (ended or timed_out):
         u = exploitation_level(t, u, hp.v, hp.beta, exploitation_steps(hp, agent, task, learning))

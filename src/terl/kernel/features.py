@@ -62,12 +62,15 @@ def make_grid(low, high, n_per_dim, units, sigma2, squared, tolerance) -> Featur
         scale = 1.0 / (high - low)
         offset = low.copy()
     else:
-        raise ValueError(f"features.units = {units!r} is not allowed: use 'degrees', 'radians' or 'unit'")
+        raise ValueError(
+            f"features.units = {units!r} is not allowed: use 'degrees', 'radians' or 'unit'"
+        )
     start = (low - offset) * scale
     spacing = (high - low) * scale / (n_per_dim - 1)
     log_inv_tol = math.inf if tolerance == 0.0 else -math.log(tolerance)
-    return FeatureGrid(start, spacing, int(n_per_dim), offset, scale, float(sigma2), bool(squared),
-                       log_inv_tol)
+    return FeatureGrid(
+        start, spacing, int(n_per_dim), offset, scale, float(sigma2), bool(squared), log_inv_tol
+    )
 
 
 @jit(inline=True)

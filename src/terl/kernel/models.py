@@ -22,35 +22,53 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import AgentConfig, MODELS
+from ..config import MODELS, AgentConfig
 from .equations import AgentParams, AgentState
 
 
-def agent_params(model: str, cfg: AgentConfig, action_span, external_features: bool = False
-                 ) -> AgentParams:
+def agent_params(
+    model: str, cfg: AgentConfig, action_span, external_features: bool = False
+) -> AgentParams:
     """The kernel parameters of ``model`` under the agent config ``cfg`` for a plant whose
     action entry j spans ``action_span[j]`` of its own units (the [0, 1] action's range:
     radians of desired joint angle on the arms); with ``external_features`` the caller
     supplies eq. 1's features (a user feature map)."""
     gated = model in ("TERL", "TERLs")
     return AgentParams(
-        kappa=cfg.kappa, sigma2_actor_gating=cfg.sigma2_actor_gating,
-        sigma2_critic_gating=cfg.sigma2_critic_gating, gamma=cfg.gamma,
-        eta_actor_gating=cfg.eta_actor_gating, eta_critic_gating=cfg.eta_critic_gating,
-        eta_actor=cfg.eta_actor, eta_critic=cfg.eta_critic, epsilon=cfg.epsilon, tau=cfg.tau,
-        exploitation_steps=cfg.exploitation_steps, v=cfg.v, beta=cfg.beta, zeta=cfg.zeta,
-        learning_ranks=cfg.learning_ranks, freeze_threshold=cfg.freeze_threshold,
-        centred_noise=cfg.noise == "centred", learn_actor_bias=cfg.learn_actor_bias,
+        kappa=cfg.kappa,
+        sigma2_actor_gating=cfg.sigma2_actor_gating,
+        sigma2_critic_gating=cfg.sigma2_critic_gating,
+        gamma=cfg.gamma,
+        eta_actor_gating=cfg.eta_actor_gating,
+        eta_critic_gating=cfg.eta_critic_gating,
+        eta_actor=cfg.eta_actor,
+        eta_critic=cfg.eta_critic,
+        epsilon=cfg.epsilon,
+        tau=cfg.tau,
+        exploitation_steps=cfg.exploitation_steps,
+        v=cfg.v,
+        beta=cfg.beta,
+        zeta=cfg.zeta,
+        learning_ranks=cfg.learning_ranks,
+        freeze_threshold=cfg.freeze_threshold,
+        centred_noise=cfg.noise == "centred",
+        learn_actor_bias=cfg.learn_actor_bias,
         learn_critic_bias=cfg.learn_critic_bias,
         eq16_current_posterior=cfg.eq16_posterior == "h_t",
-        freezing=gated, freeze_scope_other_tasks=cfg.freeze_scope == "other_tasks",
-        gating_learned=gated, bootstrap_timeout=cfg.bootstrap_timeout,
-        noise_reset=cfg.noise_reset, recruit_copy=cfg.recruit_copy,
+        freezing=gated,
+        freeze_scope_other_tasks=cfg.freeze_scope == "other_tasks",
+        gating_learned=gated,
+        bootstrap_timeout=cfg.bootstrap_timeout,
+        noise_reset=cfg.noise_reset,
+        recruit_copy=cfg.recruit_copy,
         failure_memory=cfg.failure_memory,
-        failure_exploration=cfg.failure_exploration, failure_clock=cfg.failure_clock,
+        failure_exploration=cfg.failure_exploration,
+        failure_clock=cfg.failure_clock,
         recruit_failure_rate=cfg.recruit_failure_rate,
         baseline_rate=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
-        external_features=external_features, gating_scale=gating_scale(cfg, action_span))
+        external_features=external_features,
+        gating_scale=gating_scale(cfg, action_span),
+    )
 
 
 def gating_scale(cfg: AgentConfig, action_span) -> np.ndarray:
@@ -63,15 +81,21 @@ def gating_scale(cfg: AgentConfig, action_span) -> np.ndarray:
 
 def main_expert_share(cfg: AgentConfig) -> float:
     """Eq. 17's g^L of rank 0: zeta^0 / sum_{r < learning_ranks} zeta^-r (0.834 by default)."""
-    return 1.0 / sum(cfg.zeta ** -r for r in range(cfg.learning_ranks))
+    return 1.0 / sum(cfg.zeta**-r for r in range(cfg.learning_ranks))
 
 
 def n_experts(model: str, cfg: AgentConfig, n_tasks: int) -> int:
     return {"TERL": cfg.n_experts, "TERLs": cfg.n_experts, "SIM": 1, "EXP": n_tasks}[model]
 
 
-def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_features: int,
-                  rng: np.random.Generator) -> AgentState:
+def initial_state(
+    model: str,
+    cfg: AgentConfig,
+    n_tasks: int,
+    n_joints: int,
+    n_features: int,
+    rng: np.random.Generator,
+) -> AgentState:
     """Fresh parameters of ``model`` drawn from ``rng`` (Sec. 3.2, 3.3; docs/spec.md §3)."""
     if model not in MODELS:
         raise ValueError(f"model {model!r} is not allowed: choose one of {', '.join(MODELS)}")
@@ -86,11 +110,19 @@ def initial_state(model: str, cfg: AgentConfig, n_tasks: int, n_joints: int, n_f
     # docs/spec.md §3: ties of eq. 17 are broken by a fixed random permutation per task.
     tie_rank = np.stack([rng.permutation(E) for _ in range(n_tasks)]).astype(np.int64)
     expert_of_task = (np.arange(n_tasks) if model == "EXP" else np.zeros(n_tasks)).astype(np.int64)
-    return AgentState(W_A=W_A, b_A=b_A, W_C=np.zeros((n_features, E)), b_C=np.zeros(E),
-                      W_AG=np.zeros((n_tasks, E)), W_CG=np.zeros((n_tasks, E)),
-                      tie_rank=tie_rank, expert_of_task=expert_of_task,
-                      trained=np.zeros(n_tasks, dtype=np.bool_), failure_rate=np.zeros(n_tasks),
-                      failure_steps=np.zeros(n_tasks))
+    return AgentState(
+        W_A=W_A,
+        b_A=b_A,
+        W_C=np.zeros((n_features, E)),
+        b_C=np.zeros(E),
+        W_AG=np.zeros((n_tasks, E)),
+        W_CG=np.zeros((n_tasks, E)),
+        tie_rank=tie_rank,
+        expert_of_task=expert_of_task,
+        trained=np.zeros(n_tasks, dtype=np.bool_),
+        failure_rate=np.zeros(n_tasks),
+        failure_steps=np.zeros(n_tasks),
+    )
 
 
 #: the axis order that turns a field saved expert-major (before D60) feature-major
@@ -103,8 +135,10 @@ def adopt_saved(name: str, value: np.ndarray, shape: tuple) -> np.ndarray:
     ``W_C`` as (E, D): those are transposed; any other shape is returned as it is (the
     caller's shape check names the mismatch)."""
     order = _LEGACY_ORDER.get(name)
-    if value.shape != tuple(shape) and order is not None \
-            and value.transpose(order).shape == tuple(shape):
+    if (
+        value.shape != tuple(shape)
+        and order is not None
+        and value.transpose(order).shape == tuple(shape)
+    ):
         return np.ascontiguousarray(value.transpose(order))
     return value
-

@@ -16,11 +16,22 @@ PAPER_SEEDS = tuple(range(10))
 EXPERIMENTS = ("same", "similar", "different", "six-tasks", "interleaved", "icub")
 
 
-def reproduction_configs(experiments=EXPERIMENTS, seeds=PAPER_SEEDS, preset="reproduce",
-                         overrides=(), trials_per_task: int | None = None):
-    return {name: make_config(name, preset=preset, seeds=seeds,
-                              overrides=[*trial_overrides(name, trials_per_task), *overrides])
-            for name in experiments}
+def reproduction_configs(
+    experiments=EXPERIMENTS,
+    seeds=PAPER_SEEDS,
+    preset="reproduce",
+    overrides=(),
+    trials_per_task: int | None = None,
+):
+    return {
+        name: make_config(
+            name,
+            preset=preset,
+            seeds=seeds,
+            overrides=[*trial_overrides(name, trials_per_task), *overrides],
+        )
+        for name in experiments
+    }
 
 
 #: docs/figures/ name of the D75 selection's sensitivity figure (tools/select_transfer.py)
@@ -37,9 +48,16 @@ FIRST_TASK_EXPERTS = 30
 def compared_target_configs(experiments, seeds, preset, overrides, trials_per_task):
     """The six-task and interleaved tests of ``experiments`` on :data:`COMPARED_TARGETS`."""
     names = [n for n in experiments if n in ("six-tasks", "interleaved")]
-    return {name: make_config(name, preset=preset, seeds=seeds, targets=COMPARED_TARGETS,
-                              overrides=[*trial_overrides(name, trials_per_task), *overrides])
-            for name in names}
+    return {
+        name: make_config(
+            name,
+            preset=preset,
+            seeds=seeds,
+            targets=COMPARED_TARGETS,
+            overrides=[*trial_overrides(name, trials_per_task), *overrides],
+        )
+        for name in names
+    }
 
 
 def first_task_configs(experiments, seeds, preset, overrides, trials_per_task=None):
@@ -54,19 +72,36 @@ def first_task_configs(experiments, seeds, preset, overrides, trials_per_task=No
         task = make_config(test).tasks[0]
         for bias in FIRST_TASK_BIASES:
             out[(test, bias)] = make_config(
-                test, preset=preset, seeds=seeds, models=("SIM", "EXP", "TERL"),
-                overrides=[f'experiment.tasks=["{task}"]', f"experiment.trials_per_task=[{trials}]",
-                           "experiment.forgetting_trials=0",
-                           f"agent.n_experts={FIRST_TASK_EXPERTS}",
-                           f"agent.actor_bias_init={bias}", *overrides])
+                test,
+                preset=preset,
+                seeds=seeds,
+                models=("SIM", "EXP", "TERL"),
+                overrides=[
+                    f'experiment.tasks=["{task}"]',
+                    f"experiment.trials_per_task=[{trials}]",
+                    "experiment.forgetting_trials=0",
+                    f"agent.n_experts={FIRST_TASK_EXPERTS}",
+                    f"agent.actor_bias_init={bias}",
+                    *overrides,
+                ],
+            )
     return out
 
 
-def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEEDS,
-              preset="reproduce", overrides=(), workers=None, progress=True,
-              command="terl reproduce", results_md: str | Path | None = None,
-              trials_per_task: int | None = None, allow_code_change: bool = False,
-              holdout_seeds=()) -> dict:
+def reproduce(
+    out_dir="runs/reproduce",
+    experiments=EXPERIMENTS,
+    seeds=PAPER_SEEDS,
+    preset="reproduce",
+    overrides=(),
+    workers=None,
+    progress=True,
+    command="terl reproduce",
+    results_md: str | Path | None = None,
+    trials_per_task: int | None = None,
+    allow_code_change: bool = False,
+    holdout_seeds=(),
+) -> dict:
     """Run (or resume) the experiments into ``out_dir/NAME`` and write ``out_dir/report``.
 
     With ``results_md`` the report is also written there as Markdown, its
@@ -83,25 +118,42 @@ def reproduce(out_dir="runs/reproduce", experiments=EXPERIMENTS, seeds=PAPER_SEE
     for held in holdout_seeds:
         label = holdout_label(held)
         groups[f"holdout {label}"] = {
-            name: (c, out / "holdout" / label / name) for name, c in reproduction_configs(
-                experiments, held, preset, overrides, trials_per_task).items()}
-    groups["compared"] = {name: (c, out / COMPARED_TARGETS / name) for name, c in
-                          compared_target_configs(experiments, seeds, preset, overrides,
-                                                  trials_per_task).items()}
-    groups["first task"] = {key: (c, out / "first-task" / f"{key[0]}-bias{key[1]}") for key, c
-                            in first_task_configs(experiments, seeds, preset, overrides,
-                                                  trials_per_task).items()}
+            name: (c, out / "holdout" / label / name)
+            for name, c in reproduction_configs(
+                experiments, held, preset, overrides, trials_per_task
+            ).items()
+        }
+    groups["compared"] = {
+        name: (c, out / COMPARED_TARGETS / name)
+        for name, c in compared_target_configs(
+            experiments, seeds, preset, overrides, trials_per_task
+        ).items()
+    }
+    groups["first task"] = {
+        key: (c, out / "first-task" / f"{key[0]}-bias{key[1]}")
+        for key, c in first_task_configs(
+            experiments, seeds, preset, overrides, trials_per_task
+        ).items()
+    }
     runs = [run for group in groups.values() for run in group.values()]
-    results = iter(run_many(runs, workers, progress, label="reproduce",
-                            allow_code_change=allow_code_change))
+    results = iter(
+        run_many(runs, workers, progress, label="reproduce", allow_code_change=allow_code_change)
+    )
     tables = {g: {key: next(results) for key in group} for g, group in groups.items()}
-    holdouts = [{"seeds": tuple(held), "tables": tables[f"holdout {holdout_label(held)}"]}
-                for held in holdout_seeds]
+    holdouts = [
+        {"seeds": tuple(held), "tables": tables[f"holdout {holdout_label(held)}"]}
+        for held in holdout_seeds
+    ]
     result = write_reproduction_report(
-        out / "report", tables["main"], configs, command,
-        {name: d for name, (_, d) in groups["main"].items()}, holdouts,
+        out / "report",
+        tables["main"],
+        configs,
+        command,
+        {name: d for name, (_, d) in groups["main"].items()},
+        holdouts,
         compared={"targets": COMPARED_TARGETS, "tables": tables["compared"]},
-        first_task=tables["first task"])
+        first_task=tables["first task"],
+    )
     if results_md is not None:
         write_results_md(Path(results_md), result)
     return result
@@ -111,16 +163,22 @@ def write_results_md(path: Path, result: dict) -> None:
     """docs/results.md: the report's Markdown, figures copied to figures/reproduce/."""
     figures = path.parent / "figures" / "reproduce"
     figures.mkdir(parents=True, exist_ok=True)
-    for key, value in result.items():
+    for _key, value in result.items():
         if isinstance(value, Path) and value.suffix in (".png", ".gif"):
             shutil.copy(value, figures / value.name)
-    markdown = re.sub(r"\]\(([^)/]+\.(?:png|gif))\)", r"](figures/reproduce/\1)", result["markdown"])
-    note = ("> This file is generated by `terl reproduce`; do not edit it by hand. "
-            "It holds the latest full run's tables and verdicts.\n\n")
+    markdown = re.sub(
+        r"\]\(([^)/]+\.(?:png|gif))\)", r"](figures/reproduce/\1)", result["markdown"]
+    )
+    note = (
+        "> This file is generated by `terl reproduce`; do not edit it by hand. "
+        "It holds the latest full run's tables and verdicts.\n\n"
+    )
     if (path.parent / "figures" / SENSITIVITY_FIGURE).exists():
-        markdown += ("\n## How the defaults were chosen: sensitivity (D75)\n\n"
-                     "TERL − EXP per candidate of the third selection (seeds 0–9, "
-                     "`python tools/select_transfer.py --write-docs`; its rule and table: "
-                     "docs/decisions.md, D75).\n\n"
-                     f"![D75 candidates: TERL − EXP per test](figures/{SENSITIVITY_FIGURE})\n")
+        markdown += (
+            "\n## How the defaults were chosen: sensitivity (D75)\n\n"
+            "TERL − EXP per candidate of the third selection (seeds 0–9, "
+            "`python tools/select_transfer.py --write-docs`; its rule and table: "
+            "docs/decisions.md, D75).\n\n"
+            f"![D75 candidates: TERL − EXP per test](figures/{SENSITIVITY_FIGURE})\n"
+        )
     path.write_text(note + markdown)

@@ -44,8 +44,13 @@ import tomli_w
 from ..config import SECTIONS, Config, ConfigError, check_path_part
 from ..experiments.protocols import PROTOCOLS, make_config, trial_overrides
 from ..experiments.runner import LaneErrors, check_runs, run_many
-from ..experiments.store import atomic_write, directory_lock, load_results, parquet_bytes, \
-    remove_temporaries
+from ..experiments.store import (
+    atomic_write,
+    directory_lock,
+    load_results,
+    parquet_bytes,
+    remove_temporaries,
+)
 
 SWEEP_FILE = "sweep.toml"
 VARIANTS_DIR = "variants"
@@ -107,8 +112,9 @@ class Sweep:
         for name in names:
             check_path_part(name, "variant name")
         if self.baseline is not None and self.baseline not in names:
-            raise ConfigError(f"baseline {self.baseline!r} is not a variant: choose one of "
-                              f"{', '.join(names)}")
+            raise ConfigError(
+                f"baseline {self.baseline!r} is not a variant: choose one of {', '.join(names)}"
+            )
 
     @property
     def baseline_name(self) -> str:
@@ -126,10 +132,17 @@ class Sweep:
         for variant in self.variants:
             try:
                 out[variant.name] = make_config(
-                    self.experiment, preset=variant.preset or self.preset, seeds=self.seeds,
-                    models=self.models, base=base,
-                    overrides=[*trial_overrides(self.experiment, self.trials_per_task, base),
-                               *self.overrides, *variant.assignments()])
+                    self.experiment,
+                    preset=variant.preset or self.preset,
+                    seeds=self.seeds,
+                    models=self.models,
+                    base=base,
+                    overrides=[
+                        *trial_overrides(self.experiment, self.trials_per_task, base),
+                        *self.overrides,
+                        *variant.assignments(),
+                    ],
+                )
             except ConfigError as err:
                 raise ConfigError(f"variant {variant.name!r}: {err}") from None
         return out
@@ -159,15 +172,20 @@ class Sweep:
         return tomli_w.dumps(data)
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "Sweep":
+    def from_toml(cls, path: str | Path) -> Sweep:
         data = _read_toml(path)
-        return cls(experiment=data["experiment"], preset=data.get("preset"),
-                   seeds=tuple(data["seeds"]) if "seeds" in data else None,
-                   models=tuple(data["models"]) if "models" in data else None,
-                   trials_per_task=data.get("trials_per_task"),
-                   overrides=tuple(data.get("overrides", ())), baseline=data.get("baseline"),
-                   axes=tuple(data.get("axes", ())), base=data.get("base"),
-                   variants=variants_from_tables(data.get("variants", {}), str(path)))
+        return cls(
+            experiment=data["experiment"],
+            preset=data.get("preset"),
+            seeds=tuple(data["seeds"]) if "seeds" in data else None,
+            models=tuple(data["models"]) if "models" in data else None,
+            trials_per_task=data.get("trials_per_task"),
+            overrides=tuple(data.get("overrides", ())),
+            baseline=data.get("baseline"),
+            axes=tuple(data.get("axes", ())),
+            base=data.get("base"),
+            variants=variants_from_tables(data.get("variants", {}), str(path)),
+        )
 
 
 def toml_value(value) -> str:
@@ -186,6 +204,7 @@ def _read_toml(path) -> dict:
 
 
 # --- grids -------------------------------------------------------------------------------
+
 
 def split_values(raw: str) -> list[str]:
     """``3,6,12`` -> ['3', '6', '12']; commas inside [...] or quotes do not split."""
@@ -211,16 +230,20 @@ def split_values(raw: str) -> list[str]:
 def parse_grid_option(text: str) -> tuple[str, tuple]:
     """``--grid section.key=v1,v2,...`` -> (key, values); values parsed as TOML, else text."""
     if "=" not in text or "." not in text.split("=", 1)[0]:
-        raise ConfigError(f"--grid {text!r} is not allowed: use section.key=v1,v2,..., e.g. "
-                          f"agent.zeta=3,6,12")
+        raise ConfigError(
+            f"--grid {text!r} is not allowed: use section.key=v1,v2,..., e.g. agent.zeta=3,6,12"
+        )
     key, raw = (part.strip() for part in text.split("=", 1))
     if key.split(".", 1)[0] not in FIELD_SECTIONS:
-        raise ConfigError(f"--grid {text!r}: unknown config section {key.split('.', 1)[0]!r}; "
-                          f"allowed: {', '.join(FIELD_SECTIONS)}")
+        raise ConfigError(
+            f"--grid {text!r}: unknown config section {key.split('.', 1)[0]!r}; "
+            f"allowed: {', '.join(FIELD_SECTIONS)}"
+        )
     raws = split_values(raw)
     if any(not r for r in raws):
-        raise ConfigError(f"--grid {text!r} is not allowed: give one or more comma-separated "
-                          f"values, none empty")
+        raise ConfigError(
+            f"--grid {text!r} is not allowed: give one or more comma-separated values, none empty"
+        )
     values = tuple(_parse_value(r) for r in raws)
     if len(set(map(toml_value, values))) != len(values):
         raise ConfigError(f"--grid {text!r} is not allowed: a value appears twice")
@@ -250,8 +273,10 @@ def grid_variants(options) -> tuple[tuple[Variant, ...], tuple[str, ...]]:
     keys = [k for k, _ in grid]
     repeated = sorted({k for k in keys if keys.count(k) > 1})
     if repeated:
-        raise ConfigError(f"--grid names {', '.join(repeated)} more than once: give each field "
-                          f"once, with all its values")
+        raise ConfigError(
+            f"--grid names {', '.join(repeated)} more than once: give each field "
+            f"once, with all its values"
+        )
     leaves = [k.split(".", 1)[1] for k in keys]
     short = [leaf if leaves.count(leaf) == 1 else key for key, leaf in zip(keys, leaves)]
     variants = []
@@ -274,9 +299,11 @@ def variants_from_tables(tables: dict, source: str) -> tuple[Variant, ...]:
         fields = []
         for section, values in table.items():
             if section not in FIELD_SECTIONS or not isinstance(values, dict):
-                raise ConfigError(f"{source}: variants.{name}.{section} is not allowed: a "
-                                  f"variant sets preset, description or fields of the "
-                                  f"sections {', '.join(FIELD_SECTIONS)} (e.g. agent.zeta = 6)")
+                raise ConfigError(
+                    f"{source}: variants.{name}.{section} is not allowed: a "
+                    f"variant sets preset, description or fields of the "
+                    f"sections {', '.join(FIELD_SECTIONS)} (e.g. agent.zeta = 6)"
+                )
             fields += [(f"{section}.{key}", value) for key, value in values.items()]
         variants.append(Variant(str(name), tuple(fields), preset, str(description)))
     return tuple(variants)
@@ -287,16 +314,27 @@ def grid_file_variants(path) -> tuple[tuple[Variant, ...], str | None]:
     data = _read_toml(path)
     unknown = sorted(set(data) - {"variants", "baseline"})
     if unknown:
-        raise ConfigError(f"grid file {str(path)!r}: unknown key(s) {', '.join(unknown)}; "
-                          f"allowed: baseline, [variants.NAME] tables")
+        raise ConfigError(
+            f"grid file {str(path)!r}: unknown key(s) {', '.join(unknown)}; "
+            f"allowed: baseline, [variants.NAME] tables"
+        )
     if "variants" not in data:
         raise ConfigError(f"grid file {str(path)!r} defines no [variants.NAME] table")
     return variants_from_tables(data["variants"], str(path)), data.get("baseline")
 
 
-def make_sweep(experiment: str | None, grid=(), grid_file=None, preset: str | None = None,
-               seeds=None, models=None, trials_per_task=None, overrides=(), baseline=None,
-               config_file=None) -> Sweep:
+def make_sweep(
+    experiment: str | None,
+    grid=(),
+    grid_file=None,
+    preset: str | None = None,
+    seeds=None,
+    models=None,
+    trials_per_task=None,
+    overrides=(),
+    baseline=None,
+    config_file=None,
+) -> Sweep:
     """The sweep of the CLI's options, every variant's config validated (before any work).
 
     ``config_file`` (a TOML config, e.g. of a ``gym`` plant) replaces the protocol's
@@ -305,28 +343,42 @@ def make_sweep(experiment: str | None, grid=(), grid_file=None, preset: str | No
     if config_file is not None:
         loaded = Config.from_toml(config_file)
         if experiment is not None and experiment != loaded.experiment.name:
-            raise ConfigError(f"EXPERIMENT {experiment!r} disagrees with the --config file's "
-                              f"experiment.name = {loaded.experiment.name!r}")
+            raise ConfigError(
+                f"EXPERIMENT {experiment!r} disagrees with the --config file's "
+                f"experiment.name = {loaded.experiment.name!r}"
+            )
         experiment, base = loaded.experiment.name, loaded.to_dict()
     elif experiment not in PROTOCOLS:
-        raise ConfigError(f"experiment {experiment!r} is not allowed: choose one of "
-                          f"{', '.join(PROTOCOLS)} (or give --config FILE)")
+        raise ConfigError(
+            f"experiment {experiment!r} is not allowed: choose one of "
+            f"{', '.join(PROTOCOLS)} (or give --config FILE)"
+        )
     if bool(grid) == bool(grid_file):
-        raise ConfigError("give either --grid options (a product of values) or one "
-                          "--grid-file (named variants)")
+        raise ConfigError(
+            "give either --grid options (a product of values) or one --grid-file (named variants)"
+        )
     if grid:
         (variants, axes), file_baseline = grid_variants(grid), None
     else:
         (variants, file_baseline), axes = grid_file_variants(grid_file), ()
-    sweep = Sweep(experiment, variants, preset or (None if base else "reproduce"),
-                  tuple(seeds) if seeds is not None else None,
-                  tuple(models) if models is not None else None, trials_per_task,
-                  tuple(overrides), baseline or file_baseline, axes, base)
+    sweep = Sweep(
+        experiment,
+        variants,
+        preset or (None if base else "reproduce"),
+        tuple(seeds) if seeds is not None else None,
+        tuple(models) if models is not None else None,
+        trials_per_task,
+        tuple(overrides),
+        baseline or file_baseline,
+        axes,
+        base,
+    )
     sweep.configs()
     return sweep
 
 
 # --- running -------------------------------------------------------------------------------
+
 
 def variant_dir(out: Path, name: str) -> Path:
     return Path(out) / VARIANTS_DIR / name
@@ -342,27 +394,43 @@ def prepare_sweep_dir(out: Path, sweep: Sweep) -> None:
     if path.exists():
         previous = Sweep.from_toml(path)
         old, new = previous.settings(), sweep.settings()
-        changed = [f"{key}: {old.get(key)!r} -> {new.get(key)!r}"
-                   for key in sorted(set(old) | set(new)) if old.get(key) != new.get(key)]
+        changed = [
+            f"{key}: {old.get(key)!r} -> {new.get(key)!r}"
+            for key in sorted(set(old) | set(new))
+            if old.get(key) != new.get(key)
+        ]
         mine = {v.name: v for v in sweep.variants}
-        changed += [f"variant {v.name!r} " + ("is missing" if v.name not in mine else
-                                              "has other fields")
-                    for v in previous.variants if mine.get(v.name) != v]
+        changed += [
+            f"variant {v.name!r} " + ("is missing" if v.name not in mine else "has other fields")
+            for v in previous.variants
+            if mine.get(v.name) != v
+        ]
         if changed:
             raise SweepChangedError(
                 f"{str(out)!r} holds a different sweep ({'; '.join(changed)}). A sweep "
-                f"directory may only gain variants; choose another --out")
+                f"directory may only gain variants; choose another --out"
+            )
     atomic_write(path, sweep.to_toml().encode())
 
 
 def sweep_runs(sweep: Sweep, out: Path) -> list[tuple[Config, Path, str]]:
     """(config, run directory, label) of every variant."""
-    return [(config, variant_dir(out, name), f"variant {name}")
-            for name, config in sweep.configs().items()]
+    return [
+        (config, variant_dir(out, name), f"variant {name}")
+        for name, config in sweep.configs().items()
+    ]
 
 
-def run_sweeps(sweeps, workers=None, progress=True, executor="local", address=None,
-               allow_code_change=False, label="sweep", summary=True) -> dict:
+def run_sweeps(
+    sweeps,
+    workers=None,
+    progress=True,
+    executor="local",
+    address=None,
+    allow_code_change=False,
+    label="sweep",
+    summary=True,
+) -> dict:
     """Run several ``(sweep, out)`` through one executor and one progress bar; write each
     sweep's ``sweep.parquet`` (and summary) even when lanes failed, then raise
     :class:`terl.experiments.runner.LaneErrors` if any did.  Returns {out: {variant:
@@ -375,13 +443,19 @@ def run_sweeps(sweeps, workers=None, progress=True, executor="local", address=No
             locks.enter_context(directory_lock(Path(out)))
             prepare_sweep_dir(Path(out), sweep)
         try:
-            run_many([(c, d) for _, c, d, _ in runs], workers, progress, label=label,
-                     allow_code_change=allow_code_change, executor=executor, address=address,
-                     labels=[f"{s.experiment} {name}" for s, _, _, name in runs])
+            run_many(
+                [(c, d) for _, c, d, _ in runs],
+                workers,
+                progress,
+                label=label,
+                allow_code_change=allow_code_change,
+                executor=executor,
+                address=address,
+                labels=[f"{s.experiment} {name}" for s, _, _, name in runs],
+            )
         except LaneErrors as err:
             errors = err.errors
-        results = {Path(out): write_sweep_outputs(Path(out), summary=summary)
-                   for _, out in sweeps}
+        results = {Path(out): write_sweep_outputs(Path(out), summary=summary) for _, out in sweeps}
     if errors:
         raise LaneErrors(errors)
     return results
@@ -404,14 +478,16 @@ def write_sweep_outputs(out: Path, summary: bool = True) -> dict[str, pa.Table]:
     out = Path(out)
     path = out / SWEEP_FILE
     if not path.exists():
-        raise FileNotFoundError(f"{str(out)!r} holds no sweep ({SWEEP_FILE} written by "
-                                f"`terl sweep`)")
+        raise FileNotFoundError(
+            f"{str(out)!r} holds no sweep ({SWEEP_FILE} written by `terl sweep`)"
+        )
     sweep = Sweep.from_toml(path)
     tables = sweep_tables(out, sweep)
     if tables:
         atomic_write(out / "sweep.parquet", parquet_bytes(sweep_table(sweep, tables)))
     if summary:
         from ..analysis.sweep import write_summary
+
         write_summary(out, sweep, tables)
     return tables
 
