@@ -118,6 +118,7 @@ def test_bad_icub_config_is_rejected():
         check_spheres_reachable(far)
 
 
+@pytest.mark.slow
 def test_default_spheres_are_reachable(scene):
     check_spheres_reachable(scene)
 

@@ -68,6 +68,22 @@ def variant_id(variant):
     return ",".join(o.removeprefix("agent.") for o in overrides) if overrides else preset
 
 
+def matrix(variants):
+    """(model, variant) for every model and variant: the fast tier runs TERL on every
+    variant and every model on the two presets; the other pairs are marked slow (the full
+    suite runs them all)."""
+    return [
+        pytest.param(
+            model,
+            variant,
+            id=f"{model}-{variant_id(variant)}",
+            marks=() if model == "TERL" or not variant[1] else pytest.mark.slow,
+        )
+        for model in MODELS
+        for variant in variants
+    ]
+
+
 def oracle_inputs(config):
     """The oracle's arm, grid and agent dicts, read from the config fields."""
     a = config.arm
@@ -228,14 +244,14 @@ def lockstep_schedule(config, lane, oracle):
     )
 
 
-@pytest.mark.parametrize("variant", SETTLED_VARIANTS, ids=variant_id)
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize(("model", "variant"), matrix(SETTLED_VARIANTS))
 def test_recruited_copies_match_the_oracle(model, variant):  # D37
     config, lane, oracle, _ = setup(model, variant, settled=True)
     outcomes, _froze, copied = lockstep_schedule(config, lane, oracle)
     assert any(copied) == (config.agent.recruit_copy and model in ("TERL", "TERLs")), outcomes
 
 
+@pytest.mark.slow
 def test_the_failure_rate_delays_the_copy():  # D39b
     first_copy = []
     for variant in SETTLED_VARIANTS[:3]:
@@ -271,8 +287,7 @@ def test_the_failure_clock_matches_the_oracle(model):  # D71
     assert runs[-1][1] == 0.0 and runs[-1][0] in ("target", "timeout"), runs
 
 
-@pytest.mark.parametrize("variant", VARIANTS, ids=variant_id)
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize(("model", "variant"), matrix(VARIANTS))
 def test_agent_step_matches_the_oracle(model, variant):
     config, lane, oracle, _ = setup(model, variant)
     outcomes, froze, _copied = lockstep_schedule(config, lane, oracle)
