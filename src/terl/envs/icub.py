@@ -1,12 +1,14 @@
 """The iCub right arm reaching around an obstacle (Sec. 3.5, docs/spec.md §7), built in MuJoCo.
 
-The model is built at run time from the pinned ``icub-models`` URDF and the
-pinned ``mujoco`` package — no copy of the robot is kept in this project:
+The model is built at run time from the installed ``icub-models`` URDF and the
+installed ``mujoco`` package (MuJoCo 3.3 to 4.0, D77) — no copy of the robot is kept in
+this project:
 
 1. the URDF's ``package://iCub/`` mesh URIs point to the installed share
-   folder; ``discardvisual="false"`` and ``fusestatic="false"`` go into a
-   ``<mujoco><compiler/></mujoco>`` element of the URDF itself (MuJoCo's URDF
-   parser drops visual geoms at parse time otherwise);
+   folder; ``discardvisual="false"``, ``fusestatic="false"`` and ``strippath="false"`` go
+   into a ``<mujoco><compiler/></mujoco>`` element of the URDF itself (MuJoCo's URDF
+   parser drops visual geoms at parse time otherwise, and MuJoCo 3.3's strips the meshes'
+   folders);
 2. every joint but J0-J3 of the right arm is frozen at the paper's value
    (torso yaw -30 deg, wrist prosup -10 deg, wrist pitch -30 deg, all others
    0): its rotation is baked into the child body and the joint removed; the
@@ -23,6 +25,13 @@ pinned ``mujoco`` package — no copy of the robot is kept in this project:
    spheres and the hand's two collision hulls) and no meshes but theirs; the
    inertias come from the URDF's ``<inertial>`` tags, so its dynamics are the full
    model's, bit for bit (tested). Rendering uses the full model (``visual=True``).
+
+MuJoCo 3.3 (Meta-World 3.1.1's pin) differs from 4.0 where this builder meets it (D77):
+its MjSpec has no ``delete`` (elements delete themselves), no ``set_to_position``, and
+``mj_fullM`` takes (m, dst, M); its URDF import drops an inertial origin's rpy (the
+tensor is turned here, :func:`urdf_turns_inertials`); and its compiler fuses no static body
+in a model with actuators, so the model keeps them (~210 bodies welded to the world). The
+dynamics then agree with 4.0's to ~1e-9, not bit for bit.
 
 The built model is cached per (versions, config, lean or full) in ``~/.cache/terl``.
 
@@ -43,6 +52,7 @@ import hashlib
 import math
 import os
 import re
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import NamedTuple
 
@@ -61,7 +71,7 @@ HAND_MESH_BODIES = ("r_wrist_1", "r_hand")
 SPHERES = ("A", "B", "C")
 SPHERE_RGBA = {"A": (0.9, 0.1, 0.1, 1), "B": (0.1, 0.8, 0.1, 1), "C": (0.1, 0.3, 0.9, 1)}
 #: bump when build_spec changes: part of the model cache key
-BUILDER_VERSION = 3
+BUILDER_VERSION = 4
 GL_HELP = ("offscreen rendering needs an OpenGL backend: set MUJOCO_GL=egl (Debian packages "
            "libegl1 libegl-mesa0) or MUJOCO_GL=osmesa (libosmesa6); learning runs do not need it")
 
@@ -94,10 +104,78 @@ def urdf_text(variant: str) -> str:
     share = path.parents[2]  # <prefix>/share/iCub/robots/<variant>/model.urdf
     text = path.read_text().replace("package://iCub/", f"{share}/")
     text, n = re.subn(r"(<robot\b[^>]*>)", r'\1<mujoco><compiler discardvisual="false" '
-                      r'fusestatic="false"/></mujoco>', text, count=1)
+                      r'fusestatic="false" strippath="false"/></mujoco>', text, count=1)
     if n != 1 or "package://" in text:
         raise ICubModelError(f"unexpected URDF layout in {path}")
     return text
+
+
+#: a one-link URDF whose inertial frame is pitched 90 deg: its tensor diag(1, 2, 2.5) is
+#: diag(2.5, 2, 1) in the body frame (URDF: the tensor is given in the inertial origin's frame)
+_RPY_PROBE = ('<robot name="probe"><link name="base"/><link name="l"><inertial>'
+              '<origin xyz="0 0 0" rpy="0 1.5707963267948966 0"/><mass value="1"/>'
+              '<inertia ixx="1" iyy="2" izz="2.5" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+              '<joint name="j" type="revolute"><parent link="base"/><child link="l"/>'
+              '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>'
+              '</joint></robot>')
+
+
+@functools.lru_cache(maxsize=1)
+def urdf_turns_inertials() -> bool:
+    """Whether this MuJoCo's URDF import turns an ``<inertial>`` tensor by its origin's rpy,
+    as the URDF format says: MuJoCo 4.0's does, 3.3's drops the rpy (D77)."""
+    mujoco = _mujoco()
+    model = mujoco.MjSpec.from_string(_RPY_PROBE).compile()
+    body = model.body("l").id
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, model.body_iquat[body])
+    rotation = rotation.reshape(3, 3)
+    return bool((rotation @ np.diag(model.body_inertia[body]) @ rotation.T)[0, 0] > 2.0)
+
+
+def _turn_inertials(mujoco, spec, text: str) -> None:
+    """What :func:`urdf_turns_inertials` finds missing: each link's tensor with a nonzero
+    inertial rpy turned into the body frame here, I' = R I R^T (R: URDF's fixed-axis
+    roll-pitch-yaw, MuJoCo's ``XYZ``)."""
+    for link in ET.fromstring(text).iter("link"):
+        origin = link.find("inertial/origin")
+        rpy = [float(x) for x in origin.get("rpy", "0 0 0").split()] if origin is not None else []
+        if not any(rpy):
+            continue
+        body = spec.body(link.get("name"))
+        quat, rotation = np.zeros(4), np.zeros(9)
+        mujoco.mju_euler2Quat(quat, np.array(rpy), "XYZ")
+        mujoco.mju_quat2Mat(rotation, quat)
+        rotation = rotation.reshape(3, 3)
+        ixx, iyy, izz, ixy, ixz, iyz = body.fullinertia
+        tensor = rotation @ np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) \
+            @ rotation.T
+        body.fullinertia = tensor[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
+        body.iquat = [1.0, 0.0, 0.0, 0.0]
+
+
+def _delete(spec, element) -> None:
+    """Remove ``element`` (a joint, geom or mesh) from ``spec``: ``MjSpec.delete`` where the
+    bindings have it (MuJoCo 4.0), else the element's own ``delete()`` (MuJoCo 3.3, whose
+    MjSpec has no ``delete``; 4.0's elements have none), D77."""
+    if hasattr(spec, "delete"):
+        spec.delete(element)
+    else:
+        element.delete()
+
+
+def _set_position_gains(mujoco, actuator, kp: float, kv: float) -> None:
+    """A PD position actuator: force kp (target - q) - kv qdot.  ``set_to_position`` where the
+    bindings have it (MuJoCo 4.0), else its fields set by hand (MuJoCo 3.3 has no such method;
+    the compiled models' gains and biases are the same, D77)."""
+    if hasattr(actuator, "set_to_position"):
+        actuator.set_to_position(kp=kp, kv=kv)
+        return
+    actuator.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+    actuator.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    actuator.gainprm[0] = kp
+    actuator.biasprm[1] = -kp
+    actuator.biasprm[2] = -kv
 
 
 def _freeze_joint(mujoco, spec, joint, angle: float) -> None:
@@ -115,7 +193,7 @@ def _freeze_joint(mujoco, spec, joint, angle: float) -> None:
     quat = np.zeros(4)
     mujoco.mju_mulQuat(quat, np.asarray(body.quat, float), rotation)
     body.quat = quat
-    spec.delete(joint)
+    _delete(spec, joint)
 
 
 def _strip_to_task_geoms(spec) -> None:
@@ -124,18 +202,21 @@ def _strip_to_task_geoms(spec) -> None:
     keep = {f"{body}_collision" for body in HAND_MESH_BODIES}
     for geom in list(spec.geoms):
         if geom.name not in keep:
-            spec.delete(geom)
+            _delete(spec, geom)
     used = {geom.meshname for geom in spec.geoms}
     for mesh in list(spec.meshes):
         if mesh.name not in used:
-            spec.delete(mesh)
+            _delete(spec, mesh)
 
 
 def build_spec(icub, visual: bool = True):
     """The MjSpec of the scene for an :class:`terl.config.ICubConfig` (kv still 0);
     ``visual=False``: the lean model (item 6 of the module docstring)."""
     mujoco = _mujoco()
-    spec = mujoco.MjSpec.from_string(urdf_text(icub.variant))
+    text = urdf_text(icub.variant)
+    spec = mujoco.MjSpec.from_string(text)
+    if not urdf_turns_inertials():
+        _turn_inertials(mujoco, spec, text)
     spec.modelname = f"terl_icub_reach_{icub.variant}"
     counts: dict = {}
     for geom in spec.geoms:  # URDF geoms are unnamed; no geom takes part in contacts
@@ -155,13 +236,13 @@ def build_spec(icub, visual: bool = True):
         if name in JOINT_RANGE_OVERRIDES_DEG:
             joint.range = np.radians(JOINT_RANGE_OVERRIDES_DEG[name])
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-    spec.body(HAND_SITE).add_site(name=HAND_SITE, size=[icub.palm_radius], rgba=[1, 1, 0, 0.4],
-                                  group=4)
+    spec.body(HAND_SITE).add_site(name=HAND_SITE, size=[icub.palm_radius, 0, 0],
+                                  rgba=[1, 1, 0, 0.4], group=4)
     for body in spec.bodies:
         body.gravcomp = 1.0
     for name, kp, lo, hi in zip(ARM_JOINTS, icub.kp, icub.action_low_deg, icub.action_high_deg):
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        actuator.set_to_position(kp=kp, kv=0.0)
+        _set_position_gains(mujoco, actuator, kp, 0.0)
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.ctrlrange = np.radians([min(lo, hi), max(lo, hi)])
     for name in SPHERES:
@@ -179,7 +260,9 @@ def build_spec(icub, visual: bool = True):
     spec.option.timestep = icub.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-    spec.compiler.fusestatic = True  # after the site exists: ~200 static bodies fused away
+    # after the site exists: ~200 static bodies fused away (MuJoCo 3.3 fuses none in a model
+    # with actuators: they stay, welded to the world, D77)
+    spec.compiler.fusestatic = True
     return spec
 
 
@@ -196,16 +279,23 @@ def _critical_damping(mujoco, model, icub) -> np.ndarray:
     data.qpos[qadr] = np.radians(0.5 * (np.array(icub.action_low_deg) + icub.action_high_deg))
     mujoco.mj_forward(model, data)
     mass = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, mass)
+    try:
+        mujoco.mj_fullM(model, data, mass)  # MuJoCo 4.0: (m, d, dst)
+    except TypeError:
+        mujoco.mj_fullM(model, mass, data.qM)  # MuJoCo 3.3: (m, dst, M)
     return 2.0 * np.sqrt(np.array(icub.kp) * np.diag(mass)[dadr])
 
 
 def _cache_path(icub, visual: bool) -> Path:
-    import icub_models
+    """The cached model's file: keyed by the builder, the installed ``mujoco`` and
+    ``icub-models`` (a binary model is MuJoCo's own format and version), the config and
+    ``visual``, so two environments never share a model (D77)."""
+    from importlib.metadata import version
+
     import mujoco
 
     from ..config import _plain
-    key = repr((BUILDER_VERSION, mujoco.__version__, getattr(icub_models, "__version__", ""),
+    key = repr((BUILDER_VERSION, mujoco.__version__, version("icub-models"),
                 sorted((k, _plain(v)) for k, v in vars(icub).items()), visual))
     return cache_root() / f"icub-{hashlib.sha256(key.encode()).hexdigest()[:16]}.mjb"
 
@@ -220,7 +310,7 @@ def build_model(icub, cache: bool = True, visual: bool = False):
     spec = build_spec(icub, visual)
     model = spec.compile()
     for name, kp, kv in zip(ARM_JOINTS, icub.kp, _critical_damping(mujoco, model, icub)):
-        spec.actuator(name).set_to_position(kp=kp, kv=float(kv))
+        _set_position_gains(mujoco, spec.actuator(name), kp, float(kv))
     model = spec.compile()
     _check_ranges(model, icub)
     if cache:
