@@ -367,6 +367,8 @@ def prepare_run_dir(run_dir: Path, config: Config, allow_code_change: bool = Fal
 def write_metadata(run_dir: Path, config: Config, started: str, finished: str | None,
                    lanes_done: list[str], errors: list[str], workers: int,
                    lane_seconds: dict | None = None) -> None:
+    from importlib.metadata import version
+
     import numba
     import numpy
 
@@ -384,6 +386,7 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
         "python": platform.python_version(),
         "numpy": numpy.__version__, "numba": numba.__version__,
         "pyarrow": pa.__version__, "machine": platform.machine(),
+        **{name: version(name) for name in ("mujoco", "icub-models", "gymnasium")},  # D77
         "workers": workers, "started": started, "finished": finished,
         "lanes_done": sorted(lanes_done), "errors": errors,
         "lane_seconds": dict(sorted((lane_seconds or {}).items())),
