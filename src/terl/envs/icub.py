@@ -1,12 +1,14 @@
 """The iCub right arm reaching around an obstacle (Sec. 3.5, docs/spec.md §7), built in MuJoCo.
 
-The model is built at run time from the pinned ``icub-models`` URDF and the
-pinned ``mujoco`` package — no copy of the robot is kept in this project:
+The model is built at run time from the installed ``icub-models`` URDF and the
+installed ``mujoco`` package (MuJoCo 3.3 to 4.0, D77) — no copy of the robot is kept in
+this project:
 
 1. the URDF's ``package://iCub/`` mesh URIs point to the installed share
-   folder; ``discardvisual="false"`` and ``fusestatic="false"`` go into a
-   ``<mujoco><compiler/></mujoco>`` element of the URDF itself (MuJoCo's URDF
-   parser drops visual geoms at parse time otherwise);
+   folder; ``discardvisual="false"``, ``fusestatic="false"`` and ``strippath="false"`` go
+   into a ``<mujoco><compiler/></mujoco>`` element of the URDF itself (MuJoCo's URDF
+   parser drops visual geoms at parse time otherwise, and MuJoCo 3.3's strips the meshes'
+   folders);
 2. every joint but J0-J3 of the right arm is frozen at the paper's value
    (torso yaw -30 deg, wrist prosup -10 deg, wrist pitch -30 deg, all others
    0): its rotation is baked into the child body and the joint removed; the
@@ -23,6 +25,13 @@ pinned ``mujoco`` package — no copy of the robot is kept in this project:
    spheres and the hand's two collision hulls) and no meshes but theirs; the
    inertias come from the URDF's ``<inertial>`` tags, so its dynamics are the full
    model's, bit for bit (tested). Rendering uses the full model (``visual=True``).
+
+MuJoCo 3.3 (Meta-World 3.1.1's pin) differs from 4.0 where this builder meets it (D77):
+its MjSpec has no ``delete`` (elements delete themselves), no ``set_to_position``, and
+``mj_fullM`` takes (m, dst, M); its URDF import drops an inertial origin's rpy (the
+tensor is turned here, :func:`urdf_turns_inertials`); and its compiler fuses no static body
+in a model with actuators, so the model keeps them (~210 bodies welded to the world). The
+dynamics then agree with 4.0's to ~1e-9, not bit for bit.
 
 The built model is cached per (versions, config, lean or full) in ``~/.cache/terl``.
 
@@ -43,6 +52,7 @@ import hashlib
 import math
 import os
 import re
+import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import NamedTuple
 
@@ -61,9 +71,11 @@ HAND_MESH_BODIES = ("r_wrist_1", "r_hand")
 SPHERES = ("A", "B", "C")
 SPHERE_RGBA = {"A": (0.9, 0.1, 0.1, 1), "B": (0.1, 0.8, 0.1, 1), "C": (0.1, 0.3, 0.9, 1)}
 #: bump when build_spec changes: part of the model cache key
-BUILDER_VERSION = 3
-GL_HELP = ("offscreen rendering needs an OpenGL backend: set MUJOCO_GL=egl (Debian packages "
-           "libegl1 libegl-mesa0) or MUJOCO_GL=osmesa (libosmesa6); learning runs do not need it")
+BUILDER_VERSION = 4
+GL_HELP = (
+    "offscreen rendering needs an OpenGL backend: set MUJOCO_GL=egl (Debian packages "
+    "libegl1 libegl-mesa0) or MUJOCO_GL=osmesa (libosmesa6); learning runs do not need it"
+)
 
 
 class ICubModelError(ValueError):
@@ -76,9 +88,11 @@ def _mujoco():
     try:
         import mujoco
     except (ImportError, AttributeError, OSError, RuntimeError) as err:  # it loads GL on import
-        raise RuntimeError(f"importing mujoco failed with MUJOCO_GL="
-                           f"{os.environ['MUJOCO_GL']!r} ({type(err).__name__}: {err}): "
-                           f"{GL_HELP}") from None
+        raise RuntimeError(
+            f"importing mujoco failed with MUJOCO_GL="
+            f"{os.environ['MUJOCO_GL']!r} ({type(err).__name__}: {err}): "
+            f"{GL_HELP}"
+        ) from None
     return mujoco
 
 
@@ -88,16 +102,93 @@ def urdf_text(variant: str) -> str:
 
     names = icub_models.get_robot_names()
     if variant not in names:
-        raise ICubModelError(f"icub.variant = {variant!r} is not allowed: icub-models has "
-                             f"{', '.join(sorted(names))}")
+        raise ICubModelError(
+            f"icub.variant = {variant!r} is not allowed: icub-models has {', '.join(sorted(names))}"
+        )
     path = Path(icub_models.get_model_file(variant))
     share = path.parents[2]  # <prefix>/share/iCub/robots/<variant>/model.urdf
     text = path.read_text().replace("package://iCub/", f"{share}/")
-    text, n = re.subn(r"(<robot\b[^>]*>)", r'\1<mujoco><compiler discardvisual="false" '
-                      r'fusestatic="false"/></mujoco>', text, count=1)
+    text, n = re.subn(
+        r"(<robot\b[^>]*>)",
+        r'\1<mujoco><compiler discardvisual="false" '
+        r'fusestatic="false" strippath="false"/></mujoco>',
+        text,
+        count=1,
+    )
     if n != 1 or "package://" in text:
         raise ICubModelError(f"unexpected URDF layout in {path}")
     return text
+
+
+#: a one-link URDF whose inertial frame is pitched 90 deg: its tensor diag(1, 2, 2.5) is
+#: diag(2.5, 2, 1) in the body frame (URDF: the tensor is given in the inertial origin's frame)
+_RPY_PROBE = (
+    '<robot name="probe"><link name="base"/><link name="l"><inertial>'
+    '<origin xyz="0 0 0" rpy="0 1.5707963267948966 0"/><mass value="1"/>'
+    '<inertia ixx="1" iyy="2" izz="2.5" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+    '<joint name="j" type="revolute"><parent link="base"/><child link="l"/>'
+    '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>'
+    "</joint></robot>"
+)
+
+
+@functools.lru_cache(maxsize=1)
+def urdf_turns_inertials() -> bool:
+    """Whether this MuJoCo's URDF import turns an ``<inertial>`` tensor by its origin's rpy,
+    as the URDF format says: MuJoCo 4.0's does, 3.3's drops the rpy (D77)."""
+    mujoco = _mujoco()
+    model = mujoco.MjSpec.from_string(_RPY_PROBE).compile()
+    body = model.body("l").id
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, model.body_iquat[body])
+    rotation = rotation.reshape(3, 3)
+    return bool((rotation @ np.diag(model.body_inertia[body]) @ rotation.T)[0, 0] > 2.0)
+
+
+def _turn_inertials(mujoco, spec, text: str) -> None:
+    """What :func:`urdf_turns_inertials` finds missing: each link's tensor with a nonzero
+    inertial rpy turned into the body frame here, I' = R I R^T (R: URDF's fixed-axis
+    roll-pitch-yaw, MuJoCo's ``XYZ``)."""
+    for link in ET.fromstring(text).iter("link"):
+        origin = link.find("inertial/origin")
+        rpy = [float(x) for x in origin.get("rpy", "0 0 0").split()] if origin is not None else []
+        if not any(rpy):
+            continue
+        body = spec.body(link.get("name"))
+        quat, rotation = np.zeros(4), np.zeros(9)
+        mujoco.mju_euler2Quat(quat, np.array(rpy), "XYZ")
+        mujoco.mju_quat2Mat(rotation, quat)
+        rotation = rotation.reshape(3, 3)
+        ixx, iyy, izz, ixy, ixz, iyz = body.fullinertia
+        tensor = (
+            rotation @ np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) @ rotation.T
+        )
+        body.fullinertia = tensor[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
+        body.iquat = [1.0, 0.0, 0.0, 0.0]
+
+
+def _delete(spec, element) -> None:
+    """Remove ``element`` (a joint, geom or mesh) from ``spec``: ``MjSpec.delete`` where the
+    bindings have it (MuJoCo 4.0), else the element's own ``delete()`` (MuJoCo 3.3, whose
+    MjSpec has no ``delete``; 4.0's elements have none), D77."""
+    if hasattr(spec, "delete"):
+        spec.delete(element)
+    else:
+        element.delete()
+
+
+def _set_position_gains(mujoco, actuator, kp: float, kv: float) -> None:
+    """A PD position actuator: force kp (target - q) - kv qdot.  ``set_to_position`` where the
+    bindings have it (MuJoCo 4.0), else its fields set by hand (MuJoCo 3.3 has no such method;
+    the compiled models' gains and biases are the same, D77)."""
+    if hasattr(actuator, "set_to_position"):
+        actuator.set_to_position(kp=kp, kv=kv)
+        return
+    actuator.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+    actuator.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+    actuator.gainprm[0] = kp
+    actuator.biasprm[1] = -kp
+    actuator.biasprm[2] = -kv
 
 
 def _freeze_joint(mujoco, spec, joint, angle: float) -> None:
@@ -115,7 +206,7 @@ def _freeze_joint(mujoco, spec, joint, angle: float) -> None:
     quat = np.zeros(4)
     mujoco.mju_mulQuat(quat, np.asarray(body.quat, float), rotation)
     body.quat = quat
-    spec.delete(joint)
+    _delete(spec, joint)
 
 
 def _strip_to_task_geoms(spec) -> None:
@@ -124,18 +215,21 @@ def _strip_to_task_geoms(spec) -> None:
     keep = {f"{body}_collision" for body in HAND_MESH_BODIES}
     for geom in list(spec.geoms):
         if geom.name not in keep:
-            spec.delete(geom)
+            _delete(spec, geom)
     used = {geom.meshname for geom in spec.geoms}
     for mesh in list(spec.meshes):
         if mesh.name not in used:
-            spec.delete(mesh)
+            _delete(spec, mesh)
 
 
 def build_spec(icub, visual: bool = True):
     """The MjSpec of the scene for an :class:`terl.config.ICubConfig` (kv still 0);
     ``visual=False``: the lean model (item 6 of the module docstring)."""
     mujoco = _mujoco()
-    spec = mujoco.MjSpec.from_string(urdf_text(icub.variant))
+    text = urdf_text(icub.variant)
+    spec = mujoco.MjSpec.from_string(text)
+    if not urdf_turns_inertials():
+        _turn_inertials(mujoco, spec, text)
     spec.modelname = f"terl_icub_reach_{icub.variant}"
     counts: dict = {}
     for geom in spec.geoms:  # URDF geoms are unnamed; no geom takes part in contacts
@@ -155,38 +249,53 @@ def build_spec(icub, visual: bool = True):
         if name in JOINT_RANGE_OVERRIDES_DEG:
             joint.range = np.radians(JOINT_RANGE_OVERRIDES_DEG[name])
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-    spec.body(HAND_SITE).add_site(name=HAND_SITE, size=[icub.palm_radius], rgba=[1, 1, 0, 0.4],
-                                  group=4)
+    spec.body(HAND_SITE).add_site(
+        name=HAND_SITE, size=[icub.palm_radius, 0, 0], rgba=[1, 1, 0, 0.4], group=4
+    )
     for body in spec.bodies:
         body.gravcomp = 1.0
     for name, kp, lo, hi in zip(ARM_JOINTS, icub.kp, icub.action_low_deg, icub.action_high_deg):
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        actuator.set_to_position(kp=kp, kv=0.0)
+        _set_position_gains(mujoco, actuator, kp, 0.0)
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.ctrlrange = np.radians([min(lo, hi), max(lo, hi)])
     for name in SPHERES:
-        spec.worldbody.add_geom(name=f"sphere_{name}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                                size=[icub.sphere_radius, 0, 0], pos=getattr(icub, f"sphere_{name}"),
-                                rgba=SPHERE_RGBA[name], contype=0, conaffinity=0, group=0)
+        spec.worldbody.add_geom(
+            name=f"sphere_{name}",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[icub.sphere_radius, 0, 0],
+            pos=getattr(icub, f"sphere_{name}"),
+            rgba=SPHERE_RGBA[name],
+            contype=0,
+            conaffinity=0,
+            group=0,
+        )
     spec.worldbody.add_light(pos=[-1.0, 0.5, 1.5], dir=[0.6, -0.3, -1.0], diffuse=[0.8, 0.8, 0.8])
     position, target = np.array([-0.85, 0.50, 0.45]), np.array([-0.20, 0.15, 0.12])
     forward = (target - position) / np.linalg.norm(target - position)
     right = np.cross(forward, [0, 0, 1])
     right /= np.linalg.norm(right)
-    spec.worldbody.add_camera(name="front", pos=position,
-                              xyaxes=np.concatenate([right, np.cross(right, forward)]), fovy=45)
+    spec.worldbody.add_camera(
+        name="front",
+        pos=position,
+        xyaxes=np.concatenate([right, np.cross(right, forward)]),
+        fovy=45,
+    )
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 960
     spec.option.timestep = icub.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
-    spec.compiler.fusestatic = True  # after the site exists: ~200 static bodies fused away
+    # after the site exists: ~200 static bodies fused away (MuJoCo 3.3 fuses none in a model
+    # with actuators: they stay, welded to the world, D77)
+    spec.compiler.fusestatic = True
     return spec
 
 
 def arm_addresses(model):
     joints = [model.joint(name).id for name in ARM_JOINTS]
-    return np.array([model.jnt_qposadr[j] for j in joints]), \
-        np.array([model.jnt_dofadr[j] for j in joints])
+    return np.array([model.jnt_qposadr[j] for j in joints]), np.array(
+        [model.jnt_dofadr[j] for j in joints]
+    )
 
 
 def _critical_damping(mujoco, model, icub) -> np.ndarray:
@@ -196,17 +305,32 @@ def _critical_damping(mujoco, model, icub) -> np.ndarray:
     data.qpos[qadr] = np.radians(0.5 * (np.array(icub.action_low_deg) + icub.action_high_deg))
     mujoco.mj_forward(model, data)
     mass = np.zeros((model.nv, model.nv))
-    mujoco.mj_fullM(model, data, mass)
+    try:
+        mujoco.mj_fullM(model, data, mass)  # MuJoCo 4.0: (m, d, dst)
+    except TypeError:
+        mujoco.mj_fullM(model, mass, data.qM)  # MuJoCo 3.3: (m, dst, M)
     return 2.0 * np.sqrt(np.array(icub.kp) * np.diag(mass)[dadr])
 
 
 def _cache_path(icub, visual: bool) -> Path:
-    import icub_models
+    """The cached model's file: keyed by the builder, the installed ``mujoco`` and
+    ``icub-models`` (a binary model is MuJoCo's own format and version), the config and
+    ``visual``, so two environments never share a model (D77)."""
+    from importlib.metadata import version
+
     import mujoco
 
     from ..config import _plain
-    key = repr((BUILDER_VERSION, mujoco.__version__, getattr(icub_models, "__version__", ""),
-                sorted((k, _plain(v)) for k, v in vars(icub).items()), visual))
+
+    key = repr(
+        (
+            BUILDER_VERSION,
+            mujoco.__version__,
+            version("icub-models"),
+            sorted((k, _plain(v)) for k, v in vars(icub).items()),
+            visual,
+        )
+    )
     return cache_root() / f"icub-{hashlib.sha256(key.encode()).hexdigest()[:16]}.mjb"
 
 
@@ -220,7 +344,7 @@ def build_model(icub, cache: bool = True, visual: bool = False):
     spec = build_spec(icub, visual)
     model = spec.compile()
     for name, kp, kv in zip(ARM_JOINTS, icub.kp, _critical_damping(mujoco, model, icub)):
-        spec.actuator(name).set_to_position(kp=kp, kv=float(kv))
+        _set_position_gains(mujoco, spec.actuator(name), kp, float(kv))
     model = spec.compile()
     _check_ranges(model, icub)
     if cache:
@@ -235,12 +359,16 @@ def _check_ranges(model, icub) -> None:
     """Action ranges and start posture must lie within the (widened) joint limits."""
     for i, name in enumerate(ARM_JOINTS):
         lo, hi = np.degrees(model.jnt_range[model.joint(name).id])
-        for field, value in (("action_low_deg", icub.action_low_deg[i]),
-                             ("action_high_deg", icub.action_high_deg[i]),
-                             ("start_posture_deg", icub.start_posture_deg[i])):
+        for field, value in (
+            ("action_low_deg", icub.action_low_deg[i]),
+            ("action_high_deg", icub.action_high_deg[i]),
+            ("start_posture_deg", icub.start_posture_deg[i]),
+        ):
             if not lo - 1e-9 <= value <= hi + 1e-9:
-                raise ICubModelError(f"icub.{field}[{i}] = {value} deg is not allowed: {name} "
-                                     f"is limited to [{lo:.1f}, {hi:.1f}] deg in the model")
+                raise ICubModelError(
+                    f"icub.{field}[{i}] = {value} deg is not allowed: {name} "
+                    f"is limited to [{lo:.1f}, {hi:.1f}] deg in the model"
+                )
 
 
 def posture_searches(scene, point, starts: int):
@@ -260,8 +388,9 @@ def posture_searches(scene, point, starts: int):
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 4)
     order = np.argsort([distance(q) for q in grid])
     bounds = list(zip(scene.low, scene.high))
-    results = [minimize(distance, grid[i], method="L-BFGS-B", bounds=bounds)
-               for i in order[:starts]]
+    results = [
+        minimize(distance, grid[i], method="L-BFGS-B", bounds=bounds) for i in order[:starts]
+    ]
     scene.reset()
     return results
 
@@ -283,7 +412,8 @@ def check_spheres_reachable(scene) -> None:
                 f"icub.sphere_{name} = {centre.tolist()} is not allowed: outside the reachable "
                 f"workspace (the hand frame comes no closer than {gap * 100:.1f} cm within the "
                 f"action ranges, at {np.round(posture, 1).tolist()} deg; a touch needs "
-                f"{reach * 100:.2f} cm)")
+                f"{reach * 100:.2f} cm)"
+            )
 
 
 #: touch codes of :func:`touched_sphere`: the index into SPHERES, or NO_TOUCH
@@ -324,8 +454,14 @@ class CApi(NamedTuple):
 def mujoco_library() -> ctypes.CDLL:
     """The ``libmujoco`` shipped with the ``mujoco`` package (the one its bindings use)."""
     folder = Path(_mujoco().__file__).parent
-    library = next(iter(sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob(
-        "libmujoco*.dylib")) + sorted(folder.glob("mujoco*.dll"))), None)
+    library = next(
+        iter(
+            sorted(folder.glob("libmujoco.so*"))
+            + sorted(folder.glob("libmujoco*.dylib"))
+            + sorted(folder.glob("mujoco*.dll"))
+        ),
+        None,
+    )
     if library is None:
         raise RuntimeError(f"the mujoco package in {folder} ships no libmujoco shared library")
     return ctypes.CDLL(str(library))
@@ -349,10 +485,15 @@ def c_api() -> CApi:
         f.argtypes, f.restype = [pointer, pointer, *argtypes], restype
         return f
 
-    return CApi(function("mj_step", None), function("mj_kinematics", None),
-                function("mj_forward", None), function("mj_resetData", None),
-                function("mj_geomDistance", ctypes.c_double, ctypes.c_int, ctypes.c_int,
-                         ctypes.c_double, pointer))
+    return CApi(
+        function("mj_step", None),
+        function("mj_kinematics", None),
+        function("mj_forward", None),
+        function("mj_resetData", None),
+        function(
+            "mj_geomDistance", ctypes.c_double, ctypes.c_int, ctypes.c_int, ctypes.c_double, pointer
+        ),
+    )
 
 
 class ScenePlant(NamedTuple):
@@ -401,8 +542,10 @@ def touched_sphere(api, plant):
         else:
             gap = 0.05
             for h in plant.hand_geoms:
-                gap = min(gap, api.geom_distance(plant.model, plant.data, h,
-                                                 plant.sphere_geoms[k], 0.05, 0))
+                gap = min(
+                    gap,
+                    api.geom_distance(plant.model, plant.data, h, plant.sphere_geoms[k], 0.05, 0),
+                )
         if gap <= 0.0 and (best == NO_TOUCH or gap < best_gap):
             best, best_gap = k, gap
     return best
@@ -439,14 +582,23 @@ def scene_plant(model, data, icub) -> ScenePlant:
     qadr, dadr = arm_addresses(model)
     f = np.float64
     return ScenePlant(
-        model._address, data._address, data.ctrl, data.qpos,
-        data.site_xpos[model.site(HAND_SITE).id], qadr.astype(np.int64), dadr.astype(np.int64),
-        np.radians(icub.action_low_deg), np.radians(icub.action_high_deg),
+        model._address,
+        data._address,
+        data.ctrl,
+        data.qpos,
+        data.site_xpos[model.site(HAND_SITE).id],
+        qadr.astype(np.int64),
+        dadr.astype(np.int64),
+        np.radians(icub.action_low_deg),
+        np.radians(icub.action_high_deg),
         np.radians(icub.start_posture_deg),
         np.array([getattr(icub, f"sphere_{n}") for n in SPHERES], f),
-        f(icub.sphere_radius + icub.palm_radius), icub.touch == "palm",
+        f(icub.sphere_radius + icub.palm_radius),
+        icub.touch == "palm",
         np.array([model.geom(f"{b}_collision").id for b in HAND_MESH_BODIES], np.int64),
-        np.array([model.geom(f"sphere_{n}").id for n in SPHERES], np.int64), int(icub.substeps))
+        np.array([model.geom(f"sphere_{n}").id for n in SPHERES], np.int64),
+        int(icub.substeps),
+    )
 
 
 class ICubScene:
@@ -500,8 +652,9 @@ class ICubScene:
         try:
             renderer = self.mujoco.Renderer(self.model, height, width)
         except Exception as err:  # the GL error types differ per backend
-            raise RuntimeError(f"{GL_HELP} (MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}: "
-                               f"{err})") from None
+            raise RuntimeError(
+                f"{GL_HELP} (MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}: {err})"
+            ) from None
         try:
             renderer.update_scene(self.data, camera=camera)
             return renderer.render().copy()

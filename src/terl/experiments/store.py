@@ -44,49 +44,111 @@ from .._version import __version__
 from ..config import Config, ConfigError
 
 #: Per-trial columns of every lane file.
-SCHEMA = pa.schema([
-    pa.field("experiment", pa.string(), metadata={"doc": "experiment name (same, similar, ...)"}),
-    pa.field("preset", pa.string(), metadata={"doc": "agent preset (reproduce, paper)"}),
-    pa.field("model", pa.string(), metadata={"doc": "SIM, EXP, TERL or TERLs"}),
-    pa.field("seed", pa.int64(), metadata={"doc": "lane seed"}),
-    pa.field("phase", pa.string(), metadata={"doc": "learn, or the forgetting test's "
-                                             "before (task just learned) / after (earlier task)"}),
-    pa.field("block", pa.int64(), metadata={"doc": "position in experiment.tasks of the learning "
-                                            "block (learn) or of the block just finished (tests)"}),
-    pa.field("task", pa.string(), metadata={"doc": "task (target) name"}),
-    pa.field("trial", pa.int64(), metadata={"doc": "trial index within its block and phase"}),
-    pa.field("steps", pa.int64(), metadata={"doc": "reaching time in steps (timeout on failure)"}),
-    pa.field("reward", pa.float64(), metadata={"doc": "sum of rewards in the trial (planar: 1 "
-                                               "or 0; iCub: 1, -0.5 or 0)"}),
-    pa.field("outcome", pa.string(), metadata={"doc": "target or timeout (iCub also: obstacle, "
-                                               "other = the other target)"}),
-    pa.field("actor_prior", pa.list_(pa.float64()),
-             metadata={"doc": "actor priors g^AG of the trial's task at trial end (eq. 3)"}),
-    pa.field("critic_prior", pa.list_(pa.float64()),
-             metadata={"doc": "critic priors g^CG of the trial's task at trial end (eq. 9)"}),
-    pa.field("actor_frozen", pa.list_(pa.bool_()),
-             metadata={"doc": "actor experts frozen during the trial (Sec. 2.3.7; "
-                       "freeze_scope 'current_task': at its last step)"}),
-    pa.field("critic_frozen", pa.list_(pa.bool_()),
-             metadata={"doc": "critic experts frozen during the trial"}),
-    pa.field("actor_learning", pa.list_(pa.float64()),
-             metadata={"doc": "actor learning responsibilities g^L at the trial's last learning "
-                       "step (eq. 17; SIM/EXP: their expert's share); stale in frozen trials"}),
-    pa.field("critic_learning", pa.list_(pa.float64()),
-             metadata={"doc": "critic learning responsibilities g^LCG at the last learning step"}),
-    pa.field("copied", pa.list_(pa.int64()),
-             metadata={"doc": "copies made at the trial's end (agent.recruit_copy, decision "
-                       "37): [actor source, actor copy, critic source, critic copy], -1 = none"}),
-])
+SCHEMA = pa.schema(
+    [
+        pa.field(
+            "experiment", pa.string(), metadata={"doc": "experiment name (same, similar, ...)"}
+        ),
+        pa.field("preset", pa.string(), metadata={"doc": "agent preset (reproduce, paper)"}),
+        pa.field("model", pa.string(), metadata={"doc": "SIM, EXP, TERL or TERLs"}),
+        pa.field("seed", pa.int64(), metadata={"doc": "lane seed"}),
+        pa.field(
+            "phase",
+            pa.string(),
+            metadata={
+                "doc": "learn, or the forgetting test's "
+                "before (task just learned) / after (earlier task)"
+            },
+        ),
+        pa.field(
+            "block",
+            pa.int64(),
+            metadata={
+                "doc": "position in experiment.tasks of the learning "
+                "block (learn) or of the block just finished (tests)"
+            },
+        ),
+        pa.field("task", pa.string(), metadata={"doc": "task (target) name"}),
+        pa.field("trial", pa.int64(), metadata={"doc": "trial index within its block and phase"}),
+        pa.field(
+            "steps", pa.int64(), metadata={"doc": "reaching time in steps (timeout on failure)"}
+        ),
+        pa.field(
+            "reward",
+            pa.float64(),
+            metadata={"doc": "sum of rewards in the trial (planar: 1 or 0; iCub: 1, -0.5 or 0)"},
+        ),
+        pa.field(
+            "outcome",
+            pa.string(),
+            metadata={"doc": "target or timeout (iCub also: obstacle, other = the other target)"},
+        ),
+        pa.field(
+            "actor_prior",
+            pa.list_(pa.float64()),
+            metadata={"doc": "actor priors g^AG of the trial's task at trial end (eq. 3)"},
+        ),
+        pa.field(
+            "critic_prior",
+            pa.list_(pa.float64()),
+            metadata={"doc": "critic priors g^CG of the trial's task at trial end (eq. 9)"},
+        ),
+        pa.field(
+            "actor_frozen",
+            pa.list_(pa.bool_()),
+            metadata={
+                "doc": "actor experts frozen during the trial (Sec. 2.3.7; "
+                "freeze_scope 'current_task': at its last step)"
+            },
+        ),
+        pa.field(
+            "critic_frozen",
+            pa.list_(pa.bool_()),
+            metadata={"doc": "critic experts frozen during the trial"},
+        ),
+        pa.field(
+            "actor_learning",
+            pa.list_(pa.float64()),
+            metadata={
+                "doc": "actor learning responsibilities g^L at the trial's last learning "
+                "step (eq. 17; SIM/EXP: their expert's share); stale in frozen trials"
+            },
+        ),
+        pa.field(
+            "critic_learning",
+            pa.list_(pa.float64()),
+            metadata={"doc": "critic learning responsibilities g^LCG at the last learning step"},
+        ),
+        pa.field(
+            "copied",
+            pa.list_(pa.int64()),
+            metadata={
+                "doc": "copies made at the trial's end (agent.recruit_copy, decision "
+                "37): [actor source, actor copy, critic source, critic copy], -1 = none"
+            },
+        ),
+    ]
+)
 #: the per-expert list columns (one value per expert)
-PER_EXPERT = ("actor_prior", "critic_prior", "actor_frozen", "critic_frozen", "actor_learning",
-              "critic_learning")
+PER_EXPERT = (
+    "actor_prior",
+    "critic_prior",
+    "actor_frozen",
+    "critic_frozen",
+    "actor_learning",
+    "critic_learning",
+)
 
 
 def lane_table(config: Config, model: str, seed: int, columns: dict) -> pa.Table:
     n = len(columns["steps"])
-    data = {"experiment": [config.experiment.name] * n, "preset": [config.preset] * n,
-            "model": [model] * n, "seed": [seed] * n, **columns}
+    data = {
+        "experiment": [config.experiment.name] * n,
+        "preset": [config.preset] * n,
+        "model": [model] * n,
+        "seed": [seed] * n,
+        **columns,
+    }
     for key in (*PER_EXPERT, "copied"):
         data[key] = [row.tolist() for row in data[key]]
     return pa.Table.from_pydict(data, schema=SCHEMA)
@@ -163,9 +225,13 @@ def write_finished_lane(run_dir: Path, model: str, seed: int, table: pa.Table, a
     agent_data, lane_data = buffer.getvalue(), parquet_bytes(table)
     lane_file.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(agent_file, agent_data)
-    atomic_write(checksum_path(lane_file), "".join(
-        f"{_sha256(data)}  {path.name}\n"
-        for data, path in ((lane_data, lane_file), (agent_data, agent_file))).encode())
+    atomic_write(
+        checksum_path(lane_file),
+        "".join(
+            f"{_sha256(data)}  {path.name}\n"
+            for data, path in ((lane_data, lane_file), (agent_data, agent_file))
+        ).encode(),
+    )
     atomic_write(lane_file, lane_data)
 
 
@@ -187,8 +253,11 @@ def verify_lane(lane_file: Path) -> bool:
         if not path.exists():
             raise _damaged(path, "it is missing")
         if _sha256(path.read_bytes()) != digest:
-            raise _damaged(path, f"its sha256 differs from the one recorded in {sums.name} "
-                                 f"when it was written (truncated or altered)")
+            raise _damaged(
+                path,
+                f"its sha256 differs from the one recorded in {sums.name} "
+                f"when it was written (truncated or altered)",
+            )
     return True
 
 
@@ -197,7 +266,8 @@ def _damaged(path: Path, reason: str) -> CorruptLaneError:
     return CorruptLaneError(
         f"lane file {path} is damaged: {reason}. Rerun the command that wrote it (e.g. "
         f"`terl run --config {run_dir / 'config.toml'} --out {run_dir}`, or the same "
-        f"`terl sweep`): resuming recomputes damaged lanes")
+        f"`terl sweep`): resuming recomputes damaged lanes"
+    )
 
 
 def _read_lane(lane_file: Path) -> pa.Table:
@@ -211,9 +281,12 @@ def unchecked_lanes_warning(run_dir: Path, count: int) -> None:
     """Docs/faults.md's decision on lane files written before checksums: used, with this
     warning."""
     if count:
-        warnings.warn(f"{count} lane file(s) of {str(run_dir)!r} have no checksum (written "
-                      f"before terl recorded them): they are checked only by reading them as "
-                      f"Parquet", stacklevel=3)
+        warnings.warn(
+            f"{count} lane file(s) of {str(run_dir)!r} have no checksum (written "
+            f"before terl recorded them): they are checked only by reading them as "
+            f"Parquet",
+            stacklevel=3,
+        )
 
 
 def read_npz(path) -> dict:
@@ -226,9 +299,10 @@ def read_npz(path) -> dict:
         with np.load(path, allow_pickle=False) as data:
             return {key: data[key] for key in data.files}
     except (ValueError, EOFError, zipfile.BadZipFile) as err:
-        raise AgentFileError(f"{path} is not an agent file written by terl: {err} (terl "
-                             f"writes numeric arrays only and never loads pickled data)") \
-            from None
+        raise AgentFileError(
+            f"{path} is not an agent file written by terl: {err} (terl "
+            f"writes numeric arrays only and never loads pickled data)"
+        ) from None
 
 
 def load_agent(run_dir: Path, model: str, seed: int) -> dict:
@@ -245,8 +319,10 @@ def load_agent_into(state, run_dir: Path, model: str, seed: int) -> None:
         target = getattr(state, name)
         value = adopt_saved(name, value, target.shape)
         if target.shape != value.shape:
-            raise ValueError(f"{run_dir}: the saved {name} of {model} seed {seed} has shape "
-                             f"{value.shape}, the run's config gives {target.shape}")
+            raise ValueError(
+                f"{run_dir}: the saved {name} of {model} seed {seed} has shape "
+                f"{value.shape}, the run's config gives {target.shape}"
+            )
         target[...] = value
 
 
@@ -256,8 +332,10 @@ def load_results(run_dir: str | Path) -> pa.Table:
     run_dir = Path(run_dir)
     files = sorted((run_dir / "lanes").glob("*.parquet")) if (run_dir / "lanes").is_dir() else []
     if not files:
-        raise FileNotFoundError(f"{str(run_dir)!r} holds no finished lane "
-                                f"(expected files lanes/*.parquet written by `terl run`)")
+        raise FileNotFoundError(
+            f"{str(run_dir)!r} holds no finished lane "
+            f"(expected files lanes/*.parquet written by `terl run`)"
+        )
     unchecked = sum(not verify_lane(f) for f in files)
     unchecked_lanes_warning(run_dir, unchecked)
     return pa.concat_tables([_read_lane(f) for f in files])
@@ -288,8 +366,9 @@ def directory_lock(directory: Path):
         directory.mkdir(parents=True, exist_ok=True)
         fd = os.open(directory / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
     except OSError as err:
-        raise NotWritableError(f"cannot write to {str(directory)!r}: {err.strerror}; choose a "
-                               f"writable --out") from None
+        raise NotWritableError(
+            f"cannot write to {str(directory)!r}: {err.strerror}; choose a writable --out"
+        ) from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -298,14 +377,17 @@ def directory_lock(directory: Path):
             raise DirectoryInUseError(
                 f"{str(directory)!r} is in use by another terl process ({holder}): one "
                 f"process at a time writes a directory. Wait for it to end (its finished "
-                f"lanes are kept; rerunning then resumes), or choose another --out") from None
+                f"lanes are kept; rerunning then resumes), or choose another --out"
+            ) from None
         try:
             os.ftruncate(fd, 0)
-            os.pwrite(fd, f"pid {os.getpid()} on host {socket.gethostname()}, since "
-                          f"{now()}\n".encode(), 0)
+            os.pwrite(
+                fd, f"pid {os.getpid()} on host {socket.gethostname()}, since {now()}\n".encode(), 0
+            )
         except OSError as err:
-            raise NotWritableError(f"cannot write to {str(directory)!r}: {err.strerror}; "
-                                   f"choose a writable --out") from None
+            raise NotWritableError(
+                f"cannot write to {str(directory)!r}: {err.strerror}; choose a writable --out"
+            ) from None
         yield
     finally:
         os.close(fd)
@@ -323,10 +405,21 @@ def git_revision() -> str:
     """The git revision of the package source (``+dirty`` if modified), or ``unknown``."""
     here = Path(__file__).resolve().parent
     try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                             text=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=here,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        rev = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
         return rev + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -349,25 +442,40 @@ def prepare_run_dir(run_dir: Path, config: Config, allow_code_change: bool = Fal
     if saved.exists():
         previous = Config.from_toml(saved)
         if previous.to_dict() != config.to_dict():
-            raise ConfigError(f"{str(run_dir)!r} holds a run with a different config; resume it "
-                              f"with `--config {saved}` or choose another --out")
+            raise ConfigError(
+                f"{str(run_dir)!r} holds a run with a different config; resume it "
+                f"with `--config {saved}` or choose another --out"
+            )
         started_with = _recorded(run_dir, "source_hash")
         if started_with not in (None, source_hash()):
             if not allow_code_change:
                 raise CodeChangedError(
                     f"{str(run_dir)!r} was started by terl source {started_with}, this is "
                     f"{source_hash()}: its finished lanes hold the older code's results. Choose "
-                    f"another --out, or pass --allow-code-change to resume anyway")
-            warnings.warn(f"resuming {str(run_dir)!r}, started by terl source {started_with}, "
-                          f"with source {source_hash()} (--allow-code-change): lanes finished "
-                          f"before keep the results of the older code", stacklevel=2)
+                    f"another --out, or pass --allow-code-change to resume anyway"
+                )
+            warnings.warn(
+                f"resuming {str(run_dir)!r}, started by terl source {started_with}, "
+                f"with source {source_hash()} (--allow-code-change): lanes finished "
+                f"before keep the results of the older code",
+                stacklevel=2,
+            )
     else:
         atomic_write(saved, config.to_toml().encode())
 
 
-def write_metadata(run_dir: Path, config: Config, started: str, finished: str | None,
-                   lanes_done: list[str], errors: list[str], workers: int,
-                   lane_seconds: dict | None = None) -> None:
+def write_metadata(
+    run_dir: Path,
+    config: Config,
+    started: str,
+    finished: str | None,
+    lanes_done: list[str],
+    errors: list[str],
+    workers: int,
+    lane_seconds: dict | None = None,
+) -> None:
+    from importlib.metadata import version
+
     import numba
     import numpy
 
@@ -377,15 +485,25 @@ def write_metadata(run_dir: Path, config: Config, started: str, finished: str | 
     hashes = _recorded(run_dir, "source_hashes") or []
     hashes = hashes if source_hash() in hashes else [*hashes, source_hash()]
     meta = {
-        "config": config.to_dict(), "seeds": list(config.experiment.seeds),
-        "models": list(config.experiment.models), "terl_version": __version__,
-        "git_revision": revisions[0], "git_revisions": revisions,
-        "source_hash": hashes[0], "source_hashes": hashes,
+        "config": config.to_dict(),
+        "seeds": list(config.experiment.seeds),
+        "models": list(config.experiment.models),
+        "terl_version": __version__,
+        "git_revision": revisions[0],
+        "git_revisions": revisions,
+        "source_hash": hashes[0],
+        "source_hashes": hashes,
         "python": platform.python_version(),
-        "numpy": numpy.__version__, "numba": numba.__version__,
-        "pyarrow": pa.__version__, "machine": platform.machine(),
-        "workers": workers, "started": started, "finished": finished,
-        "lanes_done": sorted(lanes_done), "errors": errors,
+        "numpy": numpy.__version__,
+        "numba": numba.__version__,
+        "pyarrow": pa.__version__,
+        "machine": platform.machine(),
+        **{name: version(name) for name in ("mujoco", "icub-models", "gymnasium")},  # D77
+        "workers": workers,
+        "started": started,
+        "finished": finished,
+        "lanes_done": sorted(lanes_done),
+        "errors": errors,
         "lane_seconds": dict(sorted((lane_seconds or {}).items())),
     }
     atomic_write(run_dir / "run.json", json.dumps(meta, indent=2).encode())
@@ -405,4 +523,4 @@ def previous_lane_seconds(run_dir: Path) -> dict:
 
 
 def now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
