@@ -1,5 +1,13 @@
+import os
+
 import numpy as np
 import pytest
+
+# terl's own headless rule (terl.envs.icub._mujoco), before any test module imports mujoco:
+# MuJoCo picks its GL backend on import, and GLFW without a display aborts the process at
+# the first offscreen render
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
 
 from terl import make_config
 
