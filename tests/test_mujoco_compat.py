@@ -7,7 +7,6 @@ import json
 from importlib.metadata import version
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 import pytest
 
@@ -15,6 +14,10 @@ import terl  # noqa: F401  (registers the environments)
 from terl import Config, make_config, run_experiment
 from terl.envs import icub as icub_env
 from terl.envs.icub import ICubScene, arm_addresses, build_model
+
+#: through terl, which sets MUJOCO_GL=egl first: a plain `import mujoco` here, at collection,
+#: picks another GL backend for the whole session and a later render aborts the process
+mujoco = icub_env._mujoco()
 
 #: M(q) of the lean model at the centre of the action ranges, recorded with MuJoCo 4.0.0 and
 #: icub-models 3.2.0 (iCubGenova04). MuJoCo 3.3's URDF import drops the inertial rpy of
