@@ -547,7 +547,7 @@ def assert_same_lanes(out: Path, local_sweep) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("ray-cluster")  # one cluster (module fixture) for both
+@pytest.mark.xdist_group("ray")  # one Ray at a time on this machine; one cluster for both
 def test_killing_the_ray_driver_resumes_only_the_missing_lanes(ray_cluster, local_sweep, tmp_path):
     out = tmp_path / "sweep"
     args = [*SWEEP, "--executor", "ray", "--address", ray_cluster["address"], "--out", str(out)]
@@ -570,7 +570,7 @@ def test_killing_the_ray_driver_resumes_only_the_missing_lanes(ray_cluster, loca
 
 
 @pytest.mark.slow
-@pytest.mark.xdist_group("ray-cluster")  # one cluster (module fixture) for both
+@pytest.mark.xdist_group("ray")  # one Ray at a time on this machine; one cluster for both
 def test_a_lost_ray_node_loses_no_lane(ray_cluster, local_sweep, tmp_path):
     out = tmp_path / "sweep"
     node = ray_cluster["node"]

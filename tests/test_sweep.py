@@ -112,6 +112,7 @@ def test_a_grid_file_gives_named_variants(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one Ray at a time on this machine
 def test_sweep_local_and_ray_give_identical_lanes(tmp_path, monkeypatch):
     import ray  # the ray extra: only this test needs it (the test extra installs it)
 
