@@ -98,16 +98,17 @@ def pytest_configure(config):
     """Under ``pytest -n N`` (N > 1): compile the trial loops before the workers start, side
     by side in N processes (tests/warmup.py), so that no two workers compile the same loop.
     A warm cache makes this a few seconds."""
-    import os
     import subprocess
     import sys
     import time
     from pathlib import Path
 
+    from terl._jit import REFERENCE
+
     workers = getattr(config.option, "numprocesses", None) or 0
     if (
         os.environ.get("PYTEST_XDIST_WORKER")
-        or os.environ.get("TERL_REFERENCE", "0") != "0"
+        or REFERENCE
         or not isinstance(workers, int)
         or workers < 2
     ):

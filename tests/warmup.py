@@ -11,32 +11,28 @@ import sys
 import numpy as np
 
 
-def planar():
+def short_lane(experiment: str):
+    """A TERL lane of ``experiment``: 2 + 2 learning trials, 1 forgetting trial."""
     from terl import make_config
     from terl.experiments.lane import run_lane
 
     config = make_config(
-        "same",
+        experiment,
         seeds=[1],
         models=["TERL"],
         overrides=["experiment.trials_per_task=[2, 2]", "experiment.forgetting_trials=1"],
     )
     run_lane(config, "TERL", 1)
+
+
+def planar():
+    short_lane("same")
 
 
 def icub():
     import gymnasium as gym
 
-    from terl import make_config
-    from terl.experiments.lane import run_lane
-
-    config = make_config(
-        "icub",
-        seeds=[1],
-        models=["TERL"],
-        overrides=["experiment.trials_per_task=[2, 2]", "experiment.forgetting_trials=1"],
-    )
-    run_lane(config, "TERL", 1)
+    short_lane("icub")
     env = gym.make("terl/ICubReach-v0")
     env.reset(seed=0, options={"task": "B"})
     env.step(np.full(4, 0.5))

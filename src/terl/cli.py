@@ -159,6 +159,16 @@ def trials_option(help_text: str):
     return click.option("--trials-per-task", type=int, help=help_text)
 
 
+def targets_option():
+    return click.option(
+        "--targets",
+        "target_set",
+        type=click.Choice(list(TARGET_SETS)),
+        help="a named target set instead of the protocol's (six-transfer: D74, the "
+        "six-task default; six-spec: the six targets read from the text; four)",
+    )
+
+
 @click.group()
 @click.version_option(package_name="terl")
 def main():
@@ -192,13 +202,7 @@ def main():
     type=click.Path(file_okay=False),
     help="run directory [default: runs/EXPERIMENT-PRESET-CONFIGHASH]; rerunning into it resumes",
 )
-@click.option(
-    "--targets",
-    "target_set",
-    type=click.Choice(list(TARGET_SETS)),
-    help="a named target set instead of the protocol's (six-transfer: D74, the "
-    "six-task default; six-spec: the six targets read from the text; four)",
-)
+@targets_option()
 @trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
 @workers_option
 @executor_option
@@ -551,13 +555,7 @@ def ablate(
     metavar="KEY=VALUE",
     help="override a config field in every variant (before the variant's fields)",
 )
-@click.option(
-    "--targets",
-    "target_set",
-    type=click.Choice(list(TARGET_SETS)),
-    help="a named target set instead of the protocol's (six-transfer: D74, the "
-    "six-task default; six-spec: the six targets read from the text; four)",
-)
+@targets_option()
 @trials_option("N learning trials per task instead of the protocol's (interleaved: N x tasks)")
 @click.option(
     "--baseline",
