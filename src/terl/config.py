@@ -460,6 +460,82 @@ class GymConfig(_Section):
             )
 
 
+#: the Meta-World trial timeout's upper bound: Continual World's episode (Meta-World's is 500)
+METAWORLD_MAX_TIMEOUT = 200
+#: D80: how TERL's action drives Meta-World's hand
+METAWORLD_ACTION_MAPS = ("equilibrium_point", "move")
+#: D81: the paper's reward alone, or with potential-based shaping
+METAWORLD_REWARDS = ("success", "shaped")
+#: D82: the six goals (indices into MT1("reach-v3", seed=0).train_tasks) of tools/metaworld_goals.py
+METAWORLD_GOALS = (12, 42, 3, 47, 30, 46)
+
+
+def _goal_indices(x):
+    return len(x) >= 1 and all(0 <= i < 50 for i in x) and len(set(x)) == len(x)
+
+
+@dataclass(frozen=True)
+class MetaWorldConfig(_Section):
+    """Meta-World's reaching task with one goal per task (``experiment.plant = 'metaworld'``,
+    :mod:`terl.envs.metaworld_reach`): the i-th task of ``experiment.tasks`` (in order of first
+    appearance) is goal ``goals[i]`` of ``metaworld.MT1(task, seed=seed).train_tasks``; eq. 1's
+    grid spans ``feature_low`` ... ``feature_high`` of the hand's position."""
+
+    _name = "metaworld"
+    task: str = param("reach-v3", "the Meta-World MT1 task whose goal variants are the tasks")
+    seed: int = param(
+        0, "seed of metaworld.MT1(task, seed=...), which draws its 50 goals", ">= 0", _non_negative
+    )
+    goals: tuple = param(
+        METAWORLD_GOALS,
+        "goal index of each task (indices into MT1's train_tasks, D82's rule)",
+        "distinct whole numbers in 0 ... 49",
+        _goal_indices,
+    )
+    timeout: int = param(
+        METAWORLD_MAX_TIMEOUT,
+        "trial timeout T' [steps]",
+        f"1 ... {METAWORLD_MAX_TIMEOUT} (Continual World's episode)",
+        lambda x: 1 <= x <= METAWORLD_MAX_TIMEOUT,
+    )
+    reward: str = param(
+        "shaped",
+        "'success': 1 and the trial's end at Meta-World's success (the paper's reward); "
+        "'shaped': plus potential-based shaping gamma Phi(s') - Phi(s), "
+        "Phi = -shaping_scale |tcp - goal|, gamma = agent.gamma (D81)",
+        choices=METAWORLD_REWARDS,
+    )
+    shaping_scale: float = param(
+        10.0, "k of the shaping potential Phi = -k |tcp - goal| [1/m] (D81)", "> 0", _positive
+    )
+    action_map: str = param(
+        "equilibrium_point",
+        "'equilibrium_point': TERL's action is the desired hand (mocap) position, reached at "
+        "<= 1 cm per step (D80); 'move': Meta-World's own per-step move",
+        choices=METAWORLD_ACTION_MAPS,
+    )
+    feature_low: tuple = param(
+        (-0.25, 0.45, 0.0),
+        "low end of eq. 1's grid over the hand's x, y, z [m] (the start and every goal inside)",
+        "3 numbers",
+        _three,
+    )
+    feature_high: tuple = param(
+        (0.25, 1.0, 0.4),
+        "high end of eq. 1's grid over the hand's x, y, z [m]",
+        "3 numbers",
+        _three,
+    )
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not all(lo < hi for lo, hi in zip(self.feature_low, self.feature_high)):
+            raise ConfigError(
+                f"metaworld.feature_low = {list(self.feature_low)} must lie below "
+                f"metaworld.feature_high = {list(self.feature_high)} in every entry"
+            )
+
+
 #: Preset name -> the agent fields that define it (docs/spec.md §0, §3): a preset sets these and
 #: nothing else.  ``reproduce`` is also the agent defaults.
 _PAPER = {
@@ -524,8 +600,9 @@ class ExperimentConfig(_Section):
         "planar",
         "the arm: 'planar' (Sec. 3.2), 'icub' (Sec. 3.5; tasks B "
         "and C, the [icub] section) or 'gym' (any Gymnasium environment, the "
-        "[gym] section)",
-        choices=("planar", "icub", "gym"),
+        "[gym] section) or 'metaworld' (Meta-World's reaching goals as tasks, the "
+        "[metaworld] section)",
+        choices=("planar", "icub", "gym", "metaworld"),
     )
     schedule: str = param(
         "sequential",
@@ -598,6 +675,7 @@ SECTIONS = {
     "agent": AgentConfig,
     "icub": ICubConfig,
     "gym": GymConfig,
+    "metaworld": MetaWorldConfig,
 }
 
 
@@ -611,6 +689,7 @@ class Config:
     agent: AgentConfig = field(default_factory=AgentConfig)
     icub: ICubConfig = field(default_factory=ICubConfig)
     gym: GymConfig = field(default_factory=GymConfig)
+    metaworld: MetaWorldConfig = field(default_factory=MetaWorldConfig)
     targets: dict = field(default_factory=lambda: dict(FOUR_TARGETS))
     preset: str = "reproduce"
 
@@ -640,7 +719,13 @@ class Config:
             raise ConfigError(
                 "experiment.plant = 'gym' needs gym.env_id, the Gymnasium id of the environment"
             )
-        for task in exp.tasks if exp.plant != "gym" else ():  # a gym env names its own tasks
+        if exp.plant == "metaworld" and len(self.tasks) != len(self.metaworld.goals):
+            raise ConfigError(
+                f"metaworld.goals = {list(self.metaworld.goals)} is not allowed: needs one goal "
+                f"per task of experiment.tasks ({len(self.tasks)}: {', '.join(self.tasks)})"
+            )
+        # a gym or Meta-World env names its own tasks
+        for task in exp.tasks if exp.plant in ("planar", "icub") else ():
             if task not in names:
                 raise ConfigError(
                     f"experiment.tasks contains {task!r}, which is not a target: "
@@ -680,7 +765,9 @@ class Config:
     def timeout(self) -> int:
         """The trial timeout T' of the experiment's plant [steps]."""
         plant = self.experiment.plant
-        return {"icub": self.icub.timeout, "gym": self.gym.timeout}.get(plant, self.arm.timeout)
+        timeouts = {"icub": self.icub.timeout, "gym": self.gym.timeout}
+        timeouts["metaworld"] = self.metaworld.timeout
+        return timeouts.get(plant, self.arm.timeout)
 
     @property
     def tasks(self) -> tuple[str, ...]:

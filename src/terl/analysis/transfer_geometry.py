@@ -5,11 +5,16 @@ A target's *posture* is the action in [0, 1]^2 whose desired joint angles (posit
 elbow) put the hand on the target's centre; an expert's skill is close to one such
 posture.  The *untrained posture* u0 = (0.5, 0.5) is the output of an untrained expert
 (small weights, logistic output), where EXP starts every task.  Distances between
-postures are Euclidean in action units."""
+postures are Euclidean in action units.
+
+Also D82's rule for six Meta-World reaching goals in two clusters
+(:func:`derive_reach_goals`), on the goals' positions in metres."""
 
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from ..config import FOUR_TARGETS, ArmConfig
 from ..kinematics import forward_kinematics, inverse_kinematics
@@ -125,3 +130,51 @@ def check_six_targets(
                 f"{row['nearest_earlier']}, not its source {row['source']}"
             )
     return failures
+
+
+#: D82: Meta-World's success radius rho [m] (the tcp within it of the goal)
+REACH_RADIUS = 0.05
+#: D82: a later goal lies in (1, 2] rho of its source, preferring 1.5 rho
+LATER_GOAL_RING = (1.0, 2.0, 1.5)
+#: D82: a later goal is at least this many rho from the other cluster's source
+OTHER_SOURCE_RHO = 4.0
+
+
+def derive_reach_goals(goals, untrained, admissible, rho: float = REACH_RADIUS) -> dict:
+    """D82's six goals {A..F: index into ``goals``} from the goal positions ``goals`` (n, 3),
+    the untrained skill's end ``untrained`` (3,) and the ``admissible`` indices (goals a
+    scripted controller reaches); uses the geometry alone, no learner's results.
+
+    A, B: the admissible pair farthest apart (the *different* pair, A the lower index).  For
+    source S (then the other source S'), later goals g with rho < |g - S| <= 2 rho (S's skill
+    misses g, by at most one more radius), |g - S| < |g - untrained| (nearer the source skill
+    than the untrained one) and |g - S'| >= 4 rho (no opportunity across clusters); the two
+    nearest 1.5 rho from S that are more than rho apart: C, E for A and D, F for B."""
+    goals, untrained = np.asarray(goals, float), np.asarray(untrained, float)
+    admissible = sorted(int(i) for i in admissible)
+    d = np.linalg.norm(goals[:, None] - goals[None], axis=2)
+    sub = d[np.ix_(admissible, admissible)]
+    i, j = np.unravel_index(sub.argmax(), sub.shape)
+    a, b = sorted((admissible[i], admissible[j]))
+    chosen = {"A": a, "B": b}
+    low, high, prefer = (rho * x for x in LATER_GOAL_RING)
+    for source, other, names in ((a, b, ("C", "E")), (b, a, ("D", "F"))):
+        candidates = [
+            g
+            for g in admissible
+            if low < d[g, source] <= high
+            and d[g, source] < np.linalg.norm(goals[g] - untrained)
+            and d[g, other] >= OTHER_SOURCE_RHO * rho
+        ]
+        candidates.sort(key=lambda g: (abs(d[g, source] - prefer), g))
+        picked = []
+        for g in candidates:
+            if len(picked) < 2 and all(d[g, p] > rho for p in picked):
+                picked.append(g)
+        if len(picked) < 2:
+            raise ValueError(
+                f"D82's rule finds only {picked} as later goals of source {source} "
+                f"(candidates {candidates}): these goals have no two-cluster structure"
+            )
+        chosen.update(zip(names, picked))
+    return {name: chosen[name] for name in "ABCDEF"}

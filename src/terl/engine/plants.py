@@ -122,23 +122,31 @@ class GymPlant:
     loop of :mod:`terl.engine.gym_loop`, with the public agent's inputs and action map."""
 
     def __init__(self, config: Config, task_names):
-        g = config.gym
-        self.env, spec, self.low, self.high = make_gym_env(config)
+        self.env, spec, self.low, self.high = self.make_env(config)
         self.inputs = inputs_from_spec(spec, None)
         self.action_low, self.action_high = action_bounds(self.env.action_space)
         self.n_joints = len(self.action_low)
         self.action_span = self.action_high - self.action_low
         self.action_shape = self.env.action_space.shape
-        self.task_names, self.task_option, self.timeout = task_names, g.task_option, g.timeout
+        self.task_names, self.timeout = task_names, config.timeout
+        self.task_option = self.task_option_of(config)
+
+    @staticmethod
+    def make_env(config: Config):
+        return make_gym_env(config)
+
+    @staticmethod
+    def task_option_of(config: Config) -> str:
+        return config.gym.task_option
 
     def action(self, a):
         """TERL's [0, 1] action mapped onto the env's Box (as :class:`terl.TERL` does)."""
         return to_action_space(a, self.action_low, self.action_high, self.action_shape)
 
-    @staticmethod
-    def validate(config: Config) -> None:
+    @classmethod
+    def validate(cls, config: Config) -> None:
         """Make the env once: its id, spaces, feature box and feature count."""
-        env, _, low, _ = make_gym_env(config)
+        env, _, low, _ = cls.make_env(config)
         try:
             action_bounds(env.action_space)
         finally:
@@ -151,10 +159,10 @@ class GymPlant:
                 f"{MAX_FEATURES}: lower features.grid_size or use fewer entries"
             )
 
-    @staticmethod
-    def sizes(config: Config) -> tuple[int, int]:
+    @classmethod
+    def sizes(cls, config: Config) -> tuple[int, int]:
         """(observation entries of eq. 1's grid, action entries) of the env."""
-        env, _, low, _ = make_gym_env(config)
+        env, _, low, _ = cls.make_env(config)
         try:
             return len(low), len(action_bounds(env.action_space)[0])
         finally:
@@ -190,4 +198,61 @@ def make_gym_env(config: Config):
     return env, spec, low, high
 
 
-PLANTS = {"planar": PlanarPlant, "icub": ICubPlant, "gym": GymPlant}
+class MetaWorldPlant(GymPlant):
+    """Meta-World's reaching goals as tasks (the ``[metaworld]`` section,
+    :class:`terl.envs.metaworld_reach.MetaWorldReachEnv`): the gym plant's loop on that env,
+    eq. 1's grid over the hand box ``metaworld.feature_low`` ... ``feature_high``."""
+
+    @staticmethod
+    def make_env(config: Config):
+        return make_metaworld_env(config)
+
+    @staticmethod
+    def task_option_of(config: Config) -> str:
+        return "task"
+
+
+#: the Gymnasium id of :class:`terl.envs.metaworld_reach.MetaWorldReachEnv`
+METAWORLD_ENV_ID = "terl/MetaWorldReach-v0"
+
+
+def metaworld_env_kwargs(config: Config) -> dict:
+    """The environment's arguments from the ``[metaworld]`` section; the shaping's discount is
+    the agent's (D81: potential-based shaping keeps the optimal policy only then)."""
+    m = config.metaworld
+    return {
+        "goals": dict(zip(config.tasks, m.goals)),
+        "task": m.task,
+        "mt1_seed": m.seed,
+        "timeout": m.timeout,
+        "reward": m.reward,
+        "shaping_scale": m.shaping_scale,
+        "gamma": config.agent.gamma,
+        "action_map": m.action_map,
+    }
+
+
+def make_metaworld_env(config: Config):
+    """(env, input spec, low, high) of the ``[metaworld]`` section, with clear errors when
+    Meta-World is missing or a field names no MT1 task or goal."""
+    import gymnasium as gym
+
+    from .. import envs  # noqa: F401  (registers the environment)
+
+    m = config.metaworld
+    try:
+        env = gym.make(METAWORLD_ENV_ID, **metaworld_env_kwargs(config))
+    except ImportError as err:
+        raise ConfigError(f"experiment.plant = 'metaworld': {err}") from None
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+    spec, low, high = observation_inputs(env.observation_space, (m.feature_low, m.feature_high))
+    return env, spec, low, high
+
+
+PLANTS = {
+    "planar": PlanarPlant,
+    "icub": ICubPlant,
+    "gym": GymPlant,
+    "metaworld": MetaWorldPlant,
+}

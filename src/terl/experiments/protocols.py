@@ -1,4 +1,5 @@
-"""The paper's sequential tests on the planar arm (Sec. 3.2; docs/spec.md §5)."""
+"""The paper's tests on the planar arm (Sec. 3.2; docs/spec.md §5), the iCub arm (Sec. 3.5)
+and Meta-World's reaching goals (D82)."""
 
 from __future__ import annotations
 
@@ -38,6 +39,15 @@ class Protocol:
     #: the protocol's own parameter values (Table 2's 3D column), applied after the preset
     overrides: tuple[str, ...] = ()
 
+
+#: D82: eq. 1 over the hand's position mapped onto [0, 1] (the public agent's generic
+#: features: squared distance, sigma_f = the grid's spacing), 7 centres per axis
+METAWORLD_OVERRIDES = (
+    "features.grid_size=7",
+    'features.units="unit"',
+    'features.distance="squared"',
+    f"features.sigma2={(1 / 6) ** 2!r}",
+)
 
 PROTOCOLS = {
     "same": Protocol(
@@ -101,6 +111,27 @@ PROTOCOLS = {
             "agent.exploitation_steps=220",
             *(f"agent.{k}={json.dumps(v)}" for k, v in PROTOCOL_AGENT_FIELDS["icub"].items()),
         ),
+    ),
+    "metaworld": Protocol(
+        "metaworld",
+        ("A", "B", "C", "D", "E", "F"),
+        (250,) * 6,
+        "Fig. 6-9's protocol on Meta-World (D82)",
+        "Meta-World reach-v3: six goals in two clusters (D82), learned in order, E = 30",
+        n_experts=30,
+        plant="metaworld",
+        overrides=METAWORLD_OVERRIDES,
+    ),
+    "metaworld-interleaved": Protocol(
+        "metaworld-interleaved",
+        ("A", "B", "C", "D", "E", "F"),
+        (1500,),
+        "Fig. 10's protocol on Meta-World (D82)",
+        "the six Meta-World goals (D82), one drawn uniformly per trial, E = 30",
+        n_experts=30,
+        plant="metaworld",
+        schedule="interleaved",
+        overrides=METAWORLD_OVERRIDES,
     ),
 }
 
