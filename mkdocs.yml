@@ -8,6 +8,7 @@ strict: true
 exclude_docs: |
   _ext/
   icub_scene_search.json
+  metaworld_results.md
 
 theme:
   name: material
@@ -23,6 +24,7 @@ nav:
   - The agent as a library: library.md
   - Experiments and reproduction: experiments.md
   - The iCub arm: icub.md
+  - Meta-World and SAC: metaworld.md
   - Sweeps and clusters: sweeps.md
   - Faults: faults.md
   - Configuration and command line: reference.md

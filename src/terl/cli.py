@@ -11,6 +11,7 @@ import click
 from rich.console import Console
 
 from .config import (
+    LANE_MODELS,
     MODELS,
     PRESETS,
     TARGET_SETS,
@@ -178,7 +179,10 @@ def main():
 @main.command(epilog=_fields_epilog())
 @click.argument("experiment", required=False, type=click.Choice(sorted(PROTOCOLS)))
 @click.option("--seeds", help="N (seeds 0..N-1), A-B (inclusive) or A,B,... [default: 10]")
-@click.option("--models", help=f"comma-separated subset of {','.join(MODELS)} [default: all]")
+@click.option(
+    "--models",
+    help=f"comma-separated subset of {','.join(LANE_MODELS)} [default: the experiment's]",
+)
 @click.option(
     "--preset",
     type=click.Choice(sorted(PRESETS)),
@@ -250,7 +254,7 @@ def run(
             name,
             preset=preset if (preset or base is not None) else "reproduce",
             seeds=parse_seeds(seeds) if seeds else None,
-            models=parse_choices(models, "--models", MODELS),
+            models=parse_choices(models, "--models", LANE_MODELS),
             overrides=[
                 *target_overrides(target_set),
                 *trial_overrides(name, trials_per_task, base),
@@ -540,7 +544,8 @@ def ablate(
 )
 @click.option("--seeds", help="N, A-B or A,B,... [default: 10]")
 @click.option(
-    "--models", help=f"comma-separated subset of {','.join(MODELS)} [default: the experiment's]"
+    "--models",
+    help=f"comma-separated subset of {','.join(LANE_MODELS)} [default: the experiment's]",
 )
 @click.option(
     "--preset",
@@ -616,7 +621,7 @@ def sweep(
             grid_file,
             preset,
             parse_seeds(seeds) if seeds else None,
-            parse_choices(models, "--models", MODELS),
+            parse_choices(models, "--models", LANE_MODELS),
             trials_per_task,
             (*target_overrides(target_set), *overrides),
             baseline,
@@ -662,7 +667,12 @@ def _print_sweep_summary(console, out: Path) -> None:
     type=click.IntRange(min=1),
     help="smoothing window of the learning curves [trials]",
 )
-def report_command(run_dir, window):
+@click.option(
+    "--results-md",
+    type=click.Path(dir_okay=False),
+    help="also write a Meta-World run's Continual World tables (continual.md) here",
+)
+def report_command(run_dir, window, results_md):
     """Re-draw the tables and figures of a stored run or sweep (nothing is re-run)."""
     from .analysis.report import report
 
@@ -680,6 +690,14 @@ def report_command(run_dir, window):
         paths = report(run_dir, console, window)
     except (FileNotFoundError, ConfigError) as err:  # no lane, a damaged lane file
         raise click.UsageError(str(err)) from None
+    if results_md:
+        if "continual_md" not in paths:
+            raise click.UsageError(
+                f"--results-md writes the Continual World tables of a metaworld run; "
+                f"{run_dir} is not one"
+            )
+        Path(results_md).write_text(paths["continual_md"].read_text())
+        paths["results_md"] = Path(results_md)
     console.print(f"written: {', '.join(str(p) for p in paths.values())}")
 
 

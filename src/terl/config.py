@@ -575,10 +575,21 @@ def preset_label(agent: AgentConfig, declared: str, experiment: str = "") -> str
 
 
 MODELS = ("SIM", "EXP", "TERL", "TERLs")
+#: D83: Stable-Baselines3 SAC baselines (``terl[baselines]``), lanes of the gym and metaworld
+#: plants: one SAC fine-tuned across tasks, one SAC per task
+BASELINES = ("SAC-FT", "SAC-ST")
+#: every model a lane can run
+LANE_MODELS = MODELS + BASELINES
+#: the plants a baseline runs on
+BASELINE_PLANTS = ("gym", "metaworld")
 
 
 def _known_models(models):
-    return len(models) >= 1 and all(m in MODELS for m in models) and len(set(models)) == len(models)
+    return (
+        len(models) >= 1
+        and all(m in LANE_MODELS for m in models)
+        and len(set(models)) == len(models)
+    )
 
 
 def _seed_list(seeds):
@@ -629,7 +640,10 @@ class ExperimentConfig(_Section):
         _non_negative,
     )
     models: tuple = param(
-        MODELS, "models to run", f"distinct names among {', '.join(MODELS)}", _known_models
+        MODELS,
+        "models to run (SAC-FT, SAC-ST: the gym and metaworld plants, terl[baselines])",
+        f"distinct names among {', '.join(LANE_MODELS)}",
+        _known_models,
     )
     seeds: tuple = param(
         tuple(range(10)),
@@ -718,6 +732,13 @@ class Config:
         if exp.plant == "gym" and not self.gym.env_id:
             raise ConfigError(
                 "experiment.plant = 'gym' needs gym.env_id, the Gymnasium id of the environment"
+            )
+        baselines = [m for m in exp.models if m in BASELINES]
+        if baselines and exp.plant not in BASELINE_PLANTS:
+            raise ConfigError(
+                f"experiment.models contains {', '.join(baselines)}, which run on the "
+                f"{' and '.join(BASELINE_PLANTS)} plants only, not on experiment.plant = "
+                f"{exp.plant!r}"
             )
         if exp.plant == "metaworld" and len(self.tasks) != len(self.metaworld.goals):
             raise ConfigError(

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import MODELS
+from .config import LANE_MODELS
 
 
 def env_generator(seed: int) -> np.random.Generator:
@@ -21,9 +21,11 @@ def env_generator(seed: int) -> np.random.Generator:
 
 def agent_generator(seed: int, model: str) -> np.random.Generator:
     """The agent's initialisation and exploration noise (eqs. 23, docs/spec.md §3)."""
-    if model not in MODELS:
-        raise ValueError(f"model {model!r} is not allowed: choose one of {', '.join(MODELS)}")
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, MODELS.index(model))))
+    if model not in LANE_MODELS:
+        raise ValueError(f"model {model!r} is not allowed: choose one of {', '.join(LANE_MODELS)}")
+    return np.random.default_rng(
+        np.random.SeedSequence(seed, spawn_key=(1, LANE_MODELS.index(model)))
+    )
 
 
 def schedule_generator(seed: int) -> np.random.Generator:

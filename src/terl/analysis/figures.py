@@ -120,3 +120,23 @@ def plot_forgetting(table: pa.Table, path: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(1.6 + 1.3 * n, 3.4))
     draw_forgetting(ax, table)
     return save(fig, path)
+
+
+def plot_success_curves(data: dict, path: str | Path, window: int = 25) -> Path:
+    """Success rate over the last ``window`` learning trials of each task, one panel per task,
+    mean +/- 95% CI over seeds per model (``data``: :func:`terl.analysis.continual.success_curves`)."""
+    tasks = list(dict.fromkeys(task for _, task in data))
+    fig, axes = plt.subplots(
+        1, len(tasks), figsize=(3.2 * len(tasks), 3.2), squeeze=False, sharey=True
+    )
+    for ax, task in zip(axes[0], tasks):
+        for (model, t), success in data.items():
+            if t == task:
+                x = np.arange(1, success.shape[1] + 1)
+                band(ax, x, smooth(success, window), COLOURS.get(model, "k"), model)
+        ax.set_title(f"task {task}")
+        ax.set_xlabel("learning trial of the task")
+        ax.set_ylim(-0.02, 1.02)
+    axes[0, 0].set_ylabel(f"success rate, last {window} trials")
+    axes[0, -1].legend(fontsize=8)
+    return save(fig, path)

@@ -10,8 +10,17 @@ from rich.console import Console
 from rich.table import Table
 
 from ..config import Config
-from ..experiments.store import load_results
-from .figures import plot_forgetting, plot_learning_curves
+from ..experiments.store import load_results, previous_lane_seconds
+from .continual import (
+    CRITERION,
+    CRITERION_WINDOW,
+    LEVEL,
+    continual_rows,
+    seconds_per_step,
+    success_curves,
+    task_rows,
+)
+from .figures import plot_forgetting, plot_learning_curves, plot_success_curves
 from .summary import forgetting_table, summary_table
 
 
@@ -70,8 +79,142 @@ def report(run_dir: str | Path, console: Console | None = None, window: int = 10
     paths["curves"] = plot_learning_curves(table, run_dir / "curves.png", window)
     paths["forgetting_plot"] = plot_forgetting(table, run_dir / "forgetting.png")
     config = Config.from_toml(run_dir / "config.toml")
+    if config.experiment.plant == "metaworld":
+        paths.update(continual_report(run_dir, table, config, console or Console()))
     if config.experiment.plant == "icub":
         from .reproduction import icub_figures
 
         paths.update(icub_figures(run_dir, table, config, run_dir))
     return paths
+
+
+def _interval_text(value, digits: int = 2) -> str:
+    if value is None:
+        return "—"
+    mean, low, high = value
+    if low != low:
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def continual_table(rows: list[dict], per_step: dict) -> Table:
+    """Continual World's metrics per model (:func:`terl.analysis.continual.continual_rows`)."""
+    t = Table(title=f"Continual World metrics, mean [{LEVEL:.0%} bootstrap interval] over seeds")
+    columns = (
+        "model",
+        "seeds",
+        "performance",
+        "forgetting",
+        "forward transfer (ref.)",
+        "FT vs EXP",
+        f"trials to {CRITERION:g}",
+        f"steps to {CRITERION:g}",
+        "ms / step",
+    )
+    for col in columns:
+        t.add_column(col, justify="left" if col == "model" else "right")
+    for r in rows:
+        ft = _interval_text(r.get("ft"))
+        if "ft" in r:
+            ft += f" ({r['ft_reference']})"
+        ms = per_step.get(r["model"])
+        t.add_row(
+            r["model"],
+            str(r["seeds"]),
+            _interval_text(r["performance"]),
+            _interval_text(r.get("forgetting")),
+            ft,
+            _interval_text(r.get("ft_exp")),
+            f"{r['trials_to_criterion']:.0f} ({r['reached']}/{r['blocks']})",
+            f"{r['steps_to_criterion']:.0f}",
+            "—" if ms is None else f"{1e3 * ms:.2f}",
+        )
+    return t
+
+
+def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Console) -> dict:
+    """Continual World's metrics of a run (:mod:`terl.analysis.continual`): the table printed,
+    ``continual.csv`` (per model), ``continual_tasks.csv`` (per model and task) and
+    ``success.png`` (success-rate curves per task) written into ``run_dir``."""
+    sequential = config.experiment.schedule == "sequential"
+    rows = continual_rows(table, sequential)
+    per_step = seconds_per_step(previous_lane_seconds(run_dir), table)
+    console.print(continual_table(rows, per_step))
+    console.print(
+        f"trials to {CRITERION:g}: median over (seed, task) of the first learning trial at which "
+        f"the last {CRITERION_WINDOW} trials of the task reach a success rate of {CRITERION:g} "
+        f"(in brackets: the blocks that reached it); ms / step: median over lanes of wall time "
+        f"per environment step, learning, frozen tests and resets included"
+    )
+    paths = {
+        "continual": run_dir / "continual.csv",
+        "continual_tasks": run_dir / "continual_tasks.csv",
+    }
+    flat = [
+        {
+            k: (list(v) if isinstance(v, tuple) else v)
+            for k, v in {**r, "ms_per_step": 1e3 * per_step.get(r["model"], float("nan"))}.items()
+        }
+        for r in rows
+    ]
+    per_task = task_rows(table)
+    _write_dicts(flat, paths["continual"])
+    _write_dicts(per_task, paths["continual_tasks"])
+    paths["success"] = plot_success_curves(success_curves(table), run_dir / "success.png")
+    paths["continual_md"] = run_dir / "continual.md"
+    paths["continual_md"].write_text(continual_markdown(config, rows, per_step, per_task))
+    return paths
+
+
+def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_task) -> str:
+    """The Continual World tables of a run as Markdown (``continual.md``)."""
+    exp = config.experiment
+    m = config.metaworld
+    lines = [
+        f"Experiment `{exp.name}` ({exp.schedule}), tasks {', '.join(config.tasks)} = "
+        f"MT1({m.task!r}, seed={m.seed}) goals {list(m.goals)}, "
+        f"trials {list(exp.trials_per_task)}, {exp.forgetting_trials} frozen trials per "
+        f"learned task, seeds {exp.seeds[0]}–{exp.seeds[-1]} ({len(exp.seeds)}), "
+        f"preset `{config.preset}`, E = {config.agent.n_experts}. Mean [{LEVEL:.0%} BCa "
+        f"bootstrap interval] over seeds.",
+        "",
+        "| model | seeds | performance | forgetting | forward transfer (ref.) | "
+        f"trials to {CRITERION:g} (reached) | steps to {CRITERION:g} | ms / step |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ft = _interval_text(r.get("ft"))
+        if "ft" in r:
+            ft += f" ({r['ft_reference']})"
+        ms = per_step.get(r["model"])
+        lines.append(
+            f"| {r['model']} | {r['seeds']} | {_interval_text(r['performance'])} | "
+            f"{_interval_text(r.get('forgetting'))} | {ft} | "
+            f"{r['trials_to_criterion']:.0f} ({r['reached']}/{r['blocks']}) | "
+            f"{r['steps_to_criterion']:.0f} | {'—' if ms is None else f'{1e3 * ms:.2f}'} |"
+        )
+    lines += [
+        "",
+        "Per task: AUC (mean success of its learning trials), frozen success after its own "
+        "block and at the end, forward transfer against the reference, median trials to "
+        f"{CRITERION:g} (seeds that reached it).",
+        "",
+        "| model | task | AUC | after its block | at the end | FT (ref.) | trials to "
+        f"{CRITERION:g} |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in per_task:
+        lines.append(
+            f"| {r['model']} | {r['task']} | {r['auc']:.2f} | {r['own_end']:.2f} | "
+            f"{r['final']:.2f} | {_interval_text(r['ft'])} | "
+            f"{r['trials_to_criterion']:.0f} ({r['reached']}) |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _write_dicts(rows: list[dict], path: Path) -> None:
+    names = list(dict.fromkeys(k for r in rows for k in r))
+    with open(path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=names)
+        writer.writeheader()
+        writer.writerows(rows)

@@ -12,7 +12,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from ..config import MODELS
+from ..config import LANE_MODELS
 from .stats import t_interval
 
 WINDOW = 50  #: trials averaged for "first" and "last" (docs/spec.md §5)
@@ -20,7 +20,7 @@ WINDOW = 50  #: trials averaged for "first" and "last" (docs/spec.md §5)
 
 def model_order(models) -> list[str]:
     present = set(models)
-    return [m for m in MODELS if m in present]
+    return [m for m in LANE_MODELS if m in present]
 
 
 def _codes(column) -> tuple[np.ndarray, list]:
@@ -40,7 +40,7 @@ def _starts(*keys) -> np.ndarray:
 
 def curves(table: pa.Table, phase: str = "learn", value: str = "steps") -> dict:
     """{(model, block, task): array (seeds, trials) of ``value``}, seeds in ascending order;
-    keys in the order of MODELS, then block, then task."""
+    keys in the order of LANE_MODELS, then block, then task."""
     t = table.filter(pc.equal(table.column("phase"), phase))
     if len(t) == 0:
         return {}
@@ -53,7 +53,7 @@ def curves(table: pa.Table, phase: str = "learn", value: str = "steps") -> dict:
     groups = {}
     starts = _starts(model, block, task)
     for lo, hi in itertools.pairwise(starts):
-        if models[model[lo]] not in MODELS:
+        if models[model[lo]] not in LANE_MODELS:
             continue
         cut = _starts(seed[lo:hi]) + lo
         rows = [values[a:b] for a, b in itertools.pairwise(cut)]
@@ -61,7 +61,9 @@ def curves(table: pa.Table, phase: str = "learn", value: str = "steps") -> dict:
         groups[(models[model[lo]], int(block[lo]), str(tasks[task[lo]]))] = np.stack(
             [r[:n] for r in rows]
         )
-    return {k: groups[k] for k in sorted(groups, key=lambda k: (MODELS.index(k[0]), k[1], k[2]))}
+    return {
+        k: groups[k] for k in sorted(groups, key=lambda k: (LANE_MODELS.index(k[0]), k[1], k[2]))
+    }
 
 
 def summary_table(table: pa.Table) -> pa.Table:

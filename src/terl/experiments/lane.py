@@ -13,7 +13,7 @@ import os
 import numpy as np
 import pyarrow as pa
 
-from ..config import Config, ConfigError
+from ..config import BASELINES, Config, ConfigError
 from ..engine.plants import PLANTS
 from ..engine.records import OUTCOMES, trace_width, trial_records
 from ..kernel.equations import NONFINITE_QUANTITY, STATUS_OK, NumericalError, make_scratch
@@ -127,6 +127,20 @@ class Lane:
         return out._asdict()
 
 
+def make_lane(config: Config, model: str, seed: int):
+    """A :class:`Lane` of a TERL-family model, or a SAC baseline's lane (D83)."""
+    if model in BASELINES:
+        from .sac_lane import SACLane
+
+        return SACLane(config, model, seed)
+    return Lane(config, model, seed)
+
+
+def lane_experts(model: str, config: Config) -> int:
+    """E of a model's lane (a baseline's: 0)."""
+    return 0 if model in BASELINES else n_experts(model, config.agent, len(config.tasks))
+
+
 def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
     """Run the whole protocol for one lane; return its per-trial table (see store.SCHEMA)."""
     return run_lane_with_agent(config, model, seed, progress)[0]
@@ -134,7 +148,7 @@ def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
 
 def run_lane_with_agent(config: Config, model: str, seed: int, progress=None):
     """:func:`run_lane`, also returning the lane's final :class:`AgentState`."""
-    lane = Lane(config, model, seed)
+    lane = make_lane(config, model, seed)
     exp = config.experiment
     index = {name: k for k, name in enumerate(lane.task_names)}
     columns: dict[str, list] = {
@@ -288,6 +302,8 @@ def check_lane_memory(config: Config) -> None:
     n_inputs, n_actions = PLANTS[config.experiment.plant].sizes(config)
     limit, source = memory_limit()
     for model in config.experiment.models:
+        if model in BASELINES:  # SB3's replay buffer: 10^6 transitions of the env's sizes
+            continue
         need = lane_memory(config, model, n_inputs, n_actions)
         total = need["weights"] + need["records"]
         if total <= limit:

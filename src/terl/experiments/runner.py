@@ -42,10 +42,9 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from ..config import Config, ConfigError
+from ..config import BASELINES, Config, ConfigError
 from ..engine.plants import PLANTS
-from ..kernel.models import n_experts
-from .lane import check_lane_memory, lane_trial_count, run_lane_with_agent
+from .lane import check_lane_memory, lane_experts, lane_trial_count, run_lane_with_agent
 from .store import (
     CorruptLaneError,
     StorageError,
@@ -249,6 +248,10 @@ def check_runs(configs, executor: str = "local", address: str | None = None) -> 
     check_executor(executor, address)
     for config in configs:
         PLANTS[config.experiment.plant].validate(config)
+        if any(m in BASELINES for m in config.experiment.models):
+            from .sac_lane import import_sb3
+
+            import_sb3()
         check_lane_memory(config)
 
 
@@ -367,6 +370,11 @@ def _run_locked(runs, workers, progress, label, allow_code_change, executor, add
     ]
 
 
+#: the cost weight of a SAC lane's trial in :func:`lanes_longest_first`, as experts: an SB3
+#: SAC step with learning costs ~30 ms here, a TERL step of 10 experts ~50 us plus the env's
+BASELINE_COST = 100
+
+
 def lanes_longest_first(jobs) -> list[tuple[int, str, int]]:
     """(job index, model, seed) of every lane to run, the costliest first (trials x experts,
     a proxy of its time), so that the last lanes to start are short ones and no worker
@@ -375,7 +383,8 @@ def lanes_longest_first(jobs) -> list[tuple[int, str, int]]:
 
     def cost(lane):
         config = jobs[lane[0]].config
-        return lane_trial_count(config) * n_experts(lane[1], config.agent, len(config.tasks))
+        weight = BASELINE_COST if lane[1] in BASELINES else lane_experts(lane[1], config)
+        return lane_trial_count(config) * weight
 
     return sorted(
         ((i, m, s) for i, job in enumerate(jobs) for m, s in job.todo), key=cost, reverse=True
