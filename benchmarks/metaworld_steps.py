@@ -1,9 +1,9 @@
 """Wall time per environment step on Meta-World's reach-v3 (the `metaworld` protocol), learning
 included: the environment alone, and each model's lane (what `terl run metaworld` runs).
 
-    python benchmarks/metaworld.py                 # a table
-    python benchmarks/metaworld.py --json          # one JSON object
-    python benchmarks/metaworld.py --models TERL,EXP,SAC-ST --trials 20
+    python benchmarks/metaworld_steps.py                 # a table
+    python benchmarks/metaworld_steps.py --json          # one JSON object
+    python benchmarks/metaworld_steps.py --models TERL,EXP,SAC-ST --trials 20
 
 Needs Meta-World (``terl[metaworld]``); the SAC rows need Stable-Baselines3
 (``terl[baselines]``).  Each lane learns goal A (the protocol's first task) for ``--trials``
