@@ -8,7 +8,7 @@ strict: true
 exclude_docs: |
   _ext/
   icub_scene_search.json
-  metaworld_results.md
+  generated/
 
 theme:
   name: material
@@ -31,6 +31,7 @@ nav:
   - Results:
       - Reproduction: results.md
       - Ablation: ablation.md
+      - Meta-World: metaworld_results.md
   - Spec: spec.md
   - Decisions: decisions.md
   - Architecture: architecture.md

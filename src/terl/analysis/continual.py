@@ -109,9 +109,10 @@ def _ordered(models) -> list[str]:
     return sorted(set(models), key=lambda m: (ORDER.index(m) if m in ORDER else len(ORDER), m))
 
 
-def continual_values(table: pa.Table) -> tuple[list[str], list[str], dict]:
-    """(models, tasks, {(model, seed): lane_task_values}) of a run's table."""
-    tasks = list(dict.fromkeys(table.column("task").to_pylist()))
+def continual_values(table: pa.Table, tasks=None) -> tuple[list[str], list[str], dict]:
+    """(models, tasks, {(model, seed): lane_task_values}) of a run's table; ``tasks`` in the
+    config's order (default: their order of first appearance in the table)."""
+    tasks = list(tasks or dict.fromkeys(table.column("task").to_pylist()))
     lanes = _lanes(table)
     values = {key: lane_task_values(lane, tasks) for key, lane in lanes.items()}
     return _ordered(m for m, _ in lanes), tasks, values
@@ -131,10 +132,10 @@ def transfer_per_seed(values: dict, model: str, reference: str, tasks) -> np.nda
     return np.array(columns).T
 
 
-def continual_rows(table: pa.Table, sequential: bool = True) -> list[dict]:
+def continual_rows(table: pa.Table, sequential: bool = True, tasks=None) -> list[dict]:
     """One row per model: performance, forgetting (sequential), forward transfer against its
     reference and against EXP, trials and steps to criterion, each mean with its 90% interval."""
-    models, tasks, values = continual_values(table)
+    models, tasks, values = continual_values(table, tasks)
     rows = []
     for model in models:
         final = np.array([_per_seed(values, model, t, "final") for t in tasks]).T
@@ -162,10 +163,10 @@ def continual_rows(table: pa.Table, sequential: bool = True) -> list[dict]:
     return rows
 
 
-def task_rows(table: pa.Table) -> list[dict]:
+def task_rows(table: pa.Table, tasks=None) -> list[dict]:
     """One row per (model, task): the seed means of AUC, p_i(end of i), p_i(end), FT against
     the reference, and median trials to criterion with how many seeds reached it."""
-    models, tasks, values = continual_values(table)
+    models, tasks, values = continual_values(table, tasks)
     rows = []
     for model in models:
         reference = REFERENCES.get(model)
@@ -209,10 +210,10 @@ def seconds_per_step(lane_seconds: dict, table: pa.Table) -> dict:
     return {m: float(np.median(v)) for m, v in per_model.items()}
 
 
-def success_curves(table: pa.Table) -> dict:
+def success_curves(table: pa.Table, tasks=None) -> dict:
     """{(model, task): array (seeds, trials) of the success of task's learning trials in its
     own block, in order} (interleaved: that task's trials of the one block)."""
-    models, tasks, _ = continual_values(table)
+    models, tasks, _ = continual_values(table, tasks)
     out = {}
     for (model, _seed), lane in sorted(_lanes(table).items(), key=lambda kv: kv[0][1]):
         for task in tasks:

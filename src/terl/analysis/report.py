@@ -137,7 +137,7 @@ def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Co
     ``continual.csv`` (per model), ``continual_tasks.csv`` (per model and task) and
     ``success.png`` (success-rate curves per task) written into ``run_dir``."""
     sequential = config.experiment.schedule == "sequential"
-    rows = continual_rows(table, sequential)
+    rows = continual_rows(table, sequential, config.tasks)
     per_step = seconds_per_step(previous_lane_seconds(run_dir), table)
     console.print(continual_table(rows, per_step))
     console.print(
@@ -157,12 +157,16 @@ def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Co
         }
         for r in rows
     ]
-    per_task = task_rows(table)
+    per_task = task_rows(table, config.tasks)
     _write_dicts(flat, paths["continual"])
     _write_dicts(per_task, paths["continual_tasks"])
-    paths["success"] = plot_success_curves(success_curves(table), run_dir / "success.png")
+    paths["success"] = plot_success_curves(
+        success_curves(table, config.tasks), run_dir / "success.png"
+    )
     paths["continual_md"] = run_dir / "continual.md"
-    paths["continual_md"].write_text(continual_markdown(config, rows, per_step, per_task))
+    paths["continual_md"].write_text(
+        continual_markdown(config, rows, per_step, per_task) + provenance(run_dir)
+    )
     return paths
 
 
@@ -171,12 +175,15 @@ def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_tas
     exp = config.experiment
     m = config.metaworld
     lines = [
+        f"## `{exp.name}`",
+        "",
         f"Experiment `{exp.name}` ({exp.schedule}), tasks {', '.join(config.tasks)} = "
         f"MT1({m.task!r}, seed={m.seed}) goals {list(m.goals)}, "
         f"trials {list(exp.trials_per_task)}, {exp.forgetting_trials} frozen trials per "
         f"learned task, seeds {exp.seeds[0]}–{exp.seeds[-1]} ({len(exp.seeds)}), "
-        f"preset `{config.preset}`, E = {config.agent.n_experts}. Mean [{LEVEL:.0%} BCa "
-        f"bootstrap interval] over seeds.",
+        f"preset `{config.preset}`"
+        + (f", E = {config.agent.n_experts}" if set(exp.models) & {"TERL", "TERLs"} else "")
+        + f". Mean [{LEVEL:.0%} BCa bootstrap interval] over seeds.",
         "",
         "| model | seeds | performance | forgetting | forward transfer (ref.) | "
         f"trials to {CRITERION:g} (reached) | steps to {CRITERION:g} | ms / step |",
@@ -210,6 +217,22 @@ def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_tas
             f"{r['trials_to_criterion']:.0f} ({r['reached']}) |"
         )
     return "\n".join(lines) + "\n"
+
+
+def provenance(run_dir: Path) -> str:
+    """The run's own record (``run.json``): versions, revision, source hash, times."""
+    import json
+
+    try:
+        meta = json.loads((run_dir / "run.json").read_text())
+    except (OSError, ValueError):
+        return ""
+    keys = ("terl_version", "git_revision", "source_hash", "mujoco", "gymnasium", "numpy")
+    parts = [f"{k} {meta[k]}" for k in keys if meta.get(k)]
+    return (
+        f"\nRun: {'; '.join(parts)}; started {meta.get('started')}, finished "
+        f"{meta.get('finished')}, {meta.get('workers')} worker(s).\n"
+    )
 
 
 def _write_dicts(rows: list[dict], path: Path) -> None:
