@@ -213,7 +213,7 @@ def seconds_per_step(lane_seconds: dict, table: pa.Table) -> dict:
 def success_curves(table: pa.Table, tasks=None) -> dict:
     """{(model, task): array (seeds, trials) of the success of task's learning trials in its
     own block, in order} (interleaved: that task's trials of the one block)."""
-    models, tasks, _ = continual_values(table, tasks)
+    tasks = list(tasks or dict.fromkeys(table.column("task").to_pylist()))
     out = {}
     for (model, _seed), lane in sorted(_lanes(table).items(), key=lambda kv: kv[0][1]):
         for task in tasks:
@@ -223,7 +223,5 @@ def success_curves(table: pa.Table, tasks=None) -> dict:
             own = lane["block"][mine].max()
             out.setdefault((model, task), []).append(lane["success"][mine & (lane["block"] == own)])
     return {
-        key: np.array([r[: min(len(x) for x in rows)] for r in rows])
-        for key, rows in out.items()
-        if key[0] in models
+        key: np.array([r[: min(len(x) for x in rows)] for r in rows]) for key, rows in out.items()
     }

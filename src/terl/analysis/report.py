@@ -114,22 +114,28 @@ def continual_table(rows: list[dict], per_step: dict) -> Table:
     for col in columns:
         t.add_column(col, justify="left" if col == "model" else "right")
     for r in rows:
-        ft = _interval_text(r.get("ft"))
-        if "ft" in r:
-            ft += f" ({r['ft_reference']})"
-        ms = per_step.get(r["model"])
-        t.add_row(
-            r["model"],
-            str(r["seeds"]),
-            _interval_text(r["performance"]),
-            _interval_text(r.get("forgetting")),
-            ft,
-            _interval_text(r.get("ft_exp")),
-            f"{r['trials_to_criterion']:.0f} ({r['reached']}/{r['blocks']})",
-            f"{r['steps_to_criterion']:.0f}",
-            "—" if ms is None else f"{1e3 * ms:.2f}",
-        )
+        cells = _model_cells(r, per_step)
+        t.add_row(*cells[:5], _interval_text(r.get("ft_exp")), *cells[5:])
     return t
+
+
+def _model_cells(r: dict, per_step: dict) -> list[str]:
+    """A model's cells of the Continual World table: model, seeds, performance, forgetting,
+    forward transfer (with its reference), trials and steps to criterion, ms / step."""
+    ft = _interval_text(r.get("ft"))
+    if "ft" in r:
+        ft += f" ({r['ft_reference']})"
+    ms = per_step.get(r["model"])
+    return [
+        r["model"],
+        str(r["seeds"]),
+        _interval_text(r["performance"]),
+        _interval_text(r.get("forgetting")),
+        ft,
+        f"{r['trials_to_criterion']:.0f} ({r['reached']}/{r['blocks']})",
+        f"{r['steps_to_criterion']:.0f}",
+        "—" if ms is None else f"{1e3 * ms:.2f}",
+    ]
 
 
 def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Console) -> dict:
@@ -189,17 +195,7 @@ def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_tas
         f"trials to {CRITERION:g} (reached) | steps to {CRITERION:g} | ms / step |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
-        ft = _interval_text(r.get("ft"))
-        if "ft" in r:
-            ft += f" ({r['ft_reference']})"
-        ms = per_step.get(r["model"])
-        lines.append(
-            f"| {r['model']} | {r['seeds']} | {_interval_text(r['performance'])} | "
-            f"{_interval_text(r.get('forgetting'))} | {ft} | "
-            f"{r['trials_to_criterion']:.0f} ({r['reached']}/{r['blocks']}) | "
-            f"{r['steps_to_criterion']:.0f} | {'—' if ms is None else f'{1e3 * ms:.2f}'} |"
-        )
+    lines += [f"| {' | '.join(_model_cells(r, per_step))} |" for r in rows]
     lines += [
         "",
         "Per task: AUC (mean success of its learning trials), frozen success after its own "

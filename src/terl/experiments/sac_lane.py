@@ -191,14 +191,11 @@ class SACLane:
         def act(obs):
             return sac.predict(obs, deterministic=True)[0]
 
-        def start(obs):
-            return act(obs)
-
         def step(obs, reward, terminated, truncated):
             return None if terminated or truncated else act(obs)
 
         before = len(env.finished)
-        run_episode(env, {}, start, step)
+        run_episode(env, {}, act, step)
         return env.finished[before]
 
     def trials(
