@@ -94,10 +94,43 @@ def cli(*args):
     return SimpleNamespace(returncode=result.exit_code, stdout=result.stdout, stderr=result.stderr)
 
 
+def refuse_broken_loadgroup(config):
+    """pytest-xdist 3.8 under pytest 9.2 ignores every ``xdist_group`` mark
+    (pytest-dev/pytest-xdist#1386): the Ray tests would then start clusters side by side and
+    module fixtures run once per worker.  Such a run is refused with the fix."""
+    workers = getattr(config.option, "numprocesses", None)
+    if getattr(config.option, "dist", "no") != "loadgroup" or not workers:
+        return
+    import xdist
+    from packaging.version import Version
+
+    if Version(pytest.__version__) >= Version("9.2") and Version(xdist.__version__) <= Version(
+        "3.8.0"
+    ):
+        raise pytest.UsageError(
+            f"pytest {pytest.__version__} with pytest-xdist {xdist.__version__} ignores "
+            "--dist loadgroup's groups (pytest-dev/pytest-xdist#1386): install the test "
+            "extra with -c constraints.txt (pytest 9.1), or run in one process with -n 0"
+        )
+
+
+#: the compiled entry points tests/warmup.py's parts compile (Numba's cache index names)
+WARMED = ("planar.run_trials-", "icub.run_trials-", "steps.start-", "steps.step-")
+
+
+def loops_are_cached() -> bool:
+    """Whether this source's Numba cache already indexes every loop tests/warmup.py compiles
+    (then the warm-up would only load them, a few seconds of both cores)."""
+    from terl._source import numba_cache_dir
+
+    names = [path.name for path in numba_cache_dir().rglob("*.nbi")]
+    return all(any(name.startswith(entry) for name in names) for entry in WARMED)
+
+
 def pytest_configure(config):
     """Under ``pytest -n N`` (N > 1): compile the trial loops before the workers start, side
-    by side in N processes (tests/warmup.py), so that no two workers compile the same loop.
-    A warm cache makes this a few seconds."""
+    by side in N processes (tests/warmup.py), so that no two workers compile the same loop;
+    nothing when the cache already holds them (:func:`loops_are_cached`)."""
     import subprocess
     import sys
     import time
@@ -106,11 +139,13 @@ def pytest_configure(config):
     from terl._jit import REFERENCE
 
     workers = getattr(config.option, "numprocesses", None) or 0
+    refuse_broken_loadgroup(config)
     if (
         os.environ.get("PYTEST_XDIST_WORKER")
         or REFERENCE
         or not isinstance(workers, int)
         or workers < 2
+        or loops_are_cached()
     ):
         return
     script = Path(__file__).with_name("warmup.py")

@@ -1,4 +1,5 @@
-"""Compiled code can never be stale: an edit anywhere in the package changes the results.
+"""Compiled code can never be stale: an edit of any module compiled code can reach changes
+the results (D84).
 
 Numba keys a cached function on its own file, and compiled functions inline functions of
 other files: the planar trial loop (engine/planar.py) inlines the agent
@@ -72,3 +73,34 @@ def test_editing_the_agent_changes_the_next_runs_results(tmp_path):
     edited = run_copy(tmp_path)  # envs/planar_arm.py unchanged; nothing deleted by hand
     assert edited["misses"] >= 1 and edited["hand"][0] != first["hand"][0]
     assert edited["hand"][1] == first["hand"][1]
+
+
+def load_source_module(root: Path):
+    """``terl/_source.py`` of the copy at ``root``, loaded alone (it imports nothing of terl),
+    so that its hashes are of that copy."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("copied_source", root / "_source.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_only_an_edit_compiled_code_can_reach_renames_the_numba_cache(tmp_path):
+    # D84: run.json's source hash covers every file; the cache only the compiled modules
+    root = tmp_path / "terl"
+    shutil.copytree(PACKAGE, root, ignore=shutil.ignore_patterns("__pycache__"))
+
+    def hashes():
+        module = load_source_module(root)
+        return module.source_hash(), module.compiled_source_hash()
+
+    first = hashes()
+    with (root / "analysis" / "report.py").open("a") as f:
+        f.write("\n# an edit of the analysis\n")
+    edited_analysis = hashes()
+    assert edited_analysis[0] != first[0] and edited_analysis[1] == first[1]
+    with (root / "kernel" / "equations.py").open("a") as f:
+        f.write("\n# an edit of the agent\n")
+    edited_kernel = hashes()
+    assert edited_kernel[0] != edited_analysis[0] and edited_kernel[1] != first[1]

@@ -20,6 +20,8 @@ SMALL = [
     "--set",
     "experiment.forgetting_trials=3",
 ]
+#: SMALL in this process's lanes only: for the tests of what a run saves, not of the pool
+SERIAL = [*SMALL, "--workers", "1"]
 
 
 def terl(*args):
@@ -27,10 +29,11 @@ def terl(*args):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("experiment", ["same", "similar", "different"])
-def test_run_report_and_rerun_from_saved_config(experiment, tmp_path):
+def test_run_report_and_rerun_from_saved_config(tmp_path):
+    # the default job, as a user runs it (its lanes in a pool of workers); the other
+    # protocols run end to end in tests/test_reproduce.py
     out = tmp_path / "run"
-    result = terl("run", experiment, *SMALL, "--out", str(out))
+    result = terl("run", "similar", *SMALL, "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert "first 50" in result.stdout and "Forgetting" in result.stdout
     for name in (
@@ -60,7 +63,7 @@ def test_run_report_and_rerun_from_saved_config(experiment, tmp_path):
 
 @pytest.mark.slow
 def test_paper_preset_runs(tmp_path):
-    result = terl("run", "same", "--preset", "paper", *SMALL, "--out", str(tmp_path))
+    result = terl("run", "same", "--preset", "paper", *SERIAL, "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     assert 'noise = "eq7"' in (tmp_path / "config.toml").read_text()
 
@@ -115,7 +118,7 @@ def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
         ).stdout
     )
     out = tmp_path / "run"
-    result = terl("run", "--config", str(my), "--preset", "paper", *SMALL, "--out", str(out))
+    result = terl("run", "--config", str(my), "--preset", "paper", *SERIAL, "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert "--preset paper sets agent.epsilon = 20.0, replacing the config's 15.0" in " ".join(
         result.stdout.split()
@@ -130,7 +133,7 @@ def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
 @pytest.mark.slow
 def test_a_set_that_changes_a_preset_field_is_saved_as_custom(tmp_path):
     result = terl(
-        "run", "same", *SMALL, "--set", "agent.eq16_posterior='h_t-1'", "--out", str(tmp_path)
+        "run", "same", *SERIAL, "--set", "agent.eq16_posterior='h_t-1'", "--out", str(tmp_path)
     )
     assert result.returncode == 0, result.stderr
     text = (tmp_path / "config.toml").read_text()

@@ -7,10 +7,12 @@ import json
 import os
 import secrets
 import shlex
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -391,8 +393,9 @@ def free_port(host: str) -> int:
         return s.getsockname()[1]
 
 
-def ray_node(host: str, env: dict, role: list[str]):
-    """``ray start --block`` of one node on ``host`` (its own process group)."""
+def ray_node(host: str, env: dict, role: list[str], log: Path):
+    """``ray start --block`` of one node on ``host`` (its own process group), its output
+    in ``log``."""
     ports = [
         f"--{name}={free_port(host)}"
         for name in (
@@ -417,8 +420,8 @@ def ray_node(host: str, env: dict, role: list[str]):
         ],
         env=env,
         start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stdout=log.open("wb"),
+        stderr=subprocess.STDOUT,
     )
 
 
@@ -444,7 +447,10 @@ SWEEP = [
 def ray_cluster(tmp_path_factory):
     """A head (127.0.0.1) and a second node (127.0.0.2), one CPU each, with token
     authentication: {address, env, node (the second node's process)}."""
-    port = free_port(RAY_HEAD)
+    port, logs = free_port(RAY_HEAD), tmp_path_factory.mktemp("ray-logs")
+    # Ray's temp dir, short: the second node puts its sockets there too, and an AF_UNIX path
+    # must fit in 107 bytes (pytest's temp dirs under xdist, popen-gwN/..., do not)
+    temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")
     env = {
         **os.environ,
         "RAY_USAGE_STATS_ENABLED": "0",
@@ -460,24 +466,33 @@ def ray_cluster(tmp_path_factory):
             "--head",
             f"--port={port}",
             "--include-dashboard=false",
-            f"--temp-dir={tmp_path_factory.mktemp('ray')}",
+            f"--temp-dir={temp}",
         ],
+        logs / "head.log",
     )
-    node = ray_node(RAY_NODE, env, [f"--address={RAY_HEAD}:{port}"])
+    node = ray_node(RAY_NODE, env, [f"--address={RAY_HEAD}:{port}"], logs / "node.log")
     address = f"{RAY_HEAD}:{port}"
     alive = (
         f"import ray, time\nray.init(address={address!r}, logging_level='ERROR')\n"
         "while sum(n['Alive'] for n in ray.nodes()) < 2: time.sleep(0.2)\n"
     )
     try:
-        subprocess.run(
-            [sys.executable, "-c", alive], env=env, check=True, timeout=180, capture_output=True
-        )
+        try:
+            subprocess.run(
+                [sys.executable, "-c", alive], env=env, check=True, timeout=180, capture_output=True
+            )
+        except subprocess.SubprocessError as error:
+            tails = {
+                f"{name} ({process.poll()=})": (logs / f"{name}.log").read_text()[-2000:]
+                for name, process in (("head", head), ("node", node))
+            }
+            pytest.fail(f"the two-node Ray cluster did not come up ({error}): {tails}")
         yield {"address": address, "env": env, "node": node, "nodes": (head.pid, node.pid)}
     finally:
         for process in (node, head):
             kill_tree(process.pid)
             process.wait()
+        shutil.rmtree(temp, ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
@@ -600,3 +615,21 @@ def test_inspect_refuses_an_escaping_task_and_a_damaged_lane(tiny_config, tmp_pa
     flip_a_bit(lane_path(tmp_path, "TERL", 0))
     with pytest.raises(CorruptLaneError, match="TERL__seed0.parquet is damaged"):
         load_history(tmp_path, "TERL", 0, "C")
+
+
+def test_the_git_revision_takes_no_lock_in_the_users_checkout(monkeypatch):
+    # git status refreshes the index under .git/index.lock unless told not to; killed there
+    # (its timeout, or the run killed) it leaves the lock and the user's next git add fails
+    import terl.experiments.store as store
+
+    calls, real = [], subprocess.run
+
+    def spy(args, **kwargs):
+        calls.append((args, kwargs.get("env") or os.environ))
+        return real(args, **kwargs)
+
+    monkeypatch.setattr(store.subprocess, "run", spy)
+    revision = store.git_revision()
+    expected = ["rev-parse"] if revision == "unknown" else ["rev-parse", "status"]  # no checkout
+    assert [args[1] for args, _ in calls] == expected
+    assert all(env.get("GIT_OPTIONAL_LOCKS") == "0" for _, env in calls)

@@ -133,3 +133,19 @@ def test_every_import_goes_down_the_layers():
 
 def test_the_config_imports_no_environment():
     assert not [b for b in graph()["terl.config"] if b.startswith("terl.envs")]
+
+
+def test_the_numba_cache_key_covers_everything_compiled_code_can_reach():
+    # D84: the cache is named by the hash of COMPILED_MODULES only, so that set must hold
+    # every module with compiled code and everything those import, and be the layers up to
+    # terl.engine (an edit of a module outside it then cannot leave stale machine code)
+    from terl._source import PACKAGE_DIR, is_compiled_module
+
+    known, edges = modules(), graph()
+    compiled = {name for name, path in known.items() if is_compiled_module(path)}
+    engine = layer("terl.engine")
+    assert compiled == {name for name in known if name != "terl" and layer(name) <= engine}
+    jitted = {name for name, path in known.items() if "@jit" in path.read_text()}
+    assert jitted and jitted <= compiled
+    assert {b for a in compiled for b in edges[a]} <= compiled
+    assert PACKAGE_DIR == PACKAGE

@@ -84,6 +84,31 @@ def test_iqm_interval_is_stratified_and_reproducible():
     assert np.array_equal(np.random.get_state()[1], state)  # the global generator is restored
 
 
+def test_iqm_and_its_interval_are_rliables_to_the_bit():
+    # the IQM is computed without scipy's per-call overhead: it must stay rliable's
+    # aggregate_iqm (scipy's trim_mean), bit for bit, ties, integers and nan included
+    from rliable import library, metrics
+
+    rng = np.random.default_rng(11)
+    for runs, tasks in [(1, 1), (3, 1), (4, 4), (7, 3), (10, 6), (13, 2)]:
+        for scores in (
+            rng.normal(0, 1, (runs, tasks)),
+            rng.integers(0, 5, (runs, tasks)).astype(float),  # many ties
+        ):
+            assert S.iqm(scores) == metrics.aggregate_iqm(scores)
+    assert np.isnan(S.iqm(np.array([[1.0, np.nan, 3.0, 4.0]])))
+    scores = rng.normal(0, 1, (10, 3))
+    with S._reproducible_rliable():  # rliable's own interval, with rliable's own IQM
+        point, interval = library.get_interval_estimates(
+            {"x": scores},
+            lambda x: np.array([metrics.aggregate_iqm(x)]),
+            reps=300,
+            random_state=np.random.RandomState(S.BOOTSTRAP_SEED),
+        )
+    ours = S.iqm_interval(scores, resamples=300)
+    assert ours == (point["x"][0], interval["x"][0, 0], interval["x"][1, 0])
+
+
 def test_probability_of_improvement_by_hand():
     # lower is better: pairs (x, y) with x < y are 6 of 9, ties 2 of 9 -> (6 + 1) / 9
     x, y = np.array([1.0, 2.0, 3.0]), np.array([2.0, 3.0, 4.0])

@@ -4,8 +4,8 @@ Every numerical function of the package is written once, as plain Python over
 NumPy arrays, and decorated with :func:`jit`.  By default the decorator compiles
 it with Numba (``cache=True``, so the CLI and the tests pay for compilation
 once per machine and source version).  The cache directory is named by a hash
-of the whole package's source (:func:`terl._source.numba_cache_dir`): Numba
-alone keys a cached function on its own file, so a loop that inlines the agent
+of the source of every module compiled code can reach (:func:`terl._source.numba_cache_dir`,
+D84): Numba alone keys a cached function on its own file, so a loop that inlines the agent
 would otherwise keep the old agent after ``kernel/equations.py`` changed.  With the
 environment variable ``TERL_REFERENCE=1`` set before :mod:`terl` is imported,
 the decorator returns the function untouched: the very same code then runs as

@@ -4,8 +4,9 @@ Git revisions miss uncommitted edits, and Numba's cache keys each compiled
 function on its *own* file only, so a function that inlines another module's
 functions (the planar trial loop inlines the agent) would keep running stale
 machine code after that module changed.  :func:`source_hash` covers every
-Python file of the package; the Numba cache lives in a directory named by it
-(:mod:`terl._jit`) and every run records it (``run.json``).
+Python file of the package and every run records it (``run.json``); the Numba
+cache lives in a directory named by :func:`compiled_source_hash`, the hash of the
+modules compiled code can reach (:mod:`terl._jit`, D84).
 """
 
 from __future__ import annotations
@@ -18,16 +19,52 @@ from pathlib import Path
 PACKAGE_DIR = Path(__file__).resolve().parent
 
 
-@functools.cache
-def source_hash() -> str:
-    """SHA-256 (first 16 hex digits) over the path and content of every ``*.py`` of terl."""
+#: the modules and subpackages compiled code can reach (D84): the layers of
+#: docs/architecture.md up to ``terl.engine``, which import nothing above them
+#: (tests/test_layering.py checks both, and that no other module compiles anything)
+COMPILED_MODULES = (
+    "_source",
+    "_version",
+    "_jit",
+    "_exp",
+    "config",
+    "kinematics",
+    "kernel",
+    "seeding",
+    "adapters",
+    "envs",
+    "engine",
+)
+
+
+def _hash(paths) -> str:
+    """SHA-256 (first 16 hex digits) over the path and content of each file."""
     digest = hashlib.sha256()
-    for path in sorted(PACKAGE_DIR.rglob("*.py")):
+    for path in sorted(paths):
         digest.update(path.relative_to(PACKAGE_DIR).as_posix().encode())
         digest.update(b"\0")
         digest.update(path.read_bytes())
         digest.update(b"\0")
     return digest.hexdigest()[:16]
+
+
+@functools.cache
+def source_hash() -> str:
+    """The hash of every ``*.py`` of terl: what ``run.json`` records."""
+    return _hash(PACKAGE_DIR.rglob("*.py"))
+
+
+def is_compiled_module(path: Path) -> bool:
+    """Whether ``path`` (a ``*.py`` of terl) is one of :data:`COMPILED_MODULES`."""
+    head = path.relative_to(PACKAGE_DIR).parts[0]
+    return head.removesuffix(".py") in COMPILED_MODULES
+
+
+@functools.cache
+def compiled_source_hash() -> str:
+    """The hash of the :data:`COMPILED_MODULES` only: what names the Numba cache (D84), so
+    that an edit of the analysis, the runner or the CLI compiles nothing again."""
+    return _hash(p for p in PACKAGE_DIR.rglob("*.py") if is_compiled_module(p))
 
 
 def project_docs_dir() -> Path:
@@ -49,7 +86,8 @@ def cache_root() -> Path:
 
 
 def numba_cache_dir() -> Path:
-    """Numba's cache for this exact source: ``$NUMBA_CACHE_DIR`` (else ``cache_root()/numba``)
-    / ``source_hash()``.  An edit anywhere in the package selects a fresh directory."""
+    """Numba's cache for this exact compiled source: ``$NUMBA_CACHE_DIR`` (else
+    ``cache_root()/numba``) / ``compiled_source_hash()``.  An edit of any module compiled
+    code can reach selects a fresh directory."""
     base = os.environ.get("NUMBA_CACHE_DIR") or cache_root() / "numba"
-    return Path(base) / source_hash()
+    return Path(base) / compiled_source_hash()

@@ -99,9 +99,9 @@ def _score_matrix(scores) -> np.ndarray:
 
 
 def _rliable():
-    from rliable import library, metrics  # imported when used: ~2 s
+    from rliable import library  # imported when used: ~2 s
 
-    return library, metrics
+    return library
 
 
 @contextlib.contextmanager
@@ -126,7 +126,7 @@ def _reproducible_rliable():
 
 def _stratified_bootstrap(score_dict, func, level, resamples):
     """rliable's ``get_interval_estimates`` with the fixed seed."""
-    library, _ = _rliable()
+    library = _rliable()
     with _reproducible_rliable():
         return library.get_interval_estimates(
             score_dict,
@@ -137,9 +137,22 @@ def _stratified_bootstrap(score_dict, func, level, resamples):
         )
 
 
+def _aggregate_iqm(scores: np.ndarray) -> float:
+    """rliable's ``aggregate_iqm`` (``scipy.stats.trim_mean(scores, 0.25, axis=None)``),
+    computed as ``trim_mean`` computes it (the same partition, slice and mean, so the same
+    bits) without scipy's per-call argument handling: the bootstrap calls it once per
+    resample, and that handling was ~95 % of a sweep summary's time."""
+    flat = np.ravel(scores).astype(float, copy=False)
+    if np.isnan(flat).any():  # trim_mean's nan_policy="propagate"
+        return float("nan")
+    low = int(0.25 * flat.size)
+    high = flat.size - low
+    return float(np.mean(np.partition(flat, (low, high - 1))[low:high]))
+
+
 def iqm(scores) -> float:
     """The interquartile mean of every (run, task) score (rliable's ``aggregate_iqm``)."""
-    return float(_rliable()[1].aggregate_iqm(_score_matrix(scores)))
+    return _aggregate_iqm(_score_matrix(scores))
 
 
 def iqm_interval(
@@ -148,11 +161,10 @@ def iqm_interval(
     """(IQM, low, high): the IQM of a (runs, tasks) score matrix with rliable's
     stratified-bootstrap interval (runs resampled within each task)."""
     scores = _score_matrix(scores)
-    _, metrics = _rliable()
     if scores.shape[0] < 2:
-        return float(metrics.aggregate_iqm(scores)), float("nan"), float("nan")
+        return _aggregate_iqm(scores), float("nan"), float("nan")
     point, interval = _stratified_bootstrap(
-        {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), level, resamples
+        {"x": scores}, lambda x: np.array([_aggregate_iqm(x)]), level, resamples
     )
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
@@ -202,7 +214,7 @@ def performance_profile(
     scores, taus = _score_matrix(scores), np.asarray(taus, dtype=float)
     if lower_is_better:
         scores, taus = -scores, -taus
-    library, _ = _rliable()
+    library = _rliable()
     with _reproducible_rliable():
         profiles, intervals = library.create_performance_profile(
             {"x": scores}, taus, reps=resamples, confidence_interval_size=level

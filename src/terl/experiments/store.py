@@ -402,12 +402,18 @@ def remove_temporaries(directory: Path) -> None:
 
 
 def git_revision() -> str:
-    """The git revision of the package source (``+dirty`` if modified), or ``unknown``."""
+    """The git revision of the package source (``+dirty`` if modified), or ``unknown``.
+
+    ``GIT_OPTIONAL_LOCKS=0``: ``git status`` would otherwise refresh the index under
+    ``.git/index.lock``, and a status killed there (its timeout, or the run killed) left
+    that lock in the user's checkout, refusing their next ``git add``."""
     here = Path(__file__).resolve().parent
+    env = {**os.environ, "GIT_OPTIONAL_LOCKS": "0"}
     try:
         rev = subprocess.run(
             ["git", "rev-parse", "HEAD"],
             cwd=here,
+            env=env,
             capture_output=True,
             text=True,
             timeout=10,
@@ -416,6 +422,7 @@ def git_revision() -> str:
         dirty = subprocess.run(
             ["git", "status", "--porcelain", "--untracked-files=no"],
             cwd=here,
+            env=env,
             capture_output=True,
             text=True,
             timeout=10,
