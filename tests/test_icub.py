@@ -130,11 +130,13 @@ RENDER = (
 )
 
 
-def render_in_subprocess(gl=None):
-    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+def render_in_subprocess(gl=None, first=""):
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
     if gl is not None:
         env["MUJOCO_GL"] = gl
-    return subprocess.run([sys.executable, "-c", RENDER], capture_output=True, text=True, env=env)
+    return subprocess.run(
+        [sys.executable, "-c", first + RENDER], capture_output=True, text=True, env=env
+    )
 
 
 @pytest.mark.slow
@@ -152,6 +154,16 @@ def test_a_broken_gl_backend_names_the_fix(gl):
         pytest.skip("libOSMesa is installed here: osmesa is not a broken backend")
     result = render_in_subprocess(gl=gl)
     assert result.returncode != 0 and "set MUJOCO_GL=egl" in result.stderr, result.stderr
+
+
+@pytest.mark.slow
+def test_mujoco_imported_before_terl_headless_names_the_fix():
+    # mujoco picks GLFW on import without MUJOCO_GL; terl's own headless rule then comes
+    # too late, and the message must say so (it used to say "set MUJOCO_GL=egl" with it set)
+    result = render_in_subprocess(first="import mujoco; ")
+    assert result.returncode != 0, result.stdout
+    assert "set MUJOCO_GL=egl before mujoco is first imported" in result.stderr, result.stderr
+    assert "import terl before mujoco" in result.stderr
 
 
 @pytest.mark.slow

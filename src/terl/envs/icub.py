@@ -649,6 +649,16 @@ class ICubScene:
     def render(self, width: int = 640, height: int = 480, camera: str = "front") -> np.ndarray:
         """An rgb_array frame (needs a scene built with ``visual=True`` for the meshes);
         fails with a message naming the fix when no GL backend works."""
+        backend = getattr(getattr(self.mujoco, "GLContext", None), "__module__", "")
+        if backend == "mujoco.glfw" and not os.environ.get("DISPLAY"):
+            # mujoco picks its backend when first imported: imported before terl (or before
+            # MUJOCO_GL was set), it took GLFW, which needs a display; terl's MUJOCO_GL=egl
+            # came too late to count
+            raise RuntimeError(
+                "mujoco was imported with its GLFW backend, which needs a display, and "
+                "there is none: set MUJOCO_GL=egl before mujoco is first imported (in the "
+                f"shell, or at the top of the script), or import terl before mujoco; {GL_HELP}"
+            )
         try:
             renderer = self.mujoco.Renderer(self.model, height, width)
         except Exception as err:  # the GL error types differ per backend
