@@ -28,15 +28,16 @@ def seconds(call) -> tuple[float, object]:
 
 
 def rliable_iqm_interval(scores):
-    from rliable import library, metrics
+    """terl's interval (:func:`terl.analysis.stats._stratified_bootstrap`) with rliable's
+    ``aggregate_iqm`` as the statistic."""
+    from rliable import metrics
 
-    with S._reproducible_rliable():
-        point, interval = library.get_interval_estimates(
-            {"x": scores},
-            lambda x: np.array([metrics.aggregate_iqm(x)]),
-            reps=S.BOOTSTRAP_RESAMPLES,
-            random_state=np.random.RandomState(S.BOOTSTRAP_SEED),
-        )
+    point, interval = S._stratified_bootstrap(
+        {"x": scores},
+        lambda x: np.array([metrics.aggregate_iqm(x)]),
+        S.CONFIDENCE,
+        S.BOOTSTRAP_RESAMPLES,
+    )
     return point["x"][0], interval["x"][0, 0], interval["x"][1, 0]
 
 

@@ -94,11 +94,10 @@ def cli(*args):
     return SimpleNamespace(returncode=result.exit_code, stdout=result.stdout, stderr=result.stderr)
 
 
-def refuse_broken_loadgroup(config):
+def refuse_broken_loadgroup(config, workers):
     """pytest-xdist 3.8 under pytest 9.2 ignores every ``xdist_group`` mark
     (pytest-dev/pytest-xdist#1386): the Ray tests would then start clusters side by side and
-    module fixtures run once per worker.  Such a run is refused with the fix."""
-    workers = getattr(config.option, "numprocesses", None)
+    module fixtures run once per worker.  Such a run (``workers`` > 0) is refused with the fix."""
     if getattr(config.option, "dist", "no") != "loadgroup" or not workers:
         return
     import xdist
@@ -139,7 +138,7 @@ def pytest_configure(config):
     from terl._jit import REFERENCE
 
     workers = getattr(config.option, "numprocesses", None) or 0
-    refuse_broken_loadgroup(config)
+    refuse_broken_loadgroup(config, workers)
     if (
         os.environ.get("PYTEST_XDIST_WORKER")
         or REFERENCE

@@ -8,6 +8,7 @@ Stable-Baselines3 (``terl[baselines]``): CI runs them in its MuJoCo 3.3 venv, wh
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -321,6 +322,10 @@ def test_terl_run_metaworld_writes_continual_worlds_report(tmp_path):
     assert "Continual World metrics" in result.stdout
     for name in ("continual.csv", "continual_tasks.csv", "success.png"):
         assert (out / name).stat().st_size > 0
+    meta = json.loads((out / "run.json").read_text())
+    markdown = (out / "continual.md").read_text()  # the table with the run's own record
+    assert "| TERL | 2 |" in markdown and f"source_hash {meta['source_hash']}" in markdown
+    assert f"started {meta['started']}, finished {meta['finished']}" in markdown
     assert sorted(p.name for p in (out / "lanes").glob("*.parquet")) == [
         "EXP__seed0.parquet",
         "EXP__seed1.parquet",

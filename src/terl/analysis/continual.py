@@ -109,10 +109,15 @@ def _ordered(models) -> list[str]:
     return sorted(set(models), key=lambda m: (ORDER.index(m) if m in ORDER else len(ORDER), m))
 
 
+def _task_order(table: pa.Table, tasks=None) -> list[str]:
+    """``tasks`` (the config's order), else the table's tasks in order of first appearance."""
+    return list(tasks or dict.fromkeys(table.column("task").to_pylist()))
+
+
 def continual_values(table: pa.Table, tasks=None) -> tuple[list[str], list[str], dict]:
-    """(models, tasks, {(model, seed): lane_task_values}) of a run's table; ``tasks`` in the
-    config's order (default: their order of first appearance in the table)."""
-    tasks = list(tasks or dict.fromkeys(table.column("task").to_pylist()))
+    """(models, tasks, {(model, seed): lane_task_values}) of a run's table; ``tasks`` as in
+    :func:`_task_order`."""
+    tasks = _task_order(table, tasks)
     lanes = _lanes(table)
     values = {key: lane_task_values(lane, tasks) for key, lane in lanes.items()}
     return _ordered(m for m, _ in lanes), tasks, values
@@ -213,7 +218,7 @@ def seconds_per_step(lane_seconds: dict, table: pa.Table) -> dict:
 def success_curves(table: pa.Table, tasks=None) -> dict:
     """{(model, task): array (seeds, trials) of the success of task's learning trials in its
     own block, in order} (interleaved: that task's trials of the one block)."""
-    tasks = list(tasks or dict.fromkeys(table.column("task").to_pylist()))
+    tasks = _task_order(table, tasks)
     out = {}
     for (model, _seed), lane in sorted(_lanes(table).items(), key=lambda kv: kv[0][1]):
         for task in tasks:

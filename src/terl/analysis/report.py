@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..config import Config
-from ..experiments.store import load_results, previous_lane_seconds
+from ..experiments.store import load_results, run_record
 from .continual import (
     CRITERION,
     CRITERION_WINDOW,
@@ -144,7 +144,8 @@ def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Co
     ``success.png`` (success-rate curves per task) written into ``run_dir``."""
     sequential = config.experiment.schedule == "sequential"
     rows = continual_rows(table, sequential, config.tasks)
-    per_step = seconds_per_step(previous_lane_seconds(run_dir), table)
+    meta = run_record(run_dir)
+    per_step = seconds_per_step(meta.get("lane_seconds") or {}, table)
     console.print(continual_table(rows, per_step))
     console.print(
         f"trials to {CRITERION:g}: median over (seed, task) of the first learning trial at which "
@@ -171,7 +172,7 @@ def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Co
     )
     paths["continual_md"] = run_dir / "continual.md"
     paths["continual_md"].write_text(
-        continual_markdown(config, rows, per_step, per_task) + provenance(run_dir)
+        continual_markdown(config, rows, per_step, per_task) + provenance(meta)
     )
     return paths
 
@@ -215,13 +216,10 @@ def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_tas
     return "\n".join(lines) + "\n"
 
 
-def provenance(run_dir: Path) -> str:
-    """The run's own record (``run.json``): versions, revision, source hash, times."""
-    import json
-
-    try:
-        meta = json.loads((run_dir / "run.json").read_text())
-    except (OSError, ValueError):
+def provenance(meta: dict) -> str:
+    """A line of the run's own record (``run.json``, :func:`run_record`): versions,
+    revision, source hash, times; empty without one."""
+    if not meta:
         return ""
     keys = ("terl_version", "git_revision", "source_hash", "mujoco", "gymnasium", "numpy")
     parts = [f"{k} {meta[k]}" for k in keys if meta.get(k)]

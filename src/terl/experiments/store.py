@@ -516,12 +516,17 @@ def write_metadata(
     atomic_write(run_dir / "run.json", json.dumps(meta, indent=2).encode())
 
 
+def run_record(run_dir: Path) -> dict:
+    """An existing ``run.json`` (empty if there is none or it cannot be read)."""
+    try:
+        return json.loads((Path(run_dir) / "run.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
 def _recorded(run_dir: Path, key: str):
     """``key`` of an existing ``run.json``, or None."""
-    try:
-        return json.loads((Path(run_dir) / "run.json").read_text()).get(key)
-    except (OSError, ValueError):
-        return None
+    return run_record(run_dir).get(key)
 
 
 def previous_lane_seconds(run_dir: Path) -> dict:
