@@ -207,7 +207,12 @@ class OracleAgent:
         self.frozen_A, self.frozen_C = np.zeros(self.E, bool), np.zeros(self.E, bool)
         if self.gated and c["freeze_scope"] == "other_tasks":  # docs/spec.md §3.4, D8
             for k in range(self.K):
-                if k != task and self.trained[k]:
+                # D85: only a task that counts as learned (phi_k at most the rate) freezes
+                if (
+                    k != task
+                    and self.trained[k]
+                    and self.failure_rate[k] <= c["freeze_failure_rate"]
+                ):
                     gA, gC = self.priors(k)
                     self.frozen_A |= gA > c["freeze_threshold"]
                     self.frozen_C |= gC > c["freeze_threshold"]

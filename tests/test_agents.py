@@ -136,7 +136,7 @@ def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(crit
     gating[0, 3] = 0.07  # task 0 also uses expert 3 a little (prior 0.05)
     trained = np.array([True, True])
     frozen, tmp, g, usage = np.zeros(E, bool), np.zeros(E), np.zeros(E), np.zeros(E)
-    frozen_by_other_tasks(gating, trained, 1, 0.01, 0.9, tmp, frozen)
+    frozen_by_other_tasks(gating, trained, np.zeros(2), 1.0, 1, 0.01, 0.9, tmp, frozen)
     assert list(np.flatnonzero(frozen)) == [1]
     before_W, before_b, before_gating = W.copy(), b.copy(), gating.copy()
     source, copy = recruit_copy(W, b, gating, trained, 1, 0.01, 0.9, frozen, g, usage, tmp)
@@ -147,6 +147,21 @@ def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(crit
     np.testing.assert_array_equal(W[:, 1:], before_W[:, 1:])  # the frozen expert is untouched
     assert gating[1, 0] == before_gating[1, 1] and gating[1, 1] == before_gating[1, 0]
     np.testing.assert_array_equal(gating[0], before_gating[0])  # other tasks' gating untouched
+
+
+@pytest.mark.parametrize(
+    ("phi", "freezes"), [(0.0, True), (0.2, True), (0.21, False), (1.0, False)]
+)
+def test_only_a_learned_task_freezes_its_experts_for_others(phi, freezes):  # D85
+    from terl.kernel.equations import frozen_by_other_tasks
+
+    E = 6
+    frozen, tmp = np.zeros(E, bool), np.zeros(E)
+    failure_rate = np.array([phi, 0.9])  # task 1's own rate plays no part
+    frozen_by_other_tasks(
+        _settled(1, E), np.array([True, True]), failure_rate, 0.2, 1, 0.01, 0.9, tmp, frozen
+    )
+    assert list(np.flatnonzero(frozen)) == ([1] if freezes else [])
 
 
 def test_recruit_copy_needs_a_frozen_settled_expert():  # D37

@@ -251,6 +251,16 @@ def test_recruited_copies_match_the_oracle(model, variant):  # D37
     assert any(copied) == (config.agent.recruit_copy and model in ("TERL", "TERLs")), outcomes
 
 
+@pytest.mark.parametrize(("learned_rate", "freezes"), [(1.0, True), (0.3, False)])
+def test_only_a_learned_task_freezes_as_in_the_oracle(learned_rate, freezes):  # D85
+    """On D37's harness task 0 fails most of its trials (phi > 0.3): at
+    freeze_failure_rate 0.3 it freezes nothing for task 1, so no copy is made either."""
+    overrides = ("agent.failure_memory=0.4", f"agent.freeze_failure_rate={learned_rate}")
+    config, lane, oracle, _ = setup("TERL", ("reproduce", overrides), settled=True)
+    outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
+    assert any(froze) == freezes and any(copied) == freezes, outcomes
+
+
 @pytest.mark.slow
 def test_the_failure_rate_delays_the_copy():  # D39b
     first_copy = []

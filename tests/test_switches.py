@@ -44,6 +44,7 @@ CHANGES = {
     "baseline_rate": ("one", "EXP"),
     "failure_memory": (0.4, "TERL"),
     "recruit_failure_rate": (0.0, "TERL"),
+    "freeze_failure_rate": (0.0, "TERL"),
     "failure_exploration": (True, "SIM"),
     "failure_clock": (False, "EXP"),
     "gating_distance": ("plant", "TERL"),

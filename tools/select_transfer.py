@@ -1,19 +1,21 @@
-"""Choose the `reproduce` defaults of decision D75 (docs/decisions.md) by its rule.
+"""Choose the `reproduce` defaults of decision D75 or D85 (docs/decisions.md) by its rule.
 
-Runs (or resumes) one `terl sweep` per 2D test over the candidates of
-``tools/transfer_candidates.toml`` on the selection seeds (0-9), scores every candidate
-by the rule, prints the table and the ranking, and writes ``OUT/selection.json`` and
-``OUT/sensitivity.png`` (TERL - EXP per candidate and test, with 95% intervals).  The rule
-is fixed in decisions.md; this script only applies it.  The 3D check of the winner is
-a separate run (``terl run icub --set ...``), as the rule says.
+Runs (or resumes) one `terl sweep` per 2D test over the decision's candidates
+(``tools/transfer_candidates.toml``, D75; ``tools/freeze_candidates.toml``, D85) on the
+selection seeds (0-9), scores every candidate by D75's rule (D85 uses it unchanged), prints
+the table and the ranking, and writes ``OUT/selection.json`` and ``OUT/sensitivity.png``
+(TERL - EXP per candidate and test, with 95% intervals).  The rule is fixed in
+decisions.md; this script only applies it.  The 3D check of the winner is a separate run
+(``terl run icub --set ...``), as the rule says.
 
     python tools/select_transfer.py --out runs/select-d75
+    python tools/select_transfer.py --decision D85 --out runs/select-d85
     python tools/select_transfer.py --out runs/select-d75 --seeds 0-3   # a quick look
     python tools/select_transfer.py --out runs/select-d75 --write-docs  # + docs/figures/
 
-``--write-docs`` copies the sensitivity figure to ``docs/figures/d75_sensitivity.png`` and
-the scores to ``docs/d75_selection.json`` of this checkout (docs/results.md shows the
-figure).
+``--write-docs`` copies the sensitivity figure to ``docs/figures/d75_sensitivity.png``
+(``d85_...``) and the scores to ``docs/d75_selection.json`` (``d85_...``) of this checkout
+(docs/results.md shows the figures).
 """
 
 from __future__ import annotations
@@ -33,10 +35,14 @@ from terl.analysis.history import lock_ins
 from terl.analysis.stats import t_interval
 from terl.analysis.verdicts import table1
 from terl.experiments.protocols import parse_seeds
-from terl.studies.reproduce import SENSITIVITY_FIGURE
+from terl.studies.reproduce import SENSITIVITY_FIGURES
 from terl.studies.sweep import Sweep, grid_file_variants, run_sweeps
 
-GRID = Path(__file__).with_name("transfer_candidates.toml")
+#: decision -> its candidates (a `terl sweep` grid file)
+GRIDS = {
+    "D75": Path(__file__).with_name("transfer_candidates.toml"),
+    "D85": Path(__file__).with_name("freeze_candidates.toml"),
+}
 TESTS = ("same", "similar", "different", "six-tasks", "interleaved")
 #: D75's score: claim keys of the claims report, plus "no lock-in"
 SCORED = (
@@ -104,22 +110,22 @@ def differences(tables: dict) -> dict:
     return out
 
 
-def n_changed(variant) -> int:
-    base = dict(VARIANTS[0].fields)
+def n_changed(variant, variants) -> int:
+    base = dict(variants[0].fields)
     return sum(base.get(k) != v for k, v in variant.fields)
 
 
-def ranking(scores: dict) -> list[str]:
+def ranking(scores: dict, variants) -> list[str]:
     """D75: the admissible candidates, best first (score, claims held, lower TERL mean,
-    fewer fields changed from K0)."""
-    first = VARIANTS[0].name
+    fewer fields changed from the first candidate)."""
+    first = variants[0].name
     held_by_first = {k for k, v in scores[first]["fig5"].items() if v}
     admissible = [
         c
         for c in scores
         if not scores[c]["table1_mismatches"] and all(scores[c]["fig5"][k] for k in held_by_first)
     ]
-    changed = {v.name: n_changed(v) for v in VARIANTS}
+    changed = {v.name: n_changed(v, variants) for v in variants}
     return sorted(
         admissible,
         key=lambda c: (
@@ -131,7 +137,7 @@ def ranking(scores: dict) -> list[str]:
     )
 
 
-def sensitivity_figure(scores: dict, path: Path) -> None:
+def sensitivity_figure(scores: dict, path: Path, decision: str) -> None:
     fig, axes = plt.subplots(1, len(TESTS), figsize=(3.0 * len(TESTS), 3.2), sharey=False)
     names = list(scores)
     for ax, test in zip(axes, TESTS):
@@ -151,7 +157,7 @@ def sensitivity_figure(scores: dict, path: Path) -> None:
         ax.set_title(test)
         ax.set_xlabel("TERL − EXP [steps]")
     fig.suptitle(
-        "D75 candidates: TERL − EXP (second task's first 50 trials; six-task and "
+        f"{decision} candidates: TERL − EXP (second task's first 50 trials; six-task and "
         "interleaved: every trial), mean and 95% t interval over seeds",
         fontsize=9,
     )
@@ -160,12 +166,10 @@ def sensitivity_figure(scores: dict, path: Path) -> None:
     plt.close(fig)
 
 
-VARIANTS, BASELINE = grid_file_variants(GRID)
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--decision", choices=sorted(GRIDS), default="D75")
     parser.add_argument("--seeds", default="0-9")
     parser.add_argument("--workers", type=int)
     parser.add_argument(
@@ -175,18 +179,19 @@ def main():
     )
     args = parser.parse_args()
     seeds = parse_seeds(args.seeds)
+    variants, baseline = grid_file_variants(GRIDS[args.decision])
     sweeps = [
         (
-            Sweep(test, VARIANTS, "reproduce", tuple(seeds), MODELS, None, (), BASELINE),
+            Sweep(test, variants, "reproduce", tuple(seeds), MODELS, None, (), baseline),
             args.out / test,
         )
         for test in TESTS
     ]
     results = run_sweeps(sweeps, args.workers, label="select", summary=False)
     scores = {
-        v.name: score({test: results[args.out / test][v.name] for test in TESTS}) for v in VARIANTS
+        v.name: score({test: results[args.out / test][v.name] for test in TESTS}) for v in variants
     }
-    order = ranking(scores)
+    order = ranking(scores, variants)
     for name, s in scores.items():
         missed = [k for k, v in s["scored"].items() if not v]
         print(
@@ -196,16 +201,17 @@ def main():
             f"Fig. 5 {s['fig5']}"
         )
     print(f"ranking (admissible, best first): {order}")
-    sensitivity_figure(scores, args.out / "sensitivity.png")
+    sensitivity_figure(scores, args.out / "sensitivity.png", args.decision)
+    (args.out / "selection.json").write_text(
+        json.dumps({"seeds": list(seeds), "scores": scores, "ranking": order}, indent=2)
+    )
     if args.write_docs:
         import shutil
 
         docs = Path(__file__).resolve().parents[1] / "docs"
-        shutil.copy(args.out / "sensitivity.png", docs / "figures" / SENSITIVITY_FIGURE)
-        shutil.copy(args.out / "selection.json", docs / "d75_selection.json")
-    (args.out / "selection.json").write_text(
-        json.dumps({"seeds": list(seeds), "scores": scores, "ranking": order}, indent=2)
-    )
+        figure, _ = SENSITIVITY_FIGURES[args.decision]
+        shutil.copy(args.out / "sensitivity.png", docs / "figures" / figure)
+        shutil.copy(args.out / "selection.json", docs / f"{args.decision.lower()}_selection.json")
 
 
 if __name__ == "__main__":

@@ -317,6 +317,15 @@ class AgentConfig(_Section):
         "in [0, 1)",
         lambda x: 0 <= x < 1,
     )
+    freeze_failure_rate: float = param(
+        1.0,
+        "freeze_scope 'other_tasks': another task freezes its experts "
+        "(prior > freeze_threshold) only while its failure rate phi is at "
+        "most this, i.e. once it counts as learned (D85; 1 = any task with "
+        "learning trials)",
+        "in [0, 1]",
+        lambda x: 0 <= x <= 1,
+    )
     gating_distance: str = param(
         "unit",
         "units of eq. 14's distance ||a - a^A_e||: 'unit', "

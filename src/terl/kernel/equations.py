@@ -64,6 +64,7 @@ class AgentParams(NamedTuple):
     failure_exploration: bool  #: M shrinks to M (1 - phi_k) for task k (D62)
     failure_clock: bool  #: M shrinks by the task's run of failure-ended trials (D71)
     recruit_failure_rate: float  #: a copy needs the task's failure rate above this
+    freeze_failure_rate: float  #: another task freezes experts only at phi <= this (D85)
     baseline_rate: float  #: agent.baseline_rate resolved: SIM/EXP g^L of their one expert,
     #: 1 or eq. 17's rank-0 share
     external_features: bool  #: the caller writes f_t into the buffers (a user feature map)
@@ -423,12 +424,15 @@ def learning_responsibility(g, frozen, tie_rank, zeta, n_ranks, exclude_frozen, 
 
 
 @jit
-def frozen_by_other_tasks(gating, trained, task, kappa, threshold, tmp, out):
+def frozen_by_other_tasks(
+    gating, trained, failure_rate, learned_rate, task, kappa, threshold, tmp, out
+):
     """Sec. 2.3.7 as docs/spec.md §3.4: frozen if the prior for another trained task
-    > threshold."""
+    > threshold; D85: only a task whose failure rate is at most ``learned_rate`` (one that
+    counts as learned) freezes."""
     out[:] = False
     for k in range(gating.shape[0]):
-        if k == task or not trained[k]:
+        if k == task or not trained[k] or failure_rate[k] > learned_rate:
             continue
         prior(gating[k], kappa, tmp)
         for e in range(gating.shape[1]):
@@ -615,10 +619,26 @@ def begin_trial(agent, hp, task, learning, buf):
         # other tasks' gating rows do not change during this trial (eq. 16 and 21
         # touch only the current task's row), so the masks hold for the whole trial.
         frozen_by_other_tasks(
-            agent.W_AG, agent.trained, task, hp.kappa, hp.freeze_threshold, buf.tmp, buf.frozen_A
+            agent.W_AG,
+            agent.trained,
+            agent.failure_rate,
+            hp.freeze_failure_rate,
+            task,
+            hp.kappa,
+            hp.freeze_threshold,
+            buf.tmp,
+            buf.frozen_A,
         )
         frozen_by_other_tasks(
-            agent.W_CG, agent.trained, task, hp.kappa, hp.freeze_threshold, buf.tmp, buf.frozen_C
+            agent.W_CG,
+            agent.trained,
+            agent.failure_rate,
+            hp.freeze_failure_rate,
+            task,
+            hp.kappa,
+            hp.freeze_threshold,
+            buf.tmp,
+            buf.frozen_C,
         )
     if learning:
         agent.trained[task] = True

@@ -65,6 +65,7 @@ def agent_params(
         failure_exploration=cfg.failure_exploration,
         failure_clock=cfg.failure_clock,
         recruit_failure_rate=cfg.recruit_failure_rate,
+        freeze_failure_rate=cfg.freeze_failure_rate,
         baseline_rate=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
         external_features=external_features,
         gating_scale=gating_scale(cfg, action_span),
