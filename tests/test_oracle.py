@@ -56,7 +56,15 @@ VARIANTS = [
     ("reproduce", ("features.sigma2=2.0", "arm.B_s=0.3")),
 ]
 #: short trials with a large target so that learning trials end both ways; u decays early
-HARNESS = ("arm.timeout=60", "arm.reach_radius=0.06", "agent.exploitation_steps=20")
+#: (freezing acts within these few trials only under D8's reading, any task with a learning
+#: trial: the first task fails most of its short trials, so D85's default would not count it
+#: learned; test_only_a_learned_task_freezes_as_in_the_oracle tests D85)
+HARNESS = (
+    "arm.timeout=60",
+    "arm.reach_radius=0.06",
+    "agent.exploitation_steps=20",
+    "agent.freeze_failure_rate=1.0",
+)
 #: (task, learning) per trial: a second task (freezing by the first), a frozen trial
 SCHEDULE = [(0, True)] * 3 + [(1, True)] * 3 + [(0, False), (1, True)]
 WEIGHTS = ("W_A", "b_A", "W_C", "b_C", "W_AG", "W_CG")

@@ -52,11 +52,14 @@ CHANGES = {
 #: overrides that a change needs (a config that is refused otherwise)
 NEEDS = {"freeze_scope": ["agent.recruit_copy=false"]}
 #: changes tested on test_oracle's settled harness, where they act
-SETTLED = {"recruit_copy", "failure_memory", "recruit_failure_rate"}
+SETTLED = {"recruit_copy", "failure_memory", "recruit_failure_rate", "freeze_failure_rate"}
 #: changes that act only where trials end by an event without reward: tested on the iCub
 ICUB = {"failure_clock"}
 #: overrides of both runs (the base and the changed one) where the default would hide a change
-BOTH = {"recruit_copy": ["agent.failure_memory=1.0"]}  # a copy at the first failure
+BOTH = {
+    "recruit_copy": ["agent.failure_memory=1.0"],  # a copy at the first failure
+    "freeze_failure_rate": ["agent.failure_memory=0.4"],  # task 0 fails: no freeze at 0 (D85)
+}
 
 
 def short_run(model, overrides=(), settled=False):

@@ -318,11 +318,12 @@ class AgentConfig(_Section):
         lambda x: 0 <= x < 1,
     )
     freeze_failure_rate: float = param(
-        1.0,
+        0.2,
         "freeze_scope 'other_tasks': another task freezes its experts "
         "(prior > freeze_threshold) only while its failure rate phi is at "
         "most this, i.e. once it counts as learned (D85; 1 = any task with "
-        "learning trials)",
+        "learning trials, D8; no effect with freeze_scope 'current_task', as in "
+        "the paper preset)",
         "in [0, 1]",
         lambda x: 0 <= x <= 1,
     )
