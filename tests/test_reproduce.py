@@ -254,10 +254,11 @@ def test_ablate_smoke(tmp_path):
         "exploitation phase M (1 - phi) (decision 62 on)",
         "copies only while most trials fail (D39b's gate, before D75)",
         "eq. 14 in the plant's units, radians (D75's K1 + K2)",
+        "any task with a learning trial freezes (D8; D85 off)",
     ):
         assert f"| {variant} | similar |" in text and f"| {variant} | interleaved |" in text
     rows = json.loads((tmp_path / "ablation.json").read_text())
-    assert len(rows) == 26  # 13 variants x 2 tests
+    assert len(rows) == 28  # 14 variants x 2 tests
     assert all(
         "TERL_first50" in r and "SIM_forgetting" in r for r in rows if r["test"] == "similar"
     )
