@@ -114,7 +114,14 @@ def refuse_broken_loadgroup(config, workers):
 
 
 #: the compiled entry points tests/warmup.py's parts compile (Numba's cache index names)
-WARMED = ("planar.run_trials-", "icub.run_trials-", "steps.start-", "steps.step-")
+WARMED = (
+    "equations.agent_start-",
+    "equations.agent_step-",
+    "planar.run_trials-",
+    "icub.run_trials-",
+    "steps.start-",
+    "steps.step-",
+)
 
 
 def loops_are_cached() -> bool:
@@ -127,9 +134,10 @@ def loops_are_cached() -> bool:
 
 
 def pytest_configure(config):
-    """Under ``pytest -n N`` (N > 1): compile the trial loops before the workers start, side
-    by side in N processes (tests/warmup.py), so that no two workers compile the same loop;
-    nothing when the cache already holds them (:func:`loops_are_cached`)."""
+    """Under ``pytest -n N`` (N > 1): compile the agent and the trial loops before the
+    workers start, stage by stage and side by side in N processes (tests/warmup.py), so that
+    no two workers compile the same function; nothing when the cache already holds them
+    (:func:`loops_are_cached`)."""
     import subprocess
     import sys
     import time
@@ -147,16 +155,21 @@ def pytest_configure(config):
         or loops_are_cached()
     ):
         return
+    from warmup import STAGES
+
     script = Path(__file__).with_name("warmup.py")
-    queue, running = ["icub", "planar", "agent"], []  # the longest first
-    while queue or running:
-        while queue and len(running) < workers:
-            running.append(subprocess.Popen([sys.executable, str(script), queue.pop(0)]))
-        time.sleep(0.2)
-        for part in [p for p in running if p.poll() is not None]:
-            if part.returncode:
-                raise RuntimeError(f"tests/warmup.py {part.args[-1]} failed: see its output above")
-            running.remove(part)
+    for stage in STAGES:  # the longest first within a stage
+        queue, running = list(stage), []
+        while queue or running:
+            while queue and len(running) < workers:
+                running.append(subprocess.Popen([sys.executable, str(script), queue.pop(0)]))
+            time.sleep(0.2)
+            for part in [p for p in running if p.poll() is not None]:
+                if part.returncode:
+                    raise RuntimeError(
+                        f"tests/warmup.py {part.args[-1]} failed: see its output above"
+                    )
+                running.remove(part)
 
 
 def pytest_collection_modifyitems(items):

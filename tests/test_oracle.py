@@ -162,7 +162,20 @@ def dense_features(buf, row, n_features):
 
 
 def close(ours, theirs, what, t):
+    """``assert_allclose(ours, theirs, rtol=0, atol=TOL)``; checked first without it (~9000
+    comparisons per test, and its bookkeeping was most of the tests' time): anything that
+    is not plainly within TOL, same shape (nan, inf, a shape mismatch), goes to it."""
+    a, b = np.asarray(ours, dtype=float), np.asarray(theirs, dtype=float)
+    if a.shape == b.shape and bool(np.all(np.abs(a - b) <= TOL)):
+        return
     np.testing.assert_allclose(ours, theirs, rtol=0, atol=TOL, err_msg=f"{what} at step {t}")
+
+
+def same(ours, theirs, what):
+    """``assert_array_equal``, checked first without it (as :func:`close`)."""
+    if np.shape(ours) == np.shape(theirs) and np.array_equal(ours, theirs):
+        return
+    np.testing.assert_array_equal(ours, theirs, err_msg=what)
 
 
 def compare_step(lane, oracle, t, row, ended, learning, gated):
@@ -184,8 +197,8 @@ def compare_step(lane, oracle, t, row, ended, learning, gated):
         if gated:
             close(buf.h_A[row], rec["h_A"], "actor posterior (eq. 15)", t)
             close(buf.h_C, rec["h_C"], "critic posterior (eq. 20)", t)
-            np.testing.assert_array_equal(buf.frozen_A, oracle.frozen_A, err_msg=f"frozen, {t}")
-            np.testing.assert_array_equal(buf.frozen_C, oracle.frozen_C, err_msg=f"frozen, {t}")
+            same(buf.frozen_A, oracle.frozen_A, f"frozen, {t}")
+            same(buf.frozen_C, oracle.frozen_C, f"frozen, {t}")
         close(buf.g_LA, rec["g_LA"], "actor learning responsibility (eq. 17)", t)
         close(buf.g_LC, rec["g_LC"], "critic learning responsibility (eq. 17)", t)
     for name in WEIGHTS:

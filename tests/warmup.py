@@ -1,10 +1,12 @@
 """Compile (or load from the cache) what the tests run, one part per process:
-``python tests/warmup.py planar|icub|agent``.
+``python tests/warmup.py start|step|planar|icub|agent``.
 
-Numba compiles each trial loop once per machine and source (:mod:`terl._jit`); a loop
-that inlines the whole agent takes a minute or more.  Under ``pytest -n 2`` both workers
-would otherwise compile the same loop at once; ``conftest.py`` runs the parts side by side
-before the workers start.  Each part runs a few trials of the path it compiles."""
+Numba compiles each function once per machine and source (:mod:`terl._jit`).  The
+agent's two per-step functions take most of it (``agent_step`` ~45 s, ``agent_start``
+~20 s on one core here) and every trial loop calls them (D86), so ``conftest.py`` compiles
+them first, side by side (parts ``start`` and ``step``), then the loops that load them
+from the cache (``planar``, ``icub``, ``agent``), so that no two pytest workers compile
+the same function at once.  The loops' parts run a few trials of the path they compile."""
 
 import sys
 
@@ -53,7 +55,35 @@ def agent():
     )
 
 
-PARTS = {"planar": planar, "icub": icub, "agent": agent}
+def public_agent():
+    import gymnasium as gym
+
+    from terl import TERL
+
+    env = gym.make("terl/PlanarArmReach-v0")
+    return TERL(env.observation_space, env.action_space, n_tasks=2, seed=0)
+
+
+def start():
+    """``agent_start`` through its compiled entry point (:mod:`terl.engine.steps`)."""
+    from terl.engine import steps
+
+    a = public_agent()
+    steps.compiled_entry(steps.start, (a.state, a.hp, a.grid, 0, True, a.buf, a.rng))
+
+
+def step():
+    """``agent_step`` through its compiled entry point."""
+    from terl.engine import steps
+
+    a = public_agent()
+    head = (a.state, a.hp, a.grid, 0, True, a.buf, a.rng)
+    steps.compiled_entry(steps.step, (*head, 1, 1, 0.0, False, False, 0.0, a._trace))
+
+
+PARTS = {"start": start, "step": step, "planar": planar, "icub": icub, "agent": agent}
+#: the order of compilation: the parts of a stage side by side, a stage after the one before
+STAGES = (("step", "start"), ("icub", "planar", "agent"))
 
 if __name__ == "__main__":
     PARTS[sys.argv[1]]()

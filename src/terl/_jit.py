@@ -5,8 +5,9 @@ NumPy arrays, and decorated with :func:`jit`.  By default the decorator compiles
 it with Numba (``cache=True``, so the CLI and the tests pay for compilation
 once per machine and source version).  The cache directory is named by a hash
 of the source of every module compiled code can reach (:func:`terl._source.numba_cache_dir`,
-D84): Numba alone keys a cached function on its own file, so a loop that inlines the agent
-would otherwise keep the old agent after ``kernel/equations.py`` changed.  With the
+D84): Numba alone keys a cached function on its own file, and a cached loop holds the
+machine code of the agent it calls, so it would otherwise keep the old agent after
+``kernel/equations.py`` changed.  With the
 environment variable ``TERL_REFERENCE=1`` set before :mod:`terl` is imported,
 the decorator returns the function untouched: the very same code then runs as
 an (about 1000x slower) NumPy reference, which the tests compare against the
@@ -35,7 +36,11 @@ def jit(function=None, *, inline=False, nrt=True):
     ``inline=True`` inlines it into its callers at Numba-IR level: used for the
     functions that take the agent's tuples of arrays, whose by-value passing
     (and reference counting of every array) would otherwise cost more than the
-    arithmetic of a step.
+    arithmetic of a step.  Numba copies the inlined IR at every call site, nested
+    inlining included, which is most of a compilation's time; so the two per-step
+    functions every loop calls, ``agent_start`` and ``agent_step``, are not inlined
+    (D86): each is compiled once, loaded from the cache by every loop, and called once
+    per step.
 
     ``nrt=False`` compiles without Numba's reference-counting runtime (D68): for
     the compiled trial loops, which only read and write arrays their caller owns.  Inlined

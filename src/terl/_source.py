@@ -1,8 +1,8 @@
 """What identifies the code that produced a result: a hash of the package's source.
 
 Git revisions miss uncommitted edits, and Numba's cache keys each compiled
-function on its *own* file only, so a function that inlines another module's
-functions (the planar trial loop inlines the agent) would keep running stale
+function on its *own* file only, so a function that inlines or calls another module's
+functions (the planar trial loop calls the agent) would keep running stale
 machine code after that module changed.  :func:`source_hash` covers every
 Python file of the package and every run records it (``run.json``); the Numba
 cache lives in a directory named by :func:`compiled_source_hash`, the hash of the

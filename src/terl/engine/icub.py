@@ -3,7 +3,8 @@
 :func:`run_trials` is the counterpart of :func:`terl.engine.planar.run_trials`: the
 plant is the scene's compiled control step (:func:`terl.envs.icub.scene_step`, which
 calls MuJoCo's C library), the agent the same per-step functions the planar loop
-inlines (:func:`terl.kernel.equations.agent_start`, :func:`terl.kernel.equations.agent_step`).
+calls (:func:`terl.kernel.equations.agent_start`, :func:`terl.kernel.equations.agent_step`;
+compiled once for every loop, D86).
 """
 
 from __future__ import annotations

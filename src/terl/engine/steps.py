@@ -1,7 +1,8 @@
 """The compiled entry points of one agent step, for the trial loops that step their plant
 from Python (any Gymnasium environment) and for the public agent
 :class:`terl.TERL`: thin wrappers of :func:`terl.kernel.equations.agent_start` and
-:func:`terl.kernel.equations.agent_step`, the functions the compiled planar loop inlines."""
+:func:`terl.kernel.equations.agent_step`, the functions the compiled planar and iCub loops call
+(compiled once for all of them, D86)."""
 
 from __future__ import annotations
 

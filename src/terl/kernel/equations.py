@@ -704,7 +704,7 @@ NONFINITE_QUANTITY = {
 }
 
 
-@jit(inline=True)
+@jit(nrt=False)  # D86: compiled once and called by every trial loop, not inlined into each
 def agent_start(agent, hp, grid, task, learning, buf, rng_agent):
     """Step 0 of a trial on the posture in ``buf.theta``: the first action into ``buf.a[0]``.
 
@@ -721,7 +721,7 @@ def agent_start(agent, hp, grid, task, learning, buf, rng_agent):
     return hp.v
 
 
-@jit(inline=True)
+@jit(nrt=False)  # D86, as agent_start
 def agent_step(agent, hp, grid, task, learning, buf, rng_agent, t, cur, r, ended, timed_out, u):
     """Step t >= 1, after the plant executed ``buf.a[1 - cur]`` and ``buf.theta`` holds s_t.
 
