@@ -3,10 +3,12 @@ summary: one call each on a (10 seeds, 6 tasks) score matrix, at the package's r
 
     python benchmarks/stats.py [--json]
 
-* ``iqm_interval_s``: the IQM with its stratified-bootstrap interval (2000 resamples);
-* ``rliable_iqm_interval_s``: the same interval with rliable's own ``aggregate_iqm``
-  (``scipy.stats.trim_mean``) as the statistic, as terl computed it before; the two
-  intervals must be equal to the bit, and the script fails if they are not;
+* ``iqm_interval_s``: the IQM with its stratified-bootstrap interval (2000 resamples,
+  vectorised, D87);
+* ``rliable_iqm_interval_s``: the same interval from rliable itself (its bootstrap, with
+  ``aggregate_iqm``, ``scipy.stats.trim_mean``, as the statistic), as terl computed it
+  before; the two intervals must be equal to the bit, and the script fails if they are not
+  (rliable is in the test extra);
 * ``probability_of_improvement_s`` and ``performance_profile_s`` (20 thresholds).
 """
 
@@ -28,16 +30,25 @@ def seconds(call) -> tuple[float, object]:
 
 
 def rliable_iqm_interval(scores):
-    """terl's interval (:func:`terl.analysis.stats._stratified_bootstrap`) with rliable's
-    ``aggregate_iqm`` as the statistic."""
-    from rliable import metrics
+    """rliable's own interval: its stratified bootstrap with its ``aggregate_iqm``, the
+    global generator seeded as terl seeded it before D87 (rliable 1.2 draws from it)."""
+    import warnings
 
-    point, interval = S._stratified_bootstrap(
-        {"x": scores},
-        lambda x: np.array([metrics.aggregate_iqm(x)]),
-        S.CONFIDENCE,
-        S.BOOTSTRAP_RESAMPLES,
-    )
+    from rliable import library, metrics
+
+    saved = np.random.get_state()
+    np.random.seed(S.BOOTSTRAP_SEED)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            point, interval = library.get_interval_estimates(
+                {"x": scores},
+                lambda x: np.array([metrics.aggregate_iqm(x)]),
+                reps=S.BOOTSTRAP_RESAMPLES,
+                random_state=np.random.RandomState(S.BOOTSTRAP_SEED),
+            )
+    finally:
+        np.random.set_state(saved)
     return point["x"][0], interval["x"][0, 0], interval["x"][1, 0]
 
 
@@ -47,7 +58,7 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(0)
     x, y = rng.normal(100, 20, (10, 6)), rng.normal(110, 20, (10, 6))
-    S.iqm_interval(x[:3], resamples=10)  # import rliable and arch once
+    rliable_iqm_interval(x[:3])  # import rliable and arch once
     out = {}
     out["iqm_interval_s"], ours = seconds(lambda: S.iqm_interval(x))
     out["rliable_iqm_interval_s"], theirs = seconds(lambda: rliable_iqm_interval(x))

@@ -1,13 +1,14 @@
 """Compiled code can never be stale: an edit of any module compiled code can reach changes
 the results (D84).
 
-Numba keys a cached function on its own file, and compiled functions inline functions of
-other files: the planar trial loop (engine/planar.py) inlines the agent
-(kernel/equations.py).  Before the cache was keyed on the whole package's source, editing
-the agent silently reran the old machine code.  This test edits a copy of the package as
-a user would, on the smallest such pair (so that it compiles in seconds, not minutes):
-the planar arm's ``hand_position`` (envs/planar_arm.py) inlines ``forward_kinematics``
-(kinematics.py); the trial loop's inlining of the agent is the same mechanism.
+Numba keys a cached function on its own file, and a cached function holds the machine code
+of the functions of other files it inlines or calls: the planar trial loop
+(engine/planar.py) calls the agent's step (kernel/equations.py, D86).  Before the cache was
+keyed on the whole package's source, editing the agent silently reran the old machine code.
+This test edits a copy of the package as a user would, on the smallest such pair (so that
+it compiles in seconds, not minutes): the planar arm's ``hand_position``
+(envs/planar_arm.py) inlines ``forward_kinematics`` (kinematics.py); the trial loop's
+cached copy of the agent's step is the same staleness.
 """
 
 import json

@@ -629,6 +629,7 @@ def test_the_git_revision_takes_no_lock_in_the_users_checkout(monkeypatch):
         return real(args, **kwargs)
 
     monkeypatch.setattr(store.subprocess, "run", spy)
+    store.git_revision.cache_clear()  # read once per process: read it again here
     revision = store.git_revision()
     expected = ["rev-parse"] if revision == "unknown" else ["rev-parse", "status"]  # no checkout
     assert [args[1] for args, _ in calls] == expected

@@ -209,3 +209,53 @@ def test_lanes_longest_first_orders_by_trials_times_experts():
         (0, "SIM", 0),
         (0, "SIM", 1),
     ]
+
+
+def test_an_empty_cache_compiles_the_agents_step_first_side_by_side(monkeypatch):  # D86
+    import concurrent.futures
+
+    import terl.experiments.runner as runner
+
+    class Pool:  # runs each submission here, recording it
+        def __init__(self):
+            self.calls = []
+
+        def submit(self, fn, *args):
+            self.calls.append((fn.__name__, args[1]))
+            future = concurrent.futures.Future()
+            future.set_result(None)
+            return future
+
+    def job(models):
+        config = make_config("similar", seeds=[3], models=models)
+        return runner._Job(config, None, "x", started="now", todo=[(m, 3) for m in models])
+
+    said = []
+    for compiled, models, expected in [
+        (
+            False,
+            ["SIM", "TERL"],
+            [("_compile_agent_step", "step"), ("_compile_agent_step", "start")],
+        ),
+        (True, ["SIM", "TERL"], []),  # the cache holds them: nothing
+    ]:
+        monkeypatch.setattr(runner, "agent_step_is_compiled", lambda c=compiled: c)
+        pool = Pool()
+        runner._compile_first(pool, [job(models)], said.append)
+        assert pool.calls == expected
+    assert len(said) == 1 and "compiling" in said[0]
+    # what a worker runs: the entry point of the lane's own types
+    calls = []
+    monkeypatch.setattr(runner, "compile_agent_step", lambda name, *a: calls.append((name, a)))
+    runner._compile_agent_step(make_config("similar", seeds=[3], models=["EXP"]).to_dict(), "step")
+    assert calls[0][0] == "step" and calls[0][1][0].W_A.shape == (441, 2, 2)  # EXP: 2 experts
+
+
+@pytest.mark.slow
+def test_a_pool_on_an_empty_cache_says_it_compiles_first(tiny_config, monkeypatch, capsys):  # D86
+    import terl.experiments.runner as runner
+
+    monkeypatch.setattr(runner, "agent_step_is_compiled", lambda: False)  # in this process
+    table = run_experiment(tiny_config, workers=2, progress=True)
+    assert "compiling the agent's step" in capsys.readouterr().out
+    assert tables_equal(table, run_experiment(tiny_config, workers=1, progress=False))

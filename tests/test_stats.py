@@ -81,13 +81,44 @@ def test_iqm_interval_is_stratified_and_reproducible():
     assert 30 < low and high < 70
     state = np.random.get_state()[1].copy()
     assert S.iqm_interval(scores) == (point, low, high)
-    assert np.array_equal(np.random.get_state()[1], state)  # the global generator is restored
+    assert np.array_equal(np.random.get_state()[1], state)  # the global generator is untouched
+
+
+def rliables_interval(score_dict, func, reps, **kwargs):
+    """rliable's own ``get_interval_estimates`` as the package called it before D87: the
+    global generator seeded with BOOTSTRAP_SEED (rliable 1.2 draws from it), restored after."""
+    import warnings
+
+    from rliable import library
+
+    saved = np.random.get_state()
+    np.random.seed(S.BOOTSTRAP_SEED)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            if "taus" in kwargs:
+                return library.create_performance_profile(
+                    score_dict, kwargs["taus"], reps=reps, confidence_interval_size=0.95
+                )
+            return library.get_interval_estimates(
+                score_dict, func, reps=reps, random_state=np.random.RandomState(S.BOOTSTRAP_SEED)
+            )
+    finally:
+        np.random.set_state(saved)
+
+
+#: score matrices (runs, tasks): normal, integer (many ties) and rounded exponential scores
+def score_cases(rng):
+    for runs, tasks in [(2, 1), (3, 2), (7, 3), (10, 6), (13, 1)]:
+        yield rng.normal(100, 30, (runs, tasks))
+        yield rng.integers(50, 60, (runs, tasks)).astype(float)
+        yield np.round(rng.exponential(50, (runs, tasks)))
 
 
 def test_iqm_and_its_interval_are_rliables_to_the_bit():
-    # the IQM is computed without scipy's per-call overhead: it must stay rliable's
-    # aggregate_iqm (scipy's trim_mean), bit for bit, ties, integers and nan included
-    from rliable import library, metrics
+    # the IQM is computed without scipy's per-call overhead and its bootstrap vectorised
+    # (D87): both must stay rliable's, bit for bit, ties, integers and nan included
+    from rliable import metrics
 
     rng = np.random.default_rng(11)
     for runs, tasks in [(1, 1), (3, 1), (4, 4), (7, 3), (10, 6), (13, 2)]:
@@ -97,16 +128,38 @@ def test_iqm_and_its_interval_are_rliables_to_the_bit():
         ):
             assert S.iqm(scores) == metrics.aggregate_iqm(scores)
     assert np.isnan(S.iqm(np.array([[1.0, np.nan, 3.0, 4.0]])))
-    scores = rng.normal(0, 1, (10, 3))
-    with S._reproducible_rliable():  # rliable's own interval, with rliable's own IQM
-        point, interval = library.get_interval_estimates(
-            {"x": scores},
-            lambda x: np.array([metrics.aggregate_iqm(x)]),
-            reps=300,
-            random_state=np.random.RandomState(S.BOOTSTRAP_SEED),
+    for scores in score_cases(rng):
+        point, interval = rliables_interval(
+            {"x": scores}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=300
         )
-    ours = S.iqm_interval(scores, resamples=300)
-    assert ours == (point["x"][0], interval["x"][0, 0], interval["x"][1, 0])
+        ours = S.iqm_interval(scores, resamples=300)
+        assert ours == (point["x"][0], interval["x"][0, 0], interval["x"][1, 0]), scores.shape
+
+
+def test_the_improvement_interval_is_rliables_to_the_bit():
+    # rliable's StratifiedIndependentBootstrap around the pair count of one resample (the
+    # statistic test_probability_of_improvement_is_rliables checks against rliable's own)
+    def pair_count(x, y):
+        greater = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
+        ties = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
+        return float(np.mean(greater + ties / 2))
+
+    rng = np.random.default_rng(12)
+    for x in score_cases(rng):
+        y = np.round(rng.normal(100, 30, (rng.integers(2, 9), x.shape[1])))  # other run counts
+        _, interval = rliables_interval({"xy": (-x, -y)}, pair_count, reps=300)
+        point, low, high = S.probability_of_improvement(x, y, resamples=300)
+        assert (point, low, high) == (pair_count(-x, -y), *np.ravel(interval["xy"]))
+
+
+def test_the_performance_profile_is_rliables_to_the_bit():
+    rng = np.random.default_rng(13)
+    for scores in score_cases(rng):
+        taus = np.linspace(scores.min(), scores.max(), 12)
+        profile, interval = rliables_interval({"x": -scores}, None, reps=200, taus=-taus)
+        fraction, low, high = S.performance_profile(scores, taus, resamples=200)
+        assert np.array_equal(fraction, profile["x"])
+        assert np.array_equal(low, interval["x"][0]) and np.array_equal(high, interval["x"][1])
 
 
 def test_probability_of_improvement_by_hand():

@@ -116,12 +116,12 @@ def test_a_grid_file_gives_named_variants(tmp_path):
 def test_sweep_local_and_ray_give_identical_lanes(tmp_path, monkeypatch):
     import ray  # the ray extra: only this test needs it (the test extra installs it)
 
-    sweep = small_sweep(grid=("agent.zeta=3,6",))
-    run_sweeps([(sweep, tmp_path / "local")], workers=2, progress=False)
+    sweep = small_sweep(grid=("agent.zeta=3,6",))  # lanes only: the summary is tested below
+    run_sweeps([(sweep, tmp_path / "local")], workers=2, progress=False, summary=False)
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray.init(num_cpus=2, include_dashboard=False)
     try:
-        run_sweeps([(sweep, tmp_path / "ray")], progress=False, executor="ray")
+        run_sweeps([(sweep, tmp_path / "ray")], progress=False, executor="ray", summary=False)
     finally:
         ray.shutdown()
     local, remote = lanes(tmp_path / "local", sweep), lanes(tmp_path / "ray", sweep)
@@ -142,8 +142,8 @@ def test_sweep_local_and_ray_give_identical_lanes(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_an_interrupted_sweep_resumes_to_the_same_lanes(tmp_path, monkeypatch):
-    sweep = small_sweep(grid=("agent.zeta=3,6",))
-    run_sweeps([(sweep, tmp_path / "whole")], workers=1, progress=False)
+    sweep = small_sweep(grid=("agent.zeta=3,6",))  # lanes only: the summary is tested below
+    run_sweeps([(sweep, tmp_path / "whole")], workers=1, progress=False, summary=False)
     real, calls = runner._run_and_store, []
 
     def lane_key(config, model, seed, *rest):
@@ -157,7 +157,7 @@ def test_an_interrupted_sweep_resumes_to_the_same_lanes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(runner, "_run_and_store", interrupted_after_three)
     with pytest.raises(KeyboardInterrupt):
-        run_sweeps([(sweep, tmp_path / "cut")], workers=1, progress=False)
+        run_sweeps([(sweep, tmp_path / "cut")], workers=1, progress=False, summary=False)
     done = sorted((tmp_path / "cut").rglob("lanes/*.parquet"))
     assert len(done) == 3  # what finished before the interruption is on disk
     monkeypatch.setattr(runner, "_run_and_store", real)
@@ -165,12 +165,12 @@ def test_an_interrupted_sweep_resumes_to_the_same_lanes(tmp_path, monkeypatch):
     monkeypatch.setattr(
         runner, "_run_and_store", lambda *a, **k: ran.append(lane_key(*a)) or real(*a, **k)
     )
-    run_sweeps([(sweep, tmp_path / "cut")], workers=1, progress=False)
+    run_sweeps([(sweep, tmp_path / "cut")], workers=1, progress=False, summary=False)
     assert len(ran) == 8 - 3 and not set(ran) & set(calls)  # only the lanes not finished
     whole, cut = lanes(tmp_path / "whole", sweep), lanes(tmp_path / "cut", sweep)
     assert all(tables_equal(whole[k], cut[k]) for k in whole)
     ran.clear()
-    run_sweeps([(sweep, tmp_path / "cut")], workers=1, progress=False)
+    run_sweeps([(sweep, tmp_path / "cut")], workers=1, progress=False, summary=False)
     assert ran == []  # a finished sweep runs nothing again
 
 
@@ -198,7 +198,7 @@ def test_a_changed_sweep_is_refused_unless_it_only_adds_variants(tmp_path):
 def test_a_failing_lane_is_reported_with_its_variant_and_seed(tmp_path):
     sweep = small_sweep(grid=("agent.eta_critic=0.5,1e308",), seeds=(0, 1), models=("SIM",))
     with pytest.raises(LaneErrors) as err:
-        run_sweeps([(sweep, tmp_path)], workers=2, progress=False)
+        run_sweeps([(sweep, tmp_path)], workers=2, progress=False, summary=False)
     assert len(err.value.errors) == 2
     assert all("variant eta_critic=1e+308: SIM seed" in e for e in err.value.errors)
     assert lane_path(variant_dir(tmp_path, "eta_critic=0.5"), "SIM", 1).exists()

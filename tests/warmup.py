@@ -66,19 +66,18 @@ def public_agent():
 
 def start():
     """``agent_start`` through its compiled entry point (:mod:`terl.engine.steps`)."""
-    from terl.engine import steps
+    from terl.engine.steps import compile_agent_step
 
     a = public_agent()
-    steps.compiled_entry(steps.start, (a.state, a.hp, a.grid, 0, True, a.buf, a.rng))
+    compile_agent_step("start", a.state, a.hp, a.grid, a.buf, a.rng)
 
 
 def step():
     """``agent_step`` through its compiled entry point."""
-    from terl.engine import steps
+    from terl.engine.steps import compile_agent_step
 
     a = public_agent()
-    head = (a.state, a.hp, a.grid, 0, True, a.buf, a.rng)
-    steps.compiled_entry(steps.step, (*head, 1, 1, 0.0, False, False, 0.0, a._trace))
+    compile_agent_step("step", a.state, a.hp, a.grid, a.buf, a.rng)
 
 
 PARTS = {"start": start, "step": step, "planar": planar, "icub": icub, "agent": agent}

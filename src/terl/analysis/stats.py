@@ -8,20 +8,19 @@
   Fig. 9, the iCub table): the mean with a BCa bootstrap 95% interval
   (``scipy.stats.bootstrap``; :func:`bootstrap_interval`).
 * **Aggregates across tasks and variants** (``terl sweep``): the interquartile mean with
-  a stratified-bootstrap 95% interval (:func:`iqm_interval`) and the probability of
-  improvement (:func:`probability_of_improvement`), from ``rliable`` (Agarwal et al.,
-  NeurIPS 2021), and performance profiles (:func:`performance_profile`).  Score
-  matrices are (runs, tasks): runs are seeds, tasks the strata.
+  a stratified-bootstrap 95% interval (:func:`iqm_interval`), the probability of
+  improvement (:func:`probability_of_improvement`) and performance profiles
+  (:func:`performance_profile`), as ``rliable`` 1.2 (Agarwal et al., NeurIPS 2021)
+  computes them, bit for bit, but over all resamples at once (D87; ``tests/test_stats.py``
+  checks them against rliable).  Score matrices are (runs, tasks): runs are seeds, tasks
+  the strata.
 
 Every bootstrap uses a fixed seed (:data:`BOOTSTRAP_SEED`), so a report is the same
-each time it is drawn.  Reaching times and forgetting are lower-is-better; the
+each time it is drawn; none touches NumPy's global generator.  Reaching times and forgetting are lower-is-better; the
 probability of improvement is oriented accordingly (``lower_is_better``).
 """
 
 from __future__ import annotations
-
-import contextlib
-import warnings
 
 import numpy as np
 from scipy import stats as _scipy
@@ -98,56 +97,50 @@ def _score_matrix(scores) -> np.ndarray:
     return scores
 
 
-def _rliable():
-    from rliable import library  # imported when used: ~2 s
-
-    return library
-
-
-@contextlib.contextmanager
-def _reproducible_rliable():
-    """rliable, reproducibly.
-
-    rliable 1.2 draws its stratified resamples from NumPy's *global* generator
-    (``np.random.choice`` in ``StratifiedBootstrap.update_indices``) whatever
-    ``random_state`` it is given, so the global generator is seeded with
-    :data:`BOOTSTRAP_SEED` for the call and its previous state restored after.  The
-    ``random_state`` it hands arch is deprecated there (arch 7); that warning is not the
-    user's."""
-    saved = np.random.get_state()
-    try:
-        np.random.seed(BOOTSTRAP_SEED)
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-            yield
-    finally:
-        np.random.set_state(saved)
+def _run_indices(n_runs: int, n_tasks: int, reps: int, state) -> np.ndarray:
+    """(reps, runs, tasks) run indices: rliable 1.2's ``StratifiedBootstrap.update_indices``
+    (``np.random.choice(runs, (runs, tasks))`` per resample, each task a stratum), all
+    resamples in one draw (the same stream: MT19937's legacy ``choice``)."""
+    return state.choice(n_runs, (reps, n_runs, n_tasks), replace=True)
 
 
-def _stratified_bootstrap(score_dict, func, level, resamples):
-    """rliable's ``get_interval_estimates`` with the fixed seed."""
-    library = _rliable()
-    with _reproducible_rliable():
-        return library.get_interval_estimates(
-            score_dict,
-            func,
-            reps=resamples,
-            confidence_interval_size=level,
-            random_state=np.random.RandomState(BOOTSTRAP_SEED),
-        )
+def _resampled(scores: np.ndarray, runs: np.ndarray) -> np.ndarray:
+    """(reps, runs, tasks): ``scores[runs[r, i, j], j]``, rliable's resampled matrices."""
+    return scores[runs, np.arange(scores.shape[1])]
+
+
+def _percentile_interval(results: np.ndarray, level: float) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) per column of the (reps, k) bootstrap estimates: arch 7's
+    ``conf_int(method="percentile")``, the same percentiles column by column."""
+    alpha = (1.0 - level) / 2
+    bounds = [100 * alpha, 100 * (1.0 - alpha)]
+    low, high = np.zeros(results.shape[1]), np.zeros(results.shape[1])
+    for i in range(results.shape[1]):
+        low[i], high[i] = np.percentile(results[:, i], bounds)
+    return low, high
 
 
 def _aggregate_iqm(scores: np.ndarray) -> float:
     """rliable's ``aggregate_iqm`` (``scipy.stats.trim_mean(scores, 0.25, axis=None)``),
     computed as ``trim_mean`` computes it (the same partition, slice and mean, so the same
-    bits) without scipy's per-call argument handling: the bootstrap calls it once per
-    resample, and that handling was ~95 % of a sweep summary's time."""
+    bits) without scipy's per-call argument handling (~95 % of a sweep summary's time when
+    the bootstrap called it once per resample; :func:`_iqm_rows` now does all at once)."""
     flat = np.ravel(scores).astype(float, copy=False)
     if np.isnan(flat).any():  # trim_mean's nan_policy="propagate"
         return float("nan")
     low = int(0.25 * flat.size)
     high = flat.size - low
     return float(np.mean(np.partition(flat, (low, high - 1))[low:high]))
+
+
+def _iqm_rows(flat: np.ndarray) -> np.ndarray:
+    """:func:`_aggregate_iqm` of every row of a (reps, n) array: the same partition, slice
+    and mean per row, so the same bits."""
+    low = int(0.25 * flat.shape[1])
+    high = flat.shape[1] - low
+    out = np.mean(np.partition(flat, (low, high - 1), axis=1)[:, low:high], axis=1)
+    out[np.isnan(flat).any(axis=1)] = np.nan
+    return out
 
 
 def iqm(scores) -> float:
@@ -163,18 +156,20 @@ def iqm_interval(
     scores = _score_matrix(scores)
     if scores.shape[0] < 2:
         return _aggregate_iqm(scores), float("nan"), float("nan")
-    point, interval = _stratified_bootstrap(
-        {"x": scores}, lambda x: np.array([_aggregate_iqm(x)]), level, resamples
-    )
-    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
+    state = np.random.RandomState(BOOTSTRAP_SEED)
+    runs = _run_indices(*scores.shape, resamples, state)
+    results = _iqm_rows(_resampled(scores, runs).reshape(resamples, -1))
+    low, high = _percentile_interval(results[:, None], level)
+    return _aggregate_iqm(scores), float(low[0]), float(high[0])
 
 
-def _improvement(x: np.ndarray, y: np.ndarray) -> float:
+def _improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """P(X > Y) + P(X = Y) / 2 per task, averaged over tasks: rliable's
-    ``probability_of_improvement`` (the Mann-Whitney U over n_x n_y), by counting pairs."""
-    greater = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
-    ties = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
-    return float(np.mean(greater + ties / 2))
+    ``probability_of_improvement`` (the Mann-Whitney U over n_x n_y), by counting pairs;
+    of each resample r of (reps, runs, tasks) arrays ``x`` and ``y``."""
+    greater = (x[:, :, None, :] > y[:, None, :, :]).mean(axis=(1, 2))
+    ties = (x[:, :, None, :] == y[:, None, :, :]).mean(axis=(1, 2))
+    return np.mean(greater + ties / 2, axis=1)
 
 
 def probability_of_improvement(
@@ -192,12 +187,19 @@ def probability_of_improvement(
         raise ValueError(f"x has {x.shape[1]} tasks, y {y.shape[1]}: they must be the same")
     if lower_is_better:
         x, y = -x, -y
-    point = _improvement(x, y)
+    point = float(_improvement(x[None], y[None])[0])
     if min(x.shape[0], y.shape[0]) < 2:
         return point, float("nan"), float("nan")
-    _, interval = _stratified_bootstrap({"xy": (x, y)}, _improvement, level, resamples)
-    low, high = np.ravel(interval["xy"])
-    return point, float(low), float(high)
+    # rliable's StratifiedIndependentBootstrap: per resample x's indices, then y's
+    # (choice(n, size) with replacement is randint(0, n, size): the same draws, less overhead)
+    state = np.random.RandomState(BOOTSTRAP_SEED)
+    runs_x, runs_y = np.empty((resamples, *x.shape), int), np.empty((resamples, *y.shape), int)
+    for r in range(resamples):
+        runs_x[r] = state.randint(0, x.shape[0], x.shape)
+        runs_y[r] = state.randint(0, y.shape[0], y.shape)
+    results = _improvement(_resampled(x, runs_x), _resampled(y, runs_y))
+    low, high = _percentile_interval(results[:, None], level)
+    return point, float(low[0]), float(high[0])
 
 
 def performance_profile(
@@ -214,9 +216,12 @@ def performance_profile(
     scores, taus = _score_matrix(scores), np.asarray(taus, dtype=float)
     if lower_is_better:
         scores, taus = -scores, -taus
-    library = _rliable()
-    with _reproducible_rliable():
-        profiles, intervals = library.create_performance_profile(
-            {"x": scores}, taus, reps=resamples, confidence_interval_size=level
-        )
-    return profiles["x"], intervals["x"][0], intervals["x"][1]
+    state = np.random.RandomState(BOOTSTRAP_SEED)
+    runs = _run_indices(*scores.shape, resamples, state)
+    flat = _resampled(scores, runs).reshape(resamples, -1)
+    results = np.empty((resamples, taus.size))
+    block = max(1, 20_000_000 // max(1, flat.shape[1] * taus.size))  # bounded memory
+    for r in range(0, resamples, block):
+        results[r : r + block] = (flat[r : r + block, :, None] > taus).mean(axis=1)
+    low, high = _percentile_interval(results, level)
+    return (np.ravel(scores)[:, None] > taus).mean(axis=0), low, high

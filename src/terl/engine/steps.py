@@ -6,7 +6,10 @@ from Python (any Gymnasium environment) and for the public agent
 
 from __future__ import annotations
 
+import numpy as np
+
 from .._jit import REFERENCE, jit
+from .._source import numba_cache_dir
 from ..kernel.equations import STATUS_OK, agent_start, agent_step
 from .records import record_step, record_trial
 
@@ -46,14 +49,40 @@ def compiled_entry(function, args):
     return function.overloads[types].entry_point
 
 
+def _entry_args(agent, hp, grid, learning: bool, buf, rng_agent, trace) -> dict:
+    """Arguments of the types every caller passes, per entry point."""
+    head = (agent, hp, grid, 0, bool(learning), buf, rng_agent)
+    return {"start": head, "step": (*head, 1, 1, 0.0, False, False, 0.0, trace)}
+
+
+ENTRIES = {"start": start, "step": step}
+
+
 def trial_entries(agent, hp, grid, learning: bool, buf, rng_agent, trace):
     """(start, step) of :func:`compiled_entry` for the trials of one agent; call them with
     ``task``, ``t``, ``cur`` as int, ``learning``, ``ended``, ``timed_out`` as bool and
     ``r``, ``u`` as float."""
-    head = (agent, hp, grid, 0, bool(learning), buf, rng_agent)
-    return (
-        compiled_entry(start, head),
-        compiled_entry(step, (*head, 1, 1, 0.0, False, False, 0.0, trace)),
+    args = _entry_args(agent, hp, grid, learning, buf, rng_agent, trace)
+    return tuple(compiled_entry(ENTRIES[name], args[name]) for name in ("start", "step"))
+
+
+def compile_agent_step(name: str, agent, hp, grid, buf, rng_agent) -> None:
+    """Compile (or load from the cache) the entry point ``name`` (``"start"`` or
+    ``"step"``), and with it the agent's per-step function every trial loop calls
+    (:func:`terl.kernel.equations.agent_start` or ``agent_step``, D86): two processes
+    compile the two side by side, before the loops that load them."""
+    args = _entry_args(agent, hp, grid, True, buf, rng_agent, np.zeros((0, 0)))
+    compiled_entry(ENTRIES[name], args[name])
+
+
+def agent_step_is_compiled() -> bool:
+    """Whether this source's Numba cache holds both per-step functions (always True in
+    reference mode, where nothing compiles)."""
+    if REFERENCE:
+        return True
+    names = [path.name for path in numba_cache_dir().rglob("*.nbi")]
+    return all(
+        any(n.startswith(f"equations.{f}-") for n in names) for f in ("agent_start", "agent_step")
     )
 
 

@@ -32,6 +32,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 from rich.progress import (
     BarColumn,
@@ -44,7 +45,8 @@ from rich.progress import (
 
 from ..config import BASELINES, Config, ConfigError
 from ..engine.plants import PLANTS
-from .lane import check_lane_memory, lane_experts, lane_trial_count, run_lane_with_agent
+from ..engine.steps import agent_step_is_compiled, compile_agent_step
+from .lane import Lane, check_lane_memory, lane_experts, lane_trial_count, run_lane_with_agent
 from .store import (
     CorruptLaneError,
     StorageError,
@@ -158,6 +160,27 @@ def _lane_job(config_dict: dict, model: str, seed: int, out_dir: str | None):
         Path(out_dir) if out_dir is not None else None,
         report,
     )
+
+
+def _compile_agent_step(config_dict: dict, name: str):
+    """Worker entry point: compile one of the agent's per-step functions (D86) for the
+    types of a lane of this config (:func:`terl.engine.steps.compile_agent_step`)."""
+    config = Config.from_dict(config_dict)
+    model = next(m for m in config.experiment.models if m not in BASELINES)
+    lane = Lane(config, model, config.experiment.seeds[0])
+    compile_agent_step(name, lane.agent, lane.hp, lane.grid, lane.buf, np.random.default_rng(0))
+
+
+def _compile_first(pool, jobs, say):
+    """On an empty cache: the agent's two per-step functions, side by side in two workers,
+    before any lane, which would otherwise compile both in every worker at once (~45 s
+    and ~20 s of one core each here).  A failure here is left to the lanes to report."""
+    agent_jobs = [j for j in jobs if any(m not in BASELINES for m, _ in j.todo)]
+    if not agent_jobs or agent_step_is_compiled():
+        return
+    say("compiling the agent's step (once per machine and terl source, about a minute)")
+    config_dict = agent_jobs[0].config.to_dict()
+    wait([pool.submit(_compile_agent_step, config_dict, name) for name in ("step", "start")])
 
 
 def default_workers() -> int:
@@ -418,9 +441,11 @@ def _run_pool(jobs, workers, bar, task, finished, failed):
     with ProcessPoolExecutor(
         max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue,)
     ) as pool:
-        futures = {pool.submit(_lane_job, *args): key for args, key in _lane_submissions(jobs)}
-        pending = set(futures)
         try:
+            if workers > 1:
+                _compile_first(pool, jobs, lambda text: bar.disable or bar.console.print(text))
+            futures = {pool.submit(_lane_job, *args): key for args, key in _lane_submissions(jobs)}
+            pending = set(futures)
             while pending:
                 done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                 drain()

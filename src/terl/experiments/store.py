@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import fcntl
+import functools
 import hashlib
 import io
 import json
@@ -401,8 +402,11 @@ def remove_temporaries(directory: Path) -> None:
             path.unlink(missing_ok=True)
 
 
+@functools.cache
 def git_revision() -> str:
-    """The git revision of the package source (``+dirty`` if modified), or ``unknown``.
+    """The git revision of the package source (``+dirty`` if modified), or ``unknown``: read
+    once per process, as :func:`terl._source.source_hash` (the code a process runs is the
+    code it imported; ``run.json`` is rewritten after every lane).
 
     ``GIT_OPTIONAL_LOCKS=0``: ``git status`` would otherwise refresh the index under
     ``.git/index.lock``, and a status killed there (its timeout, or the run killed) left
@@ -471,6 +475,26 @@ def prepare_run_dir(run_dir: Path, config: Config, allow_code_change: bool = Fal
         atomic_write(saved, config.to_toml().encode())
 
 
+@functools.cache
+def dependency_versions() -> dict[str, str]:
+    """Python, the machine and the versions of what the results depend on (D77), for
+    ``run.json``: read once per process (``importlib.metadata`` scans every installed
+    distribution, ~10 ms a name here, and ``run.json`` is rewritten after every lane)."""
+    from importlib.metadata import version
+
+    import numba
+    import numpy
+
+    return {
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "numba": numba.__version__,
+        "pyarrow": pa.__version__,
+        "machine": platform.machine(),
+        **{name: version(name) for name in ("mujoco", "icub-models", "gymnasium")},  # D77
+    }
+
+
 def write_metadata(
     run_dir: Path,
     config: Config,
@@ -481,11 +505,6 @@ def write_metadata(
     workers: int,
     lane_seconds: dict | None = None,
 ) -> None:
-    from importlib.metadata import version
-
-    import numba
-    import numpy
-
     revision = git_revision()
     revisions = _recorded(run_dir, "git_revisions") or []
     revisions = revisions if revision in revisions else [*revisions, revision]
@@ -500,12 +519,7 @@ def write_metadata(
         "git_revisions": revisions,
         "source_hash": hashes[0],
         "source_hashes": hashes,
-        "python": platform.python_version(),
-        "numpy": numpy.__version__,
-        "numba": numba.__version__,
-        "pyarrow": pa.__version__,
-        "machine": platform.machine(),
-        **{name: version(name) for name in ("mujoco", "icub-models", "gymnasium")},  # D77
+        **dependency_versions(),
         "workers": workers,
         "started": started,
         "finished": finished,
