@@ -124,26 +124,17 @@ WARMED = (
 )
 
 
-def loops_are_cached() -> bool:
-    """Whether this source's Numba cache already indexes every loop tests/warmup.py compiles
-    (then the warm-up would only load them, a few seconds of both cores)."""
-    from terl._source import numba_cache_dir
-
-    names = [path.name for path in numba_cache_dir().rglob("*.nbi")]
-    return all(any(name.startswith(entry) for name in names) for entry in WARMED)
-
-
 def pytest_configure(config):
     """Under ``pytest -n N`` (N > 1): compile the agent and the trial loops before the
     workers start, stage by stage and side by side in N processes (tests/warmup.py), so that
     no two workers compile the same function; nothing when the cache already holds them
-    (:func:`loops_are_cached`)."""
+    (``terl._jit.cached``: then the warm-up would only load them, a few seconds)."""
     import subprocess
     import sys
     import time
     from pathlib import Path
 
-    from terl._jit import REFERENCE
+    from terl._jit import REFERENCE, cached
 
     workers = getattr(config.option, "numprocesses", None) or 0
     refuse_broken_loadgroup(config, workers)
@@ -152,7 +143,7 @@ def pytest_configure(config):
         or REFERENCE
         or not isinstance(workers, int)
         or workers < 2
-        or loops_are_cached()
+        or cached(*WARMED)
     ):
         return
     from warmup import STAGES

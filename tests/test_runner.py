@@ -221,7 +221,7 @@ def test_an_empty_cache_compiles_the_agents_step_first_side_by_side(monkeypatch)
             self.calls = []
 
         def submit(self, fn, *args):
-            self.calls.append((fn.__name__, args[1]))
+            self.calls.append((fn.__name__, *args[1:]))
             future = concurrent.futures.Future()
             future.set_result(None)
             return future
@@ -235,7 +235,7 @@ def test_an_empty_cache_compiles_the_agents_step_first_side_by_side(monkeypatch)
         (
             False,
             ["SIM", "TERL"],
-            [("_compile_agent_step", "step"), ("_compile_agent_step", "start")],
+            [("_compile_agent_step", "SIM", 3, "step"), ("_compile_agent_step", "SIM", 3, "start")],
         ),
         (True, ["SIM", "TERL"], []),  # the cache holds them: nothing
     ]:
@@ -247,7 +247,8 @@ def test_an_empty_cache_compiles_the_agents_step_first_side_by_side(monkeypatch)
     # what a worker runs: the entry point of the lane's own types
     calls = []
     monkeypatch.setattr(runner, "compile_agent_step", lambda name, *a: calls.append((name, a)))
-    runner._compile_agent_step(make_config("similar", seeds=[3], models=["EXP"]).to_dict(), "step")
+    config = make_config("similar", seeds=[3], models=["EXP"])
+    runner._compile_agent_step(config.to_dict(), "EXP", 3, "step")
     assert calls[0][0] == "step" and calls[0][1][0].W_A.shape == (441, 2, 2)  # EXP: 2 experts
 
 

@@ -64,23 +64,22 @@ def public_agent():
     return TERL(env.observation_space, env.action_space, n_tasks=2, seed=0)
 
 
-def start():
-    """``agent_start`` through its compiled entry point (:mod:`terl.engine.steps`)."""
+def agent_step_part(name: str):
+    """``agent_start`` or ``agent_step`` through its compiled entry point ``name``
+    (:func:`terl.engine.steps.compile_agent_step`)."""
     from terl.engine.steps import compile_agent_step
 
     a = public_agent()
-    compile_agent_step("start", a.state, a.hp, a.grid, a.buf, a.rng)
+    compile_agent_step(name, a.state, a.hp, a.grid, a.buf, a.rng)
 
 
-def step():
-    """``agent_step`` through its compiled entry point."""
-    from terl.engine.steps import compile_agent_step
-
-    a = public_agent()
-    compile_agent_step("step", a.state, a.hp, a.grid, a.buf, a.rng)
-
-
-PARTS = {"start": start, "step": step, "planar": planar, "icub": icub, "agent": agent}
+PARTS = {
+    "start": lambda: agent_step_part("start"),
+    "step": lambda: agent_step_part("step"),
+    "planar": planar,
+    "icub": icub,
+    "agent": agent,
+}
 #: the order of compilation: the parts of a stage side by side, a stage after the one before
 STAGES = (("step", "start"), ("icub", "planar", "agent"))
 

@@ -30,6 +30,16 @@ if not REFERENCE:
     CACHE_DIR = str(numba_cache_dir())
 
 
+def cached(*entries: str) -> bool:
+    """Whether this source's Numba cache indexes every one of ``entries`` (the start of
+    Numba's index file names, ``module.function-``); True in reference mode, where nothing
+    compiles."""
+    if REFERENCE:
+        return True
+    names = [path.name for path in numba_cache_dir().rglob("*.nbi")]
+    return all(any(name.startswith(entry) for name in names) for entry in entries)
+
+
 def jit(function=None, *, inline=False, nrt=True):
     """Compile ``function`` with Numba, or return it as is in reference mode.
 

@@ -120,27 +120,21 @@ def _percentile_interval(results: np.ndarray, level: float) -> tuple[np.ndarray,
     return low, high
 
 
-def _aggregate_iqm(scores: np.ndarray) -> float:
-    """rliable's ``aggregate_iqm`` (``scipy.stats.trim_mean(scores, 0.25, axis=None)``),
-    computed as ``trim_mean`` computes it (the same partition, slice and mean, so the same
-    bits) without scipy's per-call argument handling (~95 % of a sweep summary's time when
-    the bootstrap called it once per resample; :func:`_iqm_rows` now does all at once)."""
-    flat = np.ravel(scores).astype(float, copy=False)
-    if np.isnan(flat).any():  # trim_mean's nan_policy="propagate"
-        return float("nan")
-    low = int(0.25 * flat.size)
-    high = flat.size - low
-    return float(np.mean(np.partition(flat, (low, high - 1))[low:high]))
-
-
 def _iqm_rows(flat: np.ndarray) -> np.ndarray:
-    """:func:`_aggregate_iqm` of every row of a (reps, n) array: the same partition, slice
-    and mean per row, so the same bits."""
+    """rliable's ``aggregate_iqm`` (``scipy.stats.trim_mean(x, 0.25, axis=None)``) of every
+    row of a (reps, n) array, computed as ``trim_mean`` computes it (the same partition,
+    slice and mean, so the same bits) without scipy's per-call argument handling, and
+    ``nan`` for a row with a nan (``nan_policy="propagate"``)."""
     low = int(0.25 * flat.shape[1])
     high = flat.shape[1] - low
     out = np.mean(np.partition(flat, (low, high - 1), axis=1)[:, low:high], axis=1)
     out[np.isnan(flat).any(axis=1)] = np.nan
     return out
+
+
+def _aggregate_iqm(scores: np.ndarray) -> float:
+    """:func:`_iqm_rows` of one score matrix, all its scores as one row."""
+    return float(_iqm_rows(np.ravel(scores).astype(float)[None])[0])
 
 
 def iqm(scores) -> float:
@@ -222,6 +216,12 @@ def performance_profile(
     results = np.empty((resamples, taus.size))
     block = max(1, 20_000_000 // max(1, flat.shape[1] * taus.size))  # bounded memory
     for r in range(0, resamples, block):
-        results[r : r + block] = (flat[r : r + block, :, None] > taus).mean(axis=1)
+        results[r : r + block] = _fractions_above(flat[r : r + block], taus)
     low, high = _percentile_interval(results, level)
-    return (np.ravel(scores)[:, None] > taus).mean(axis=0), low, high
+    return _fractions_above(np.ravel(scores)[None], taus)[0], low, high
+
+
+def _fractions_above(flat: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """(rows, taus): per row of scores, the fraction above each tau (rliable's
+    ``score_distributions``, ``np.mean(scores > tau)``)."""
+    return (flat[:, :, None] > taus).mean(axis=1)

@@ -8,8 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import REFERENCE, jit
-from .._source import numba_cache_dir
+from .._jit import REFERENCE, cached, jit
 from ..kernel.equations import STATUS_OK, agent_start, agent_step
 from .records import record_step, record_trial
 
@@ -76,14 +75,8 @@ def compile_agent_step(name: str, agent, hp, grid, buf, rng_agent) -> None:
 
 
 def agent_step_is_compiled() -> bool:
-    """Whether this source's Numba cache holds both per-step functions (always True in
-    reference mode, where nothing compiles)."""
-    if REFERENCE:
-        return True
-    names = [path.name for path in numba_cache_dir().rglob("*.nbi")]
-    return all(
-        any(n.startswith(f"equations.{f}-") for n in names) for f in ("agent_start", "agent_step")
-    )
+    """Whether this source's Numba cache holds both per-step functions."""
+    return cached("equations.agent_start-", "equations.agent_step-")
 
 
 def run_python_trials(lane, tasks, learning, rng_agent, out, trace, trial):

@@ -162,12 +162,10 @@ def _lane_job(config_dict: dict, model: str, seed: int, out_dir: str | None):
     )
 
 
-def _compile_agent_step(config_dict: dict, name: str):
+def _compile_agent_step(config_dict: dict, model: str, seed: int, name: str):
     """Worker entry point: compile one of the agent's per-step functions (D86) for the
-    types of a lane of this config (:func:`terl.engine.steps.compile_agent_step`)."""
-    config = Config.from_dict(config_dict)
-    model = next(m for m in config.experiment.models if m not in BASELINES)
-    lane = Lane(config, model, config.experiment.seeds[0])
+    types of this lane (:func:`terl.engine.steps.compile_agent_step`)."""
+    lane = Lane(Config.from_dict(config_dict), model, seed)
     compile_agent_step(name, lane.agent, lane.hp, lane.grid, lane.buf, np.random.default_rng(0))
 
 
@@ -175,12 +173,13 @@ def _compile_first(pool, jobs, say):
     """On an empty cache: the agent's two per-step functions, side by side in two workers,
     before any lane, which would otherwise compile both in every worker at once (~45 s
     and ~20 s of one core each here).  A failure here is left to the lanes to report."""
-    agent_jobs = [j for j in jobs if any(m not in BASELINES for m, _ in j.todo)]
-    if not agent_jobs or agent_step_is_compiled():
+    lanes = [(j, m, s) for j in jobs for m, s in j.todo if m not in BASELINES]
+    if not lanes or agent_step_is_compiled():
         return
     say("compiling the agent's step (once per machine and terl source, about a minute)")
-    config_dict = agent_jobs[0].config.to_dict()
-    wait([pool.submit(_compile_agent_step, config_dict, name) for name in ("step", "start")])
+    job, model, seed = lanes[0]
+    lane = (job.config.to_dict(), model, seed)
+    wait([pool.submit(_compile_agent_step, *lane, name) for name in ("step", "start")])
 
 
 def default_workers() -> int:
