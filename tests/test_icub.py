@@ -123,6 +123,25 @@ def test_default_spheres_are_reachable(scene):
     check_spheres_reachable(scene)
 
 
+def test_a_repeated_posture_search_returns_the_first_ones_results(scene):
+    """posture_searches keeps a process's results per (config, point, starts), for scenes built
+    from their config only; a kept result is the search's own and a copy."""
+    from terl.envs import icub
+
+    point = scene.centres[1] + 0.01
+    first = icub.posture_searches(scene, point, 2)
+    kept = icub.posture_searches(scene, point, 2)
+    fresh = icub._search_postures(scene, point, 2)
+    for a, b, c in zip(first, kept, fresh):
+        assert a.fun == b.fun == c.fun and np.array_equal(a.x, b.x) and np.array_equal(a.x, c.x)
+    kept[0].x[:] = 0.0
+    assert np.array_equal(icub.posture_searches(scene, point, 2)[0].x, first[0].x)
+    own = ICubScene(scene.icub, model=scene.model)  # a model its config did not build here
+    before = len(icub._SEARCHES)
+    icub.posture_searches(own, point + 0.01, 2)
+    assert len(icub._SEARCHES) == before
+
+
 RENDER = (
     "from terl import Config; from terl.envs.icub import ICubScene; "
     "s = ICubScene(Config().icub, visual=True); s.reset(); f = s.render(160, 120); "

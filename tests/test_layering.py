@@ -149,3 +149,20 @@ def test_the_numba_cache_key_covers_everything_compiled_code_can_reach():
     assert jitted and jitted <= compiled
     assert {b for a in compiled for b in edges[a]} <= compiled
     assert PACKAGE_DIR == PACKAGE
+
+
+def test_importing_terl_leaves_the_statistics_and_the_plots_unloaded():
+    """``terl``'s public names load on first use (PEP 562): a lane's worker process or
+    ``terl config`` does not import scipy.stats and matplotlib (~1.5 s here), and the names
+    still resolve, ``terl.train`` to the function."""
+    import subprocess
+    import sys
+
+    probe = (
+        "import sys, terl; heavy = ('scipy.stats', 'matplotlib'); "
+        "print([m for m in heavy if m in sys.modules]); "
+        "import terl.train; print(callable(terl.train), terl.make_config.__module__); "
+        "from terl import TERL, summary_table; print('scipy.stats' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:3] == ["[]", "True terl.experiments.protocols", "True"]

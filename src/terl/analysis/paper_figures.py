@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import matplotlib as mpl
 import matplotlib.pyplot as plt
 import numpy as np
 import pyarrow as pa
-from matplotlib.animation import FuncAnimation, PillowWriter
+from matplotlib.animation import PillowWriter
 from matplotlib.patches import Circle
 
 from ..config import Config
@@ -260,20 +261,17 @@ def reaching_gif(
     """An animated GIF of a trained TERL reaching (frozen trial), expert postures shown."""
     lane, trace = _trace_lane(config, "TERL", seed, 0, trained_trials, learning_trace=False)
     fig, ax = plt.subplots(figsize=(4, 4), dpi=70)
-    frames = range(0, len(trace), every)
 
     def title(t):
         return f"TERL after {trained_trials} trials: step {t}"
 
     update = draw_snapshot(ax, lane, trace[0], 0, title(0))
-
-    def draw(t):
-        update(trace[t], title(t))
-        return []
-
-    animation = FuncAnimation(fig, draw, frames=frames, blit=False)
-    path = Path(path)
-    animation.save(path, writer=PillowWriter(fps=25))
+    path, writer = Path(path), PillowWriter(fps=25)
+    # one render per frame (FuncAnimation.save drew each twice), the same bytes
+    with mpl.rc_context({"savefig.bbox": None}), writer.saving(fig, path, dpi=fig.dpi):
+        for t in range(0, len(trace), every):
+            update(trace[t], title(t))
+            writer.grab_frame()
     plt.close(fig)
     return path
 

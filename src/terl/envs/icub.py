@@ -46,6 +46,7 @@ functions.
 
 from __future__ import annotations
 
+import copy
 import ctypes
 import functools
 import hashlib
@@ -371,10 +372,28 @@ def _check_ranges(model, icub) -> None:
                 )
 
 
+#: posture_searches' results by (icub config, visual, point, starts), for scenes whose model
+#: their config built: the hand's kinematics depend on nothing else
+_SEARCHES: dict = {}
+
+
 def posture_searches(scene, point, starts: int):
     """Bounded L-BFGS-B on the hand frame's distance to ``point`` from the ``starts`` points of
     a 9^4 grid over the action ranges nearest it: the ``scipy.optimize`` results (``x`` in
-    rad, ``fun`` in m); the scene is reset afterwards."""
+    rad, ``fun`` in m); the scene is reset afterwards.  A process searches each (scene
+    config, point, starts) once: a run's check of its spheres and its report's scene
+    geometry ask for the same points."""
+    key = (scene.icub, scene.visual, tuple(map(float, point)), int(starts))
+    results = _SEARCHES.get(key) if scene.built else None
+    if results is None:
+        results = _search_postures(scene, point, starts)
+        if scene.built:
+            _SEARCHES[key] = results
+    scene.reset()
+    return copy.deepcopy(results)
+
+
+def _search_postures(scene, point, starts: int):
     from scipy.optimize import minimize
 
     mujoco, model, data = scene.mujoco, scene.model, scene.data
@@ -388,11 +407,7 @@ def posture_searches(scene, point, starts: int):
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 4)
     order = np.argsort([distance(q) for q in grid])
     bounds = list(zip(scene.low, scene.high))
-    results = [
-        minimize(distance, grid[i], method="L-BFGS-B", bounds=bounds) for i in order[:starts]
-    ]
-    scene.reset()
-    return results
+    return [minimize(distance, grid[i], method="L-BFGS-B", bounds=bounds) for i in order[:starts]]
 
 
 def closest_posture(scene, point, starts: int = 8, seed: int = 0):
@@ -608,6 +623,7 @@ class ICubScene:
     def __init__(self, icub, model=None, visual: bool = False):
         mujoco = _mujoco()
         self.mujoco, self.icub, self.api = mujoco, icub, c_api()
+        self.visual, self.built = visual, model is None  # built: the model is its config's
         self.model = model if model is not None else build_model(icub, visual=visual)
         self.data = mujoco.MjData(self.model)
         self.plant = scene_plant(self.model, self.data, icub)
