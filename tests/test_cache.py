@@ -105,3 +105,28 @@ def test_only_an_edit_compiled_code_can_reach_renames_the_numba_cache(tmp_path):
         f.write("\n# an edit of the agent\n")
     edited_kernel = hashes()
     assert edited_kernel[0] != edited_analysis[0] and edited_kernel[1] != first[1]
+
+
+@pytest.mark.skipif(REFERENCE, reason="reference mode compiles nothing")
+def test_the_cache_counts_as_warm_only_with_this_checkouts_entries(tmp_path, monkeypatch):
+    """Two checkouts of one source share a cache folder, and Numba files each one's entries
+    under a hash of its own folder: another checkout's entries would not be loaded here, so
+    they must not skip the warm-up or the pool's compile-first step."""
+    import hashlib
+
+    import terl.kernel.equations as equations
+    from terl._jit import cached
+    from terl._source import numba_cache_dir
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    index = "equations.agent_step-200.py311.nbi"
+    other = str(tmp_path / "elsewhere" / "src" / "terl" / "kernel")
+    foreign = numba_cache_dir() / f"kernel_{hashlib.sha1(other.encode()).hexdigest()}"
+    foreign.mkdir(parents=True)
+    (foreign / index).touch()
+    assert not cached("equations.agent_step-")
+    folder = os.path.dirname(os.path.abspath(equations.__file__))  # as Numba's locator
+    own = numba_cache_dir() / f"kernel_{hashlib.sha1(folder.encode()).hexdigest()}"
+    own.mkdir()
+    (own / index).touch()
+    assert cached("equations.agent_step-") and not cached("equations.agent_start-")

@@ -17,6 +17,7 @@ compiled path.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from ._source import numba_cache_dir
 
@@ -31,12 +32,19 @@ if not REFERENCE:
 
 
 def cached(*entries: str) -> bool:
-    """Whether this source's Numba cache indexes every one of ``entries`` (the start of
+    """Whether this checkout's Numba cache indexes every one of ``entries`` (the start of
     Numba's index file names, ``module.function-``); True in reference mode, where nothing
-    compiles."""
+    compiles.  Only the folders Numba's locator reads for this package's files count: the
+    cache of the same source is shared by every checkout of it, but Numba files each
+    checkout's entries under a hash of its folder's path, so another checkout's entries
+    would not be loaded here."""
     if REFERENCE:
         return True
-    names = [path.name for path in numba_cache_dir().rglob("*.nbi")]
+    from numba.core.caching import _CacheLocator
+
+    package = Path(__file__).parent
+    folders = {_CacheLocator.get_suitable_cache_subpath(str(p)) for p in package.rglob("*.py")}
+    names = [p.name for folder in folders for p in (numba_cache_dir() / folder).glob("*.nbi")]
     return all(any(name.startswith(entry) for name in names) for entry in entries)
 
 
