@@ -1,7 +1,16 @@
 import os
+import sys
 
 import numpy as np
 import pytest
+
+# D89: the suite's processes write Python's bytecode caches whatever the machine's
+# PYTHONDONTWRITEBYTECODE (this one sets it): its ~80 processes would otherwise each compile
+# every module they import again (import terl.cli, terl.analysis.report and ray: 14 s from
+# source, 4 s from the caches here); set before the warm-up, the workers and the
+# subprocesses start, which inherit it
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
 
 # terl's own headless rule (terl.envs.icub._mujoco), before any test module imports mujoco:
 # MuJoCo picks its GL backend on import, and GLFW without a display aborts the process at
@@ -9,7 +18,7 @@ import pytest
 if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
     os.environ["MUJOCO_GL"] = "egl"
 
-from terl import make_config
+from terl import make_config  # noqa: E402  (after the environment above)
 
 
 @pytest.fixture
