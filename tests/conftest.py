@@ -11,6 +11,9 @@ import pytest
 # subprocesses start, which inherit it
 os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
 sys.dont_write_bytecode = False
+# a subprocess that crashes (a signal, not an exception) prints its Python stack to stderr,
+# which the tests show when they fail
+os.environ.setdefault("PYTHONFAULTHANDLER", "1")
 
 # terl's own headless rule (terl.envs.icub._mujoco), before any test module imports mujoco:
 # MuJoCo picks its GL backend on import, and GLFW without a display aborts the process at
