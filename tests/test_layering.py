@@ -4,6 +4,8 @@ included), and every import goes to the same or a lower layer of docs/architectu
 import ast
 from pathlib import Path
 
+import pytest
+
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "terl"
 
 #: docs/architecture.md's layers, lowest first: a module may import from its own layer and
@@ -151,6 +153,7 @@ def test_the_numba_cache_key_covers_everything_compiled_code_can_reach():
     assert PACKAGE_DIR == PACKAGE
 
 
+@pytest.mark.slow  # a subprocess
 def test_importing_terl_leaves_the_statistics_and_the_plots_unloaded():
     """``terl``'s public names load on first use (PEP 562): a lane's worker process or
     ``terl config`` does not import scipy.stats and matplotlib (~1.5 s here), and the names
