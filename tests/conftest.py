@@ -142,7 +142,6 @@ def pytest_configure(config):
     no two workers compile the same function; nothing when the cache already holds them
     (``terl._jit.cached``: then the warm-up would only load them, a few seconds)."""
     import subprocess
-    import sys
     import time
     from pathlib import Path
 
