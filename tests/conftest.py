@@ -14,6 +14,11 @@ sys.dont_write_bytecode = False
 # a subprocess that crashes (a signal, not an exception) prints its Python stack to stderr,
 # which the tests show when they fail
 os.environ.setdefault("PYTHONFAULTHANDLER", "1")
+# D90: a run that names no --workers runs its lanes in the test's own process (and the
+# reproduction report its snapshot figures): the suite's workers already fill the cores, and
+# each pool would start processes that import terl and load the compiled code again.  The
+# tests of the pool name their workers
+os.environ["TERL_WORKERS"] = "1"
 
 # terl's own headless rule (terl.envs.icub._mujoco), before any test module imports mujoco:
 # MuJoCo picks its GL backend on import, and GLFW without a display aborts the process at
@@ -92,18 +97,26 @@ def paper_layout(agent, name: str):
     return {"W_A": W_A, "W_C": W_C}.get(name, getattr(agent, name))
 
 
-def cli(*args):
-    """``terl ARGS`` in this process (click's test runner), with ``returncode``, ``stdout`` and
-    ``stderr`` as from a subprocess: for the tests of messages and exit codes.  The
-    end-to-end tests run ``python -m terl.cli`` in a subprocess, as a user does."""
+def cli(*args, cwd=None):
+    """``terl ARGS`` in this process (click's test runner), from the folder ``cwd`` if given,
+    with ``returncode``, ``stdout`` and ``stderr`` as from a subprocess (an exception's
+    traceback at the end of ``stderr``).  Most CLI tests run so (D90): a subprocess would
+    import terl and load the compiled code again (~5 s each); the default job, signals,
+    killed processes and a second checkout run ``python -m terl.cli`` in a subprocess."""
+    import contextlib
+    import traceback
     from types import SimpleNamespace
 
     from click.testing import CliRunner
 
     from terl.cli import main
 
-    result = CliRunner().invoke(main, [str(a) for a in args])
-    return SimpleNamespace(returncode=result.exit_code, stdout=result.stdout, stderr=result.stderr)
+    with contextlib.chdir(cwd) if cwd is not None else contextlib.nullcontext():
+        result = CliRunner().invoke(main, [str(a) for a in args])
+    stderr = result.stderr
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        stderr += "".join(traceback.format_exception(result.exception))
+    return SimpleNamespace(returncode=result.exit_code, stdout=result.stdout, stderr=stderr)
 
 
 def refuse_broken_loadgroup(config, workers):
@@ -125,17 +138,6 @@ def refuse_broken_loadgroup(config, workers):
         )
 
 
-#: the compiled entry points tests/warmup.py's parts compile (Numba's cache index names)
-WARMED = (
-    "equations.agent_start-",
-    "equations.agent_step-",
-    "planar.run_trials-",
-    "icub.run_trials-",
-    "steps.start-",
-    "steps.step-",
-)
-
-
 def pytest_configure(config):
     """Under ``pytest -n N`` (N > 1): compile the agent and the trial loops before the
     workers start, stage by stage and side by side in N processes (tests/warmup.py), so that
@@ -147,6 +149,8 @@ def pytest_configure(config):
 
     from terl._jit import REFERENCE, cached
 
+    from warmup import STAGES, WARMED
+
     workers = getattr(config.option, "numprocesses", None) or 0
     refuse_broken_loadgroup(config, workers)
     if (
@@ -157,7 +161,6 @@ def pytest_configure(config):
         or cached(*WARMED)
     ):
         return
-    from warmup import STAGES
 
     script = Path(__file__).with_name("warmup.py")
     for stage in STAGES:  # the longest first within a stage

@@ -1,4 +1,5 @@
-"""Smoke tests of every CLI entry point, in subprocesses as a user runs them."""
+"""Smoke tests of every CLI entry point: the default job in a subprocess as a user runs it,
+the others in this process (``conftest.cli``, D90)."""
 
 import subprocess
 import sys
@@ -20,8 +21,6 @@ SMALL = [
     "--set",
     "experiment.forgetting_trials=3",
 ]
-#: SMALL in this process's lanes only: for the tests of what a run saves, not of the pool
-SERIAL = [*SMALL, "--workers", "1"]
 
 
 def terl(*args):
@@ -30,10 +29,10 @@ def terl(*args):
 
 @pytest.mark.slow
 def test_run_report_and_rerun_from_saved_config(tmp_path):
-    # the default job, as a user runs it (its lanes in a pool of workers); the other
-    # protocols run end to end in tests/test_reproduce.py
+    # the default job, as a user runs it (its lanes in a pool of workers, as on a machine of
+    # two cores); the other protocols run end to end in tests/test_reproduce.py
     out = tmp_path / "run"
-    result = terl("run", "similar", *SMALL, "--out", str(out))
+    result = terl("run", "similar", *SMALL, "--workers", "2", "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert "first 50" in result.stdout and "Forgetting" in result.stdout
     for name in (
@@ -47,9 +46,9 @@ def test_run_report_and_rerun_from_saved_config(tmp_path):
         assert (out / name).stat().st_size > 0, name
     assert len(list((out / "lanes").glob("*.parquet"))) == 4
     (out / "curves.png").unlink()
-    again = terl("report", str(out))
+    again = cli("report", str(out))
     assert again.returncode == 0 and (out / "curves.png").stat().st_size > 0
-    rerun = terl(
+    rerun = cli(
         "run",
         "--config",
         str(out / "config.toml"),
@@ -63,7 +62,7 @@ def test_run_report_and_rerun_from_saved_config(tmp_path):
 
 @pytest.mark.slow
 def test_paper_preset_runs(tmp_path):
-    result = terl("run", "same", "--preset", "paper", *SERIAL, "--out", str(tmp_path))
+    result = cli("run", "same", "--preset", "paper", *SMALL, "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     assert 'noise = "eq7"' in (tmp_path / "config.toml").read_text()
 
@@ -100,7 +99,7 @@ def test_bad_input_fails_fast_with_a_clear_message(args, message):
 
 @pytest.mark.slow
 def test_config_command_prints_a_loadable_toml(tmp_path):
-    text = terl("config", "different", "--preset", "paper").stdout
+    text = cli("config", "different", "--preset", "paper").stdout
     path = tmp_path / "c.toml"
     path.write_text(text)
     from terl import Config
@@ -113,12 +112,12 @@ def test_config_command_prints_a_loadable_toml(tmp_path):
 def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
     my = tmp_path / "my.toml"
     my.write_text(
-        terl(
+        cli(
             "config", "similar", "--set", "agent.eta_actor=0.7", "--set", "agent.epsilon=15.0"
         ).stdout
     )
     out = tmp_path / "run"
-    result = terl("run", "--config", str(my), "--preset", "paper", *SERIAL, "--out", str(out))
+    result = cli("run", "--config", str(my), "--preset", "paper", *SMALL, "--out", str(out))
     assert result.returncode == 0, result.stderr
     assert "--preset paper sets agent.epsilon = 20.0, replacing the config's 15.0" in " ".join(
         result.stdout.split()
@@ -132,8 +131,8 @@ def test_config_file_with_preset_keeps_the_files_fields(tmp_path):
 
 @pytest.mark.slow
 def test_a_set_that_changes_a_preset_field_is_saved_as_custom(tmp_path):
-    result = terl(
-        "run", "same", *SERIAL, "--set", "agent.eq16_posterior='h_t-1'", "--out", str(tmp_path)
+    result = cli(
+        "run", "same", *SMALL, "--set", "agent.eq16_posterior='h_t-1'", "--out", str(tmp_path)
     )
     assert result.returncode == 0, result.stderr
     text = (tmp_path / "config.toml").read_text()

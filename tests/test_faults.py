@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_runner import ARGS, terl_cli
+from test_runner import ARGS
 from test_sweep import lanes
 
 import terl.experiments.runner as runner
@@ -41,7 +41,7 @@ from terl.experiments.store import (
 )
 from terl.studies.sweep import make_sweep, run_sweeps
 
-from conftest import tables_equal
+from conftest import cli, tables_equal
 
 RAY = Path(sys.executable).with_name("ray")
 
@@ -135,7 +135,7 @@ def test_damaged_lane_files_are_recomputed_on_resume(tiny_config, tmp_path):
 def test_report_names_a_damaged_lane_file_and_the_fix(tiny_config, tmp_path):
     run_experiment(tiny_config, tmp_path, workers=1, progress=False)
     truncate(lane_path(tmp_path, "TERL", 0))
-    result = terl_cli("report", str(tmp_path))
+    result = cli("report", str(tmp_path))
     assert result.returncode == 2 and no_traceback(result), result.stderr
     assert "TERL__seed0.parquet is damaged" in result.stderr
     assert "resuming recomputes damaged lanes" in result.stderr
@@ -165,7 +165,7 @@ def test_a_second_writer_is_refused_and_a_killed_holder_leaves_no_lock(tmp_path)
     wait_for(lambda: lock.exists() and f"pid {first.pid}" in lock.read_text(), "the lock")
     first.send_signal(signal.SIGSTOP)  # holds the lock, does nothing: no race with its end
     try:
-        second = terl_cli(*ARGS, "--out", str(out))
+        second = cli(*ARGS, "--out", str(out))
         assert second.returncode == 2 and no_traceback(second), second.stderr
         assert (
             f"in use by another terl process (pid {first.pid} on host "
@@ -177,7 +177,7 @@ def test_a_second_writer_is_refused_and_a_killed_holder_leaves_no_lock(tmp_path)
     finally:
         first.kill()  # kill -9: the operating system releases its lock
         first.communicate()
-    third = terl_cli(*ARGS, "--out", str(out))
+    third = cli(*ARGS, "--out", str(out))
     assert third.returncode == 0, third.stderr
     assert len(finished(out)) == 6
 
@@ -223,7 +223,7 @@ def test_a_full_disk_stops_the_run_keeping_finished_lanes_and_no_partial_file(tm
         assert all(map(verify_lane, kept))
         assert not list(out.rglob(TEMPORARY)), list(out.rglob(TEMPORARY))
         (disk / "filler").unlink()
-        resumed = terl_cli(*ARGS, "--out", str(out))
+        resumed = cli(*ARGS, "--out", str(out))
         assert resumed.returncode == 0, resumed.stderr
         config = Config.from_toml(out / "config.toml")
         clean = run_experiment(config, tmp_path / "clean", workers=1, progress=False)
@@ -233,7 +233,7 @@ def test_a_full_disk_stops_the_run_keeping_finished_lanes_and_no_partial_file(tm
 @pytest.mark.slow
 def test_a_read_only_output_is_refused_before_any_work(tiny_config, tmp_path, monkeypatch):
     with mounted_tmpfs(tmp_path / "ro", "ro,size=1m") as read_only:
-        result = terl_cli(*ARGS, "--out", str(read_only))
+        result = cli(*ARGS, "--out", str(read_only))
         assert result.returncode == 2 and no_traceback(result), result.stderr
         assert f"cannot write to '{read_only}': Read-only file system" in result.stderr
         monkeypatch.setattr(runner, "_run_and_store", lambda *a, **k: pytest.fail("a lane ran"))
@@ -274,7 +274,7 @@ def test_sigint_and_sigterm_stop_cleanly_and_say_how_to_resume(tmp_path):
         kept = finished(out)
         assert len(before) < len(kept) < 6
         assert all(map(verify_lane, kept))
-    resumed = terl_cli(*resume_line(stderr))
+    resumed = cli(*resume_line(stderr))
     assert resumed.returncode == 0, resumed.stderr
     clean = run_experiment(
         Config.from_toml(out / "config.toml"), tmp_path / "clean", workers=1, progress=False
@@ -322,7 +322,7 @@ def test_the_memory_limit_can_be_set(tiny_config, tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_the_cli_refuses_an_oversized_config_without_a_traceback(tmp_path):
-    result = terl_cli(
+    result = cli(
         "run",
         "similar",
         "--set",
@@ -610,7 +610,7 @@ def test_a_lost_ray_node_loses_no_lane(ray_cluster, local_sweep, tmp_path):
 @pytest.mark.slow
 def test_inspect_refuses_an_escaping_task_and_a_damaged_lane(tiny_config, tmp_path):
     run_experiment(tiny_config, tmp_path, workers=1, progress=False)
-    escaping = terl_cli("inspect", str(tmp_path), "--task", "../../escape")
+    escaping = cli("inspect", str(tmp_path), "--task", "../../escape")
     assert escaping.returncode == 2 and "--task '../../escape' is not allowed" in escaping.stderr
     flip_a_bit(lane_path(tmp_path, "TERL", 0))
     with pytest.raises(CorruptLaneError, match="TERL__seed0.parquet is damaged"):

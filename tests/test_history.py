@@ -1,8 +1,5 @@
 """`terl inspect`: one lane's gating history from its stored file (analysis/history.py)."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -10,6 +7,8 @@ import pytest
 
 from terl.analysis.history import load_history, lock_in
 from terl.experiments.store import SCHEMA, lane_path
+
+from conftest import cli
 
 
 def lane_rows(blocks, E=4, frozen_expert=None):
@@ -77,22 +76,16 @@ def test_an_older_lane_file_without_the_diagnostic_columns_still_loads(locked_ru
     assert history.actor_learning is None and history.frozen_for[-1] == {0: ["A"]}
 
 
-def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True)
-
-
 @pytest.mark.slow
 def test_inspect_command_prints_plots_and_refuses_bad_input(locked_run, tmp_path):
     figure = tmp_path / "fig.png"
-    result = run_cli(
-        "inspect", str(locked_run), "--seed", "1", "--task", "B", "--plot", str(figure)
-    )
+    result = cli("inspect", str(locked_run), "--seed", "1", "--task", "B", "--plot", str(figure))
     assert result.returncode == 0, result.stderr
     assert "locked in" in result.stdout and "e0(A)" in result.stdout
     assert figure.stat().st_size > 10_000
-    bad = run_cli("inspect", str(locked_run), "--seed", "1", "--task", "Q", "--no-plot")
+    bad = cli("inspect", str(locked_run), "--seed", "1", "--task", "Q", "--no-plot")
     assert bad.returncode == 2 and "task 'Q' has no learning trials" in bad.stderr
-    missing = run_cli("inspect", str(locked_run), "--seed", "7", "--task", "B", "--no-plot")
+    missing = cli("inspect", str(locked_run), "--seed", "7", "--task", "B", "--no-plot")
     assert missing.returncode == 2 and "no lane TERL seed 7" in missing.stderr
 
 

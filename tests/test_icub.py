@@ -334,15 +334,21 @@ def test_the_compiled_loop_steps_the_plant_as_the_env_does():
 @pytest.mark.slow
 def test_the_default_scene_puts_the_obstacle_in_the_way_of_two_distinct_targets():
     """Issue 9's property 1 and D76's rule 1, geometrically: the straight PD move to
-    each target's touch posture hits A; no posture touches both targets, nor C and A."""
-    from terl.analysis.icub_scene import scene_geometry
+    each target's touch posture (the one nearest the start posture, as
+    :func:`terl.analysis.icub_scene.scene_geometry` picks it) hits A; no posture touches
+    both targets, nor C and A."""
+    from terl.analysis.icub_scene import pd_move, touch_posture
 
-    config = Config()
-    g = scene_geometry(config)
-    assert g["direct_B"] == "A" and g["direct_C"] == "A"
-    assert not g["touch_both_possible"]
-    reach = config.icub.sphere_radius + config.icub.palm_radius
-    assert np.linalg.norm(np.subtract(config.icub.sphere_A, config.icub.sphere_C)) > 2 * reach
+    icub = Config().icub
+    scene = ICubScene(icub)
+    for target in ("B", "C"):
+        posture = touch_posture(
+            scene, np.array(getattr(icub, f"sphere_{target}")), np.array(icub.start_posture_deg)
+        )
+        assert pd_move(scene, posture)[0] == "A", target
+    reach = icub.sphere_radius + icub.palm_radius
+    assert np.linalg.norm(np.subtract(icub.sphere_B, icub.sphere_C)) > 2 * reach
+    assert np.linalg.norm(np.subtract(icub.sphere_A, icub.sphere_C)) > 2 * reach
 
 
 def test_a_pd_move_can_ignore_the_spheres_on_its_way(scene):

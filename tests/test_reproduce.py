@@ -1,8 +1,6 @@
 """`terl reproduce` and `terl ablate` on tiny trial counts: every figure, table and section."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -138,30 +136,6 @@ def test_claims_json_and_report_section(tiny_reproduction):
 
 
 @pytest.mark.slow
-def test_holdout_seeds_get_their_own_table1_and_claims(tmp_path):
-    result = reproduce(
-        tmp_path,
-        experiments=("same",),
-        seeds=(0, 1),
-        overrides=TINY,
-        trials_per_task=6,
-        progress=False,
-        holdout_seeds=[(2, 3), (4, 5)],
-    )
-    for label, seeds in (("2-3", {2, 3}), ("4-5", {4, 5})):
-        report = tmp_path / "report"
-        held = json.loads((report / f"claims_holdout_{label}.json").read_text())
-        assert {c["claim"] for c in held} >= {"fig5_same", "first_task_same_TERL<EXP"}
-        cells = json.loads((report / f"verdicts_holdout_{label}.json").read_text())
-        assert len(cells) == 6 and (tmp_path / "holdout" / label / "same" / "lanes").is_dir()
-        lanes = load_results(tmp_path / "holdout" / label / "same")
-        assert set(lanes.column("seed").to_pylist()) == seeds
-    text = result["markdown"]
-    assert "## Held-out seeds 2–3" in text and "## Held-out seeds 4–5" in text
-    assert "| claim | seeds 0–1 | seeds 2–3 | seeds 4–5 |" in text
-
-
-@pytest.mark.slow
 @pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
 def test_six_task_claims_on_both_target_sets_and_the_first_task_evidence(tiny_reproduction):
     out, result = tiny_reproduction
@@ -201,26 +175,39 @@ def test_six_task_claims_on_both_target_sets_and_the_first_task_evidence(tiny_re
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("tiny-reproduction")  # one module fixture
-def test_reproduce_resumes_without_rerunning(tiny_reproduction):
+def test_reproduce_resumes_without_rerunning_and_judges_holdout_seeds_apart(tiny_reproduction):
+    """Run again with held-out seed sets: the finished lanes are not rerun, and each held-out
+    set gets its lanes, its Table 1 and its claims (one report, after the fixture's)."""
     out, _ = tiny_reproduction
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/lanes/*.parquet")}
-    reproduce(
-        out, seeds=(0, 1), overrides=TINY, trials_per_task=6, progress=False, experiments=("same",)
+    result = reproduce(
+        out,
+        seeds=(0, 1),
+        overrides=TINY,
+        trials_per_task=6,
+        progress=False,
+        experiments=("same",),
+        holdout_seeds=[(2, 3), (4, 5)],
     )
-    assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
-
-
-def terl(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
+    assert stamps and all(p.stat().st_mtime_ns == t for p, t in stamps.items())
+    for label, seeds in (("2-3", {2, 3}), ("4-5", {4, 5})):
+        report = out / "report"
+        held = json.loads((report / f"claims_holdout_{label}.json").read_text())
+        assert {c["claim"] for c in held} >= {"fig5_same", "first_task_same_TERL<EXP"}
+        cells = json.loads((report / f"verdicts_holdout_{label}.json").read_text())
+        assert len(cells) == 6 and (out / "holdout" / label / "same" / "lanes").is_dir()
+        lanes = load_results(out / "holdout" / label / "same")
+        assert set(lanes.column("seed").to_pylist()) == seeds
+    text = result["markdown"]
+    assert "## Held-out seeds 2–3" in text and "## Held-out seeds 4–5" in text
+    assert "| claim | seeds 0–1 | seeds 2–3 | seeds 4–5 |" in text
 
 
 @pytest.mark.slow
 def test_ablate_smoke(tmp_path):
     elsewhere = tmp_path / "cwd"
     (elsewhere / "docs").mkdir(parents=True)  # a docs/ folder where the command runs
-    result = terl(
+    result = cli(
         "ablate",
         "--seeds",
         "2",

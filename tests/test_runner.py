@@ -16,7 +16,7 @@ from terl.experiments.lane import Lane, NumericalError, run_lane, run_lane_with_
 from terl.experiments.runner import LaneErrors
 from terl.experiments.store import lane_path, load_agent
 
-from conftest import tables_equal
+from conftest import cli, tables_equal
 
 ARGS = [
     "run",
@@ -33,12 +33,6 @@ ARGS = [
     "--set",
     "experiment.forgetting_trials=5",
 ]
-
-
-def terl_cli(*args, **kwargs):
-    return subprocess.run(
-        [sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True, **kwargs
-    )
 
 
 @pytest.mark.slow
@@ -60,9 +54,9 @@ def test_resume_after_kill_equals_uninterrupted_run(tmp_path):
     (lanes / ".TERL__seed2.parquet.999.tmp").write_bytes(b"PAR1 half-written")  # stale temp file
     meta = json.loads((interrupted / "run.json").read_text())
     assert meta["finished"] is None
-    resumed = terl_cli(*ARGS, "--out", str(interrupted))
+    resumed = cli(*ARGS, "--out", str(interrupted))
     assert resumed.returncode == 0, resumed.stderr
-    assert terl_cli(*ARGS, "--out", str(clean)).returncode == 0
+    assert cli(*ARGS, "--out", str(clean)).returncode == 0
     assert tables_equal(load_results(interrupted), load_results(clean))
     meta = json.loads((interrupted / "run.json").read_text())
     assert meta["finished"] and len(meta["lanes_done"]) == 6 and meta["git_revision"]
@@ -260,3 +254,24 @@ def test_a_pool_on_an_empty_cache_says_it_compiles_first(tiny_config, monkeypatc
     table = run_experiment(tiny_config, workers=2, progress=True)
     assert "compiling the agent's step" in capsys.readouterr().out
     assert tables_equal(table, run_experiment(tiny_config, workers=1, progress=False))
+
+
+def test_terl_workers_sets_the_default_pool_and_a_bad_value_is_refused(
+    tiny_config, tmp_path, monkeypatch
+):
+    """D90: $TERL_WORKERS is the number of parallel lanes of a run that names none; a value
+    that is not a positive integer is refused, by the CLI before any work."""
+    import terl.experiments.runner as runner
+
+    monkeypatch.setenv("TERL_WORKERS", "3")
+    assert runner.default_workers() == 3
+    monkeypatch.delenv("TERL_WORKERS")
+    assert runner.default_workers() == len(os.sched_getaffinity(0))
+    for bad in ("0", "-2", "two", "1.5"):
+        monkeypatch.setenv("TERL_WORKERS", bad)
+        with pytest.raises(ConfigError, match=f"TERL_WORKERS='{bad}' is not allowed"):
+            run_experiment(tiny_config, tmp_path / "run", progress=False)
+        result = cli("run", "same", "--out", tmp_path / "cli")
+        assert result.returncode == 2 and f"TERL_WORKERS='{bad}' is not allowed" in result.stderr
+        assert not (tmp_path / "cli").exists()
+    assert cli("run", "same", "--workers", "1", "--help").returncode == 0

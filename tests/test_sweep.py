@@ -2,7 +2,6 @@
 
 import json
 import os
-import subprocess
 import sys
 
 import numpy as np
@@ -208,7 +207,7 @@ def test_a_failing_lane_is_reported_with_its_variant_and_seed(tmp_path):
 @pytest.mark.slow
 def test_the_summary_is_the_statistics_of_the_lanes(tmp_path):
     sweep = small_sweep(grid=("agent.zeta=3,6",), seeds=(0, 1, 2))
-    run_sweeps([(sweep, tmp_path)], workers=2, progress=False)
+    run_sweeps([(sweep, tmp_path)], progress=False)
     rows = json.loads((tmp_path / "summary.json").read_text())
     assert {r["measure"] for r in rows} == {"second_first50", "forgetting", "overall"}
     # by hand from the lane files: the second task's first-50 mean per seed
@@ -244,12 +243,6 @@ def test_the_summary_is_the_statistics_of_the_lanes(tmp_path):
     assert not (tmp_path / "heatmap.png").exists()  # one axis: no heat map
 
 
-def terl(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "terl.cli", *args], capture_output=True, text=True, cwd=cwd
-    )
-
-
 @pytest.mark.slow
 def test_cli_sweep_and_report(tmp_path):
     elsewhere = tmp_path / "cwd"
@@ -274,12 +267,12 @@ def test_cli_sweep_and_report(tmp_path):
         str(out),
         "--no-progress",
     ]
-    result = terl(*args, cwd=elsewhere)
+    result = cli(*args, cwd=elsewhere)
     assert result.returncode == 0, result.stderr
     assert list(elsewhere.iterdir()) == []  # nothing written outside --out
     assert "zeta=6_kappa=1" in result.stdout and (out / "heatmap.png").exists()
     (out / "summary.md").unlink()
-    result = terl("report", str(out))
+    result = cli("report", str(out))
     assert result.returncode == 0, result.stderr
     assert (out / "summary.md").exists()
 
@@ -302,7 +295,7 @@ def test_cli_sweep_bad_input(args, message):
 
 @pytest.mark.slow
 def test_cli_sweep_exits_non_zero_when_a_lane_fails(tmp_path):
-    result = terl(
+    result = cli(
         "sweep",
         "similar",
         "--grid",

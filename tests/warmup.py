@@ -1,5 +1,6 @@
 """Compile (or load from the cache) what the tests run, one part per process:
-``python tests/warmup.py start|step|planar|icub|agent``.
+``python tests/warmup.py start|step|planar|icub|agent``; ``python tests/warmup.py done``
+exits 0 once the cache holds every part (.ci/run waits for it, D90).
 
 Numba compiles each function once per machine and source (:mod:`terl._jit`).  The
 agent's two per-step functions take most of it (``agent_step`` ~45 s, ``agent_start``
@@ -73,12 +74,30 @@ def agent_step_part(name: str):
     compile_agent_step(name, a.state, a.hp, a.grid, a.buf, a.rng)
 
 
+#: the compiled entry points the parts compile (Numba's cache index names)
+WARMED = (
+    "equations.agent_start-",
+    "equations.agent_step-",
+    "planar.run_trials-",
+    "icub.run_trials-",
+    "steps.start-",
+    "steps.step-",
+)
+
+
+def done():
+    from terl._jit import cached
+
+    sys.exit(0 if cached(*WARMED) else 1)
+
+
 PARTS = {
     "start": lambda: agent_step_part("start"),
     "step": lambda: agent_step_part("step"),
     "planar": planar,
     "icub": icub,
     "agent": agent,
+    "done": done,
 }
 #: the order of compilation: the parts of a stage side by side, a stage after the one before
 STAGES = (("step", "start"), ("icub", "planar", "agent"))

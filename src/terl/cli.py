@@ -63,8 +63,23 @@ def default_out(config: Config) -> Path:
     return Path("runs") / f"{config.experiment.name}-{config.preset}-{digest}"
 
 
+def _check_default_workers(ctx, param, value):
+    """No --workers: $TERL_WORKERS, if set, must be valid before any work starts."""
+    if value is None:
+        from .experiments.runner import default_workers
+
+        try:
+            default_workers()
+        except ConfigError as err:
+            raise click.UsageError(str(err)) from None
+    return value
+
+
 workers_option = click.option(
-    "--workers", type=click.IntRange(min=1), help="parallel lanes [default: cores]"
+    "--workers",
+    type=click.IntRange(min=1),
+    callback=_check_default_workers,
+    help="parallel lanes [default: $TERL_WORKERS where set, else the cores]",
 )
 no_progress_option = click.option("--no-progress", is_flag=True, help="no progress bar")
 allow_code_change_option = click.option(

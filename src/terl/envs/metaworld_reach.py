@@ -28,6 +28,8 @@ decision of ``docs/decisions.md``:
 
 from __future__ import annotations
 
+import functools
+
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
@@ -56,8 +58,19 @@ def make_mt1(task: str, mt1_seed: int):
             f"metaworld.task = {task!r} is not allowed: choose one of Meta-World's MT1 tasks "
             f"({', '.join(sorted(metaworld.MT1.ENV_NAMES)[:5])}, ...)"
         )
-    benchmark = metaworld.MT1(task, seed=mt1_seed)
+    benchmark = _mt1(task, mt1_seed)
     return benchmark, benchmark.train_classes[task]()
+
+
+@functools.cache
+def _mt1(task: str, mt1_seed: int):
+    """``metaworld.MT1(task, seed=mt1_seed)``, built once per process: building it resets a
+    Meta-World env 50 times (~1.5 s here), and every lane, and the check before a run, makes
+    an env.  Its tasks are immutable and its seeded build restores NumPy's global state, so
+    one build serves every env."""
+    import metaworld
+
+    return metaworld.MT1(task, seed=mt1_seed)
 
 
 def goal_positions(env, tasks) -> np.ndarray:

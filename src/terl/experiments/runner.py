@@ -182,7 +182,24 @@ def _compile_first(pool, jobs, say):
     wait([pool.submit(_compile_agent_step, *lane, name) for name in ("step", "start")])
 
 
+#: the environment variable that sets the number of parallel lanes of a command that names
+#: none (D90): a job script's share of a shared machine, or a test suite whose own workers
+#: already fill the cores
+WORKERS_VARIABLE = "TERL_WORKERS"
+
+
 def default_workers() -> int:
+    """The parallel lanes of a run that names none: ``$TERL_WORKERS`` where it is set (a
+    positive integer, else :class:`ConfigError` naming it), else the cores this process may
+    use.  The number changes no result, only how many lanes run at once."""
+    value = os.environ.get(WORKERS_VARIABLE, "").strip()
+    if value:
+        if not value.isdecimal() or int(value) < 1:
+            raise ConfigError(
+                f"{WORKERS_VARIABLE}={value!r} is not allowed: set it to a positive integer "
+                "(the number of lanes that run at once), or unset it to use every core"
+            )
+        return int(value)
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
@@ -253,8 +270,9 @@ def run_many(
     """Run several ``(config, out_dir)`` pairs through one executor and one progress bar
     (trials and lanes done, ETA).  ``labels`` name each run in failure messages [default:
     its directory, else its experiment].  ``workers``: parallel lanes of the local
-    executor, the CPUs of a local Ray instance [default: cores]."""
+    executor, the CPUs of a local Ray instance [default: :func:`default_workers`]."""
     check_runs([config for config, _ in runs], executor, address)
+    workers = workers or default_workers()
     with ExitStack() as locks, stop_on_signals():
         for _, out_dir in runs:
             if out_dir is not None:
