@@ -292,7 +292,7 @@ def test_snapshot_figures_are_the_same_beside_or_in_process(tmp_path, monkeypatc
     from terl.analysis import reproduction
     from terl.experiments import runner
 
-    config = make_config("similar", seeds=[0])
+    config = make_config("similar", seeds=[0], overrides=["arm.timeout=80"])  # a short GIF
     drawn = {}
     for cores in (2, 1):
         out = tmp_path / str(cores)

@@ -6,6 +6,7 @@ and the tests.  Everything is in the robot root frame [m] and in degrees for pos
 
 from __future__ import annotations
 
+import copy
 from functools import lru_cache
 
 import numpy as np
@@ -95,8 +96,14 @@ def scene_geometry(config: Config) -> dict:
     """Properties 1-2 of the scene of ``config``: the touch postures of B and C nearest the
     start posture, the first sphere each straight PD move to them touches, |B - C|, the
     joint distance from B's touch posture to the nearest touch posture of C, and the least
-    clearance of the shortest A-free path to each target from the other target."""
-    icub = config.icub
+    clearance of the shortest A-free path to each target from the other target.  Measured
+    once per process and scene (~4 s here: every report of an iCub run shows it), a copy
+    returned."""
+    return copy.deepcopy(_scene_geometry(config.icub))
+
+
+@lru_cache(maxsize=8)
+def _scene_geometry(icub) -> dict:
     scene = ICubScene(icub)
     centre = {name: np.array(getattr(icub, f"sphere_{name}")) for name in SPHERES}
     start = np.array(icub.start_posture_deg)
