@@ -186,6 +186,9 @@ def test_mujoco_imported_before_terl_headless_names_the_fix():
 
 
 @pytest.mark.slow
+# beside the tiny reproduction, whose iCub config it shares (icub.timeout = 150): its scene's
+# measurements (postures, geometry, movement time) are then those of the process's caches
+@pytest.mark.xdist_group("tiny-reproduction")
 def test_a_short_icub_run_executes_end_to_end(tmp_path):
     from terl import make_config, run_experiment
     from terl.analysis.report import report
@@ -196,7 +199,7 @@ def test_a_short_icub_run_executes_end_to_end(tmp_path):
         overrides=[
             "experiment.trials_per_task=[4, 4]",
             "experiment.forgetting_trials=2",
-            "icub.timeout=120",
+            "icub.timeout=150",
         ],
     )
     assert config.agent.eta_actor == 2.0 and config.agent.sigma2_actor_gating == 0.3  # Table 2, 3D

@@ -116,7 +116,7 @@ def test_sweep_local_and_ray_give_identical_lanes(tmp_path, monkeypatch):
     import ray  # the ray extra: only this test needs it (the test extra installs it)
 
     sweep = small_sweep(grid=("agent.zeta=3,6",))  # lanes only: the summary is tested below
-    run_sweeps([(sweep, tmp_path / "local")], workers=2, progress=False, summary=False)
+    run_sweeps([(sweep, tmp_path / "local")], progress=False, summary=False)
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     ray.init(num_cpus=2, include_dashboard=False)
     try:
