@@ -10,19 +10,14 @@ from terl.studies.reproduce import EXPERIMENTS, reproduce
 from conftest import cli
 
 TINY = ["experiment.forgetting_trials=2", "arm.timeout=150", "icub.timeout=150"]
+#: the tiny reproduction's arguments: the fixture's run, and the rerun that must resume it
+TINY_RUN = {"seeds": (0, 1), "overrides": TINY, "trials_per_task": 6, "progress": False}
 
 
 @pytest.fixture(scope="module")
 def tiny_reproduction(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    result = reproduce(
-        out,
-        seeds=(0, 1),
-        overrides=TINY,
-        trials_per_task=6,
-        progress=False,
-        results_md=out / "docs" / "results.md",
-    )
+    result = reproduce(out, **TINY_RUN, results_md=out / "docs" / "results.md")
     return out, result
 
 
@@ -180,15 +175,7 @@ def test_reproduce_resumes_without_rerunning_and_judges_holdout_seeds_apart(tiny
     set gets its lanes, its Table 1 and its claims (one report, after the fixture's)."""
     out, _ = tiny_reproduction
     stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/lanes/*.parquet")}
-    result = reproduce(
-        out,
-        seeds=(0, 1),
-        overrides=TINY,
-        trials_per_task=6,
-        progress=False,
-        experiments=("same",),
-        holdout_seeds=[(2, 3), (4, 5)],
-    )
+    result = reproduce(out, **TINY_RUN, experiments=("same",), holdout_seeds=[(2, 3), (4, 5)])
     assert stamps and all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     for label, seeds in (("2-3", {2, 3}), ("4-5", {4, 5})):
         report = out / "report"

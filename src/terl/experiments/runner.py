@@ -335,7 +335,7 @@ def _run_locked(runs, workers, progress, label, allow_code_change, executor, add
         job.todo = [(m, s) for m, s in lanes if f"{m}__seed{s}" not in job.done]
         jobs.append(job)
     n_todo = sum(len(j.todo) for j in jobs)
-    workers = max(1, min(workers or default_workers(), n_todo or 1))
+    workers = max(1, min(workers, n_todo or 1))  # run_many resolved the default
     for job in jobs:
         job.save_metadata(workers)
     if label is None:
