@@ -51,21 +51,26 @@ def cached(*entries: str) -> bool:
 def jit(function=None, *, inline=False, nrt=True):
     """Compile ``function`` with Numba, or return it as is in reference mode.
 
-    ``inline=True`` inlines it into its callers at Numba-IR level: used for the
-    functions that take the agent's tuples of arrays, whose by-value passing
-    (and reference counting of every array) would otherwise cost more than the
-    arithmetic of a step.  Numba copies the inlined IR at every call site, nested
-    inlining included, which is most of a compilation's time; so the two per-step
-    functions every loop calls, ``agent_start`` and ``agent_step``, are not inlined
-    (D86): each is compiled once, loaded from the cache by every loop, and called once
-    per step.
+    ``inline=True`` inlines it into every compiled caller at LLVM level (``forceinline``:
+    LLVM's ``alwaysinline``, D91): used for the functions that take the agent's tuples of
+    arrays, whose by-value passing would otherwise cost more than the arithmetic of a step,
+    and for the small leaves of a step (``exp``, eq. 1's exponent, ...).  Each is compiled
+    once per signature, as a function of its own without the reference-counting runtime
+    (none of them allocates or returns an array), and cached; its callers link its code and
+    LLVM inlines it, so a step is the same machine code as when Numba copied the function's
+    IR into every call site, nested calls included, which was most of a compilation's time.
+    The two per-step functions every loop calls, ``agent_start`` and ``agent_step``, are
+    not inlined (D86): each is compiled once, loaded from the cache by every loop, and
+    called once per step.
 
     ``nrt=False`` compiles without Numba's reference-counting runtime (D68): for
     the compiled trial loops, which only read and write arrays their caller owns.  Inlined
     code still binds every array of the agent's tuples to new variables, and each binding
     was an atomic increment and decrement: ~40 % of a planar step.  Without the runtime
     there is none; code that would allocate an array fails to compile ("NRT required but
-    not enabled") instead of leaking.
+    not enabled") instead of leaking.  A function that is not inlined sets
+    ``forceinline=False`` itself, so that it is not inlined for being called from one that
+    is (Numba's callees inherit the flag).
     """
     if function is None:
         return lambda f: jit(f, inline=inline, nrt=nrt)
@@ -74,5 +79,5 @@ def jit(function=None, *, inline=False, nrt=True):
     numba.config.CACHE_DIR = CACHE_DIR  # read when the dispatcher picks its cache locator
     # fastmath stays off: IEEE semantics keep compiled and reference within 1e-10.
     return numba.njit(
-        cache=True, fastmath=False, nogil=True, _nrt=nrt, inline="always" if inline else "never"
+        cache=True, fastmath=False, nogil=True, _nrt=nrt and not inline, forceinline=inline
     )(function)
