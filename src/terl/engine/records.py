@@ -53,11 +53,20 @@ def record_trial(agent, hp, task, buf, out, i, steps, reward, outcome):
     out.reward[i] = reward
     out.outcome[i] = outcome
     current_priors(agent, hp, task, out.actor_prior[i], out.critic_prior[i])
-    out.actor_frozen[i] = buf.frozen_A
-    out.critic_frozen[i] = buf.frozen_C
-    out.actor_learning[i] = buf.g_LA
-    out.critic_learning[i] = buf.g_LC
-    out.copied[i] = buf.copied
+    copy_row(out.actor_frozen[i], buf.frozen_A)
+    copy_row(out.critic_frozen[i], buf.frozen_C)
+    copy_row(out.actor_learning[i], buf.g_LA)
+    copy_row(out.critic_learning[i], buf.g_LC)
+    copy_row(out.copied[i], buf.copied)
+
+
+@jit(inline=True)
+def copy_row(row, values):
+    """``row[:] = values``, element by element (D92): a compiled slice assignment carries
+    its shape-mismatch message, whose string formatting Numba compiles in every process
+    and for every shape (~4 s of one core each); here the shapes agree by construction."""
+    for k in range(values.shape[0]):
+        row[k] = values[k]
 
 
 def trace_width(n_joints: int, n_experts: int) -> int:

@@ -478,8 +478,12 @@ def recruit_copy(W, b, gating, trained, task, kappa, threshold, frozen, g, usage
             free = e
     if free < 0:  # every expert is frozen: nothing can learn a copy
         return -1, -1
-    W[:, free] = W[:, best]  # feature-major weights: the expert is the second axis
-    b[free] = b[best]
+    # element by element (D92); feature-major weights: the expert is the second axis
+    V, B = W.reshape(W.shape[0], W.shape[1], -1), b.reshape(b.shape[0], -1)  # J = 1: critic
+    for j in range(V.shape[2]):
+        for d in range(V.shape[0]):
+            V[d, free, j] = V[d, best, j]
+        B[free, j] = B[best, j]
     weight = gating[task, best]
     gating[task, best] = gating[task, free]
     gating[task, free] = weight
