@@ -4,8 +4,9 @@ exits 0 once the cache holds every part (.ci/run waits for it, D90).
 
 Numba compiles each function once per machine and source (:mod:`terl._jit`).  The
 agent's two per-step functions take most of it (``agent_step`` ~24 s, ``agent_start``
-~15 s on one core here, D91, D92) and every trial loop calls them (D86), so ``conftest.py`` compiles
-them first, side by side (parts ``start`` and ``step``), then the loops that load them
+~15 s on one core here, D91, D92) and every trial loop calls them (D86), so
+``conftest.py`` compiles them first, side by side (parts ``start`` and ``step``), then the
+loops that load them
 from the cache (``planar``, ``icub``, ``agent``), so that no two pytest workers compile
 the same function at once.  The loops' parts run a few trials of the path they compile."""
 
