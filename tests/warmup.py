@@ -6,9 +6,9 @@ Numba compiles each function once per machine and source (:mod:`terl._jit`).  Th
 agent's two per-step functions take most of it (``agent_step`` ~24 s, ``agent_start``
 ~15 s on one core here, D91, D92) and every trial loop calls them (D86), so
 ``conftest.py`` compiles them first, side by side (parts ``start`` and ``step``), then the
-loops that load them
-from the cache (``planar``, ``icub``, ``agent``), so that no two pytest workers compile
-the same function at once.  The loops' parts run a few trials of the path they compile."""
+loops that load them from the cache (``planar``, ``icub``, ``agent``), so that no two
+pytest workers compile the same function at once.  The loops' parts run a few trials of
+the path they compile."""
 
 import sys
 
