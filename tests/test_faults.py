@@ -74,6 +74,18 @@ def start_cli(*args, **kwargs):
     )
 
 
+def outputs(proc, timeout: float = 300) -> tuple[str, str]:
+    """``proc.communicate()``, failing the test instead of hanging it when the process has not
+    ended within ``timeout`` s: SIGABRT then makes it print every thread's Python stack
+    (``PYTHONFAULTHANDLER``, conftest.py), which the failure shows (a stuck shutdown, D93)."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        stdout, stderr = proc.communicate()
+        pytest.fail(f"{proc.args[3:]} had not ended after {timeout} s:\n{stdout}\n{stderr}")
+
+
 @contextmanager
 def mounted_tmpfs(path: Path, options: str):
     """A tmpfs mounted at ``path`` for the block (the tests run as root, as CI does); a
@@ -212,7 +224,7 @@ def test_a_full_disk_stops_the_run_keeping_finished_lanes_and_no_partial_file(tm
         proc = start_cli(*ARGS, "--out", str(out))
         wait_for(lambda: finished(out), "a first lane")
         fill(disk)
-        stdout, stderr = proc.communicate()
+        stdout, stderr = outputs(proc)
         assert proc.returncode == 1 and "Traceback" not in stdout + stderr, stderr
         assert (
             "No space left on device" in stderr
@@ -268,7 +280,7 @@ def test_sigint_and_sigterm_stop_cleanly_and_say_how_to_resume(tmp_path):
         proc = start_cli(*args)
         wait_for(lambda before=before: len(finished(out)) > len(before), "one more lane")
         proc.send_signal(signum)
-        stdout, stderr = proc.communicate()
+        stdout, stderr = outputs(proc)
         assert proc.returncode == status and "Traceback" not in stdout + stderr, stderr
         assert resume_line(stderr) == args
         kept = finished(out)
@@ -280,6 +292,29 @@ def test_sigint_and_sigterm_stop_cleanly_and_say_how_to_resume(tmp_path):
         Config.from_toml(out / "config.toml"), tmp_path / "clean", workers=1, progress=False
     )
     assert tables_equal(load_results(out), clean)
+
+
+def test_a_signal_during_a_pools_bookkeeping_stops_it_where_the_loop_checks():  # D93
+    import threading
+
+    assert threading.current_thread() is threading.main_thread()  # else the signal kills us
+    reached = []
+    with runner.stop_on_signals():
+        with pytest.raises(runner.Interrupted) as err:
+            with runner.signals_deferred() as check:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.05)  # the handler has run: the signal is noted, not raised
+                reached.append(True)
+                check()
+        assert reached and err.value.exit_status == 143
+        with pytest.raises(runner.Interrupted) as err:  # noted after the last check
+            with runner.signals_deferred():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+        assert err.value.exit_status == 130
+        with pytest.raises(runner.Interrupted):  # outside the block, raised at once again
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
 
 
 # --- 7. hostile inputs --------------------------------------------------------------------
@@ -602,7 +637,7 @@ def test_a_lost_ray_node_loses_no_lane(ray_cluster, local_sweep, tmp_path):
     wait_for(lambda: lane_tasks(node.pid), "a lane running on the second node")
     kill_tree(node.pid)  # every process of the second node, kill -9
     node.wait()
-    _stdout, stderr = driver.communicate()
+    _stdout, stderr = outputs(driver)
     assert driver.returncode == 0, stderr
     assert_same_lanes(out, local_sweep)
 

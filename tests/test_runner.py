@@ -235,8 +235,9 @@ def test_an_empty_cache_compiles_the_agents_step_first_side_by_side(monkeypatch)
     ]:
         monkeypatch.setattr(runner, "agent_step_is_compiled", lambda c=compiled: c)
         pool = Pool()
-        runner._compile_first(pool, [job(models)], said.append)
-        assert pool.calls == expected
+        checks = []
+        runner._compile_first(pool, [job(models)], said.append, lambda c=checks: c.append(1))
+        assert pool.calls == expected and len(checks) == bool(expected)  # D93: checked once
     assert len(said) == 1 and "compiling" in said[0]
     # what a worker runs: the entry point of the lane's own types
     calls = []

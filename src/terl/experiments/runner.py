@@ -30,6 +30,7 @@ import warnings
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -123,6 +124,36 @@ def stop_on_signals():
             signal.signal(s, handler)
 
 
+@contextmanager
+def signals_deferred():
+    """SIGINT and SIGTERM, inside the block, are noted instead of raised (in the main thread;
+    elsewhere nothing changes): the block calls the ``check`` it is given where stopping is
+    safe, which raises :class:`Interrupted` for the first signal noted, and a signal noted
+    after its last call raises when the block ends (D93).  A pool's and Ray's bookkeeping run
+    so: raised from a handler at any point, the exception could land inside
+    ``concurrent.futures.wait`` while it holds some of the futures' locks, and the
+    executor's shutdown then waited for them forever."""
+    noted = []
+
+    def check():
+        if noted:
+            raise Interrupted(noted[0])
+
+    if threading.current_thread() is not threading.main_thread():
+        yield check
+        return
+    previous = {
+        s: signal.signal(s, lambda signum, _frame: noted.append(signum))
+        for s in (signal.SIGINT, signal.SIGTERM)
+    }
+    try:
+        yield check
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    check()
+
+
 class LaneErrors(RuntimeError):
     """Some lanes failed; finished lanes are saved.  ``errors`` lists the messages."""
 
@@ -169,17 +200,21 @@ def _compile_agent_step(config_dict: dict, model: str, seed: int, name: str):
     compile_agent_step(name, lane.agent, lane.hp, lane.grid, lane.buf, np.random.default_rng(0))
 
 
-def _compile_first(pool, jobs, say):
+def _compile_first(pool, jobs, say, check):
     """On an empty cache: the agent's two per-step functions, side by side in two workers,
-    before any lane, which would otherwise compile both in every worker at once (~45 s
-    and ~20 s of one core each here).  A failure here is left to the lanes to report."""
+    before any lane, which would otherwise compile both in every worker at once (~24 s
+    and ~15 s of one core each here).  A failure here is left to the lanes to report;
+    ``check`` (:func:`signals_deferred`) stops on a signal."""
     lanes = [(j, m, s) for j in jobs for m, s in j.todo if m not in BASELINES]
     if not lanes or agent_step_is_compiled():
         return
     say("compiling the agent's step (once per machine and terl source, about a minute)")
     job, model, seed = lanes[0]
     lane = (job.config.to_dict(), model, seed)
-    wait([pool.submit(_compile_agent_step, *lane, name) for name in ("step", "start")])
+    pending = [pool.submit(_compile_agent_step, *lane, name) for name in ("step", "start")]
+    while pending:
+        _, pending = wait(pending, timeout=0.2)
+        check()
 
 
 #: the environment variable that sets the number of parallel lanes of a command that names
@@ -383,18 +418,11 @@ def _run_locked(runs, workers, progress, label, allow_code_change, executor, add
         if executor == "ray":
             _run_ray(jobs, workers, address, bar, task, finished, failed)
         elif workers == 1:
+            advance = partial(bar.advance, task)
             for job in jobs:
                 for model, seed in job.todo:
-                    try:
-                        result = _run_and_store(
-                            job.config, model, seed, job.run_dir, lambda n: bar.advance(task, n)
-                        )
-                    except StorageError:  # no other lane could be stored either
-                        raise
-                    except Exception as err:  # reported; the other lanes go on
-                        failed(job, model, seed, err)
-                        continue
-                    finished(job, model, seed, result)
+                    lane = partial(_run_and_store, job.config, model, seed, job.run_dir, advance)
+                    _record_lane(job, model, seed, lane, finished, failed)
         else:
             _run_pool(jobs, workers, bar, task, finished, failed)
     for job in jobs:
@@ -444,6 +472,20 @@ def _lane_submissions(jobs, absolute=False):
         yield (config_dicts[i], model, seed, out), (job, model, seed)
 
 
+def _record_lane(job, model, seed, result_of, finished, failed):
+    """``finished`` with the lane's result (``result_of()``), or ``failed`` with its error,
+    after which the other lanes go on; a :class:`StorageError` stops the run (no other lane
+    could be stored either)."""
+    try:
+        result = result_of()
+    except StorageError:
+        raise
+    except Exception as err:
+        failed(job, model, seed, err)
+        return
+    finished(job, model, seed, result)
+
+
 def _run_pool(jobs, workers, bar, task, finished, failed):
     ctx = mp.get_context("spawn")
     progress_queue = ctx.Queue()
@@ -459,23 +501,20 @@ def _run_pool(jobs, workers, bar, task, finished, failed):
         max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(progress_queue,)
     ) as pool:
         try:
-            if workers > 1:
-                _compile_first(pool, jobs, lambda text: bar.disable or bar.console.print(text))
-            futures = {pool.submit(_lane_job, *args): key for args, key in _lane_submissions(jobs)}
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                drain()
-                for future in done:
-                    job, model, seed = futures[future]
-                    try:
-                        result = future.result()
-                    except StorageError:  # no other lane could be stored either
-                        raise
-                    except Exception as err:  # reported; the other lanes go on
-                        failed(job, model, seed, err)
-                        continue
-                    finished(job, model, seed, result)
+            with signals_deferred() as check:
+                if workers > 1:
+                    _compile_first(
+                        pool, jobs, lambda text: bar.disable or bar.console.print(text), check
+                    )
+                submissions = _lane_submissions(jobs)
+                futures = {pool.submit(_lane_job, *args): key for args, key in submissions}
+                pending = set(futures)
+                while pending:
+                    done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    drain()
+                    for future in done:
+                        _record_lane(*futures[future], future.result, finished, failed)
+                    check()  # the lanes that ended are recorded first
         except BaseException:  # a signal, a disk that cannot be written: stop every lane
             workers = list(pool._processes.values())  # (Python 3.14: pool.terminate_workers())
             pool.shutdown(wait=False, cancel_futures=True)
@@ -501,18 +540,20 @@ def _run_ray(jobs, workers, address, bar, task, finished, failed):
             )
         except (ConnectionError, RuntimeError) as err:
             raise ExecutorError(f"cannot start or reach Ray (address {address!r}): {err}") from None
-    with stop_on_signals():  # ray.init replaced the SIGTERM handler with its own
-        _run_ray_tasks(ray, jobs, bar, task, finished, failed, started_here)
+    with signals_deferred() as check:  # ray.init replaced the SIGTERM handler with its own
+        _run_ray_tasks(ray, jobs, bar, task, finished, failed, started_here, check)
 
 
-def _run_ray_tasks(ray, jobs, bar, task, finished, failed, started_here):
+def _run_ray_tasks(ray, jobs, bar, task, finished, failed, started_here, check):
     lane = ray.remote(num_cpus=1, max_retries=RAY_MAX_RETRIES)(_lane_job)
     refs = {}
     try:
         for args, key in _lane_submissions(jobs, absolute=True):  # each one cancellable below
             refs[lane.remote(*args)] = key
+            check()
         pending = list(refs)
         while pending:
+            check()
             done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
             for ref in done:
                 job, model, seed = refs[ref]
