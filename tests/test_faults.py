@@ -422,10 +422,21 @@ def test_agent_files_with_object_arrays_are_refused_without_running_them(tiny_co
 # --- 1, 2. a Ray cluster of two nodes: a node lost, the driver killed ---------------------
 
 
+_GIVEN_PORTS: set[int] = set()
+
+
 def free_port(host: str) -> int:
-    with socket.socket() as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
+    """A port free on ``host`` now and not given before by this function: the kernel hands a
+    closed socket's port out again, and Ray refuses to start a node two of whose components
+    got the same one (the head of a fresh-clone CI run did: its metrics export and its
+    dashboard agent)."""
+    while True:
+        with socket.socket() as s:
+            s.bind((host, 0))
+            port = s.getsockname()[1]
+        if port not in _GIVEN_PORTS:
+            _GIVEN_PORTS.add(port)
+            return port
 
 
 def ray_node(host: str, env: dict, role: list[str], log: Path):
@@ -512,16 +523,20 @@ def ray_cluster(tmp_path_factory):
         "while sum(n['Alive'] for n in ray.nodes()) < 2: time.sleep(0.2)\n"
     )
     try:
-        try:
-            subprocess.run(
-                [sys.executable, "-c", alive], env=env, check=True, timeout=180, capture_output=True
-            )
-        except subprocess.SubprocessError as error:
+        waiter = subprocess.Popen([sys.executable, "-c", alive], env=env)
+        deadline = time.monotonic() + 180
+        while waiter.poll() is None and time.monotonic() < deadline:
+            if head.poll() is not None or node.poll() is not None:  # a node gave up: say why
+                break
+            time.sleep(0.2)
+        if waiter.poll() != 0:
+            waiter.kill()
+            waiter.wait()
             tails = {
                 f"{name} ({process.poll()=})": (logs / f"{name}.log").read_text()[-2000:]
                 for name, process in (("head", head), ("node", node))
             }
-            pytest.fail(f"the two-node Ray cluster did not come up ({error}): {tails}")
+            pytest.fail(f"the two-node Ray cluster did not come up: {tails}")
         yield {"address": address, "env": env, "node": node, "nodes": (head.pid, node.pid)}
     finally:
         for process in (node, head):
