@@ -317,6 +317,29 @@ def test_a_signal_during_a_pools_bookkeeping_stops_it_where_the_loop_checks():  
             time.sleep(0.05)
 
 
+def test_a_lane_in_the_process_stops_after_its_block_and_sb3s_at_once(monkeypatch):  # D93
+    import threading
+    from types import SimpleNamespace
+
+    assert threading.current_thread() is threading.main_thread()  # else the signal kills us
+    steps = []
+
+    def lane(config, model, seed, run_dir, advance):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        steps.append("the block went on")
+        advance(50)  # the end of a block of trials
+        steps.append("the next block")
+
+    monkeypatch.setattr(runner, "_run_and_store", lane)
+    job, bar = SimpleNamespace(config=None, run_dir=None), SimpleNamespace(advance=print)
+    for model, expected in (("TERL", ["the block went on"]), ("SAC-FT", [])):
+        steps.clear()
+        with runner.stop_on_signals(), pytest.raises(runner.Interrupted):
+            runner._run_in_process(job, model, 0, bar, None, pytest.fail, pytest.fail)
+        assert steps == expected, model
+
+
 # --- 7. hostile inputs --------------------------------------------------------------------
 
 

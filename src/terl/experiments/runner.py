@@ -28,7 +28,7 @@ import threading
 import time
 import warnings
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from contextlib import ExitStack, contextmanager
+from contextlib import ExitStack, contextmanager, nullcontext
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -129,10 +129,11 @@ def signals_deferred():
     """SIGINT and SIGTERM, inside the block, are noted instead of raised (in the main thread;
     elsewhere nothing changes): the block calls the ``check`` it is given where stopping is
     safe, which raises :class:`Interrupted` for the first signal noted, and a signal noted
-    after its last call raises when the block ends (D93).  A pool's and Ray's bookkeeping run
-    so: raised from a handler at any point, the exception could land inside
-    ``concurrent.futures.wait`` while it holds some of the futures' locks, and the
-    executor's shutdown then waited for them forever."""
+    after its last call raises when the block ends (D93).  Lanes run so, in the process
+    (checked after each block of trials) as in a pool or on Ray: raised from a handler at any
+    point, the exception could land inside ``concurrent.futures.wait`` while it holds some
+    of the futures' locks (the executor's shutdown then waited for them forever), or inside
+    the Python code a compiled call runs to unbox its arguments (a segmentation fault)."""
     noted = []
 
     def check():
@@ -418,11 +419,9 @@ def _run_locked(runs, workers, progress, label, allow_code_change, executor, add
         if executor == "ray":
             _run_ray(jobs, workers, address, bar, task, finished, failed)
         elif workers == 1:
-            advance = partial(bar.advance, task)
             for job in jobs:
                 for model, seed in job.todo:
-                    lane = partial(_run_and_store, job.config, model, seed, job.run_dir, advance)
-                    _record_lane(job, model, seed, lane, finished, failed)
+                    _run_in_process(job, model, seed, bar, task, finished, failed)
         else:
             _run_pool(jobs, workers, bar, task, finished, failed)
     for job in jobs:
@@ -470,6 +469,21 @@ def _lane_submissions(jobs, absolute=False):
             None if job.run_dir is None else str(job.run_dir.resolve() if absolute else job.run_dir)
         )
         yield (config_dicts[i], model, seed, out), (job, model, seed)
+
+
+def _run_in_process(job, model, seed, bar, task, finished, failed):
+    """One lane in this process.  A compiled lane notes SIGINT and SIGTERM and stops after
+    its current block of trials (:func:`signals_deferred`, D93); SB3's lanes, Python
+    throughout with blocks of minutes, stop at once as before."""
+    deferred = nullcontext(lambda: None) if model in BASELINES else signals_deferred()
+    with deferred as check:
+
+        def advance(n: int):
+            bar.advance(task, n)
+            check()  # between two compiled blocks of trials
+
+        lane = partial(_run_and_store, job.config, model, seed, job.run_dir, advance)
+        _record_lane(job, model, seed, lane, finished, failed)
 
 
 def _record_lane(job, model, seed, result_of, finished, failed):
