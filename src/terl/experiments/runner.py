@@ -110,18 +110,26 @@ def _raise_interrupted(signum, frame):
 
 
 @contextmanager
-def stop_on_signals():
-    """SIGINT and SIGTERM raise :class:`Interrupted` while the block runs (in the main
-    thread; elsewhere signals cannot be handled and nothing changes)."""
+def _on_signals(handler):
+    """``handler`` for SIGINT and SIGTERM while the block runs, the previous handlers after
+    it (in the main thread; elsewhere signals cannot be handled and nothing changes)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {s: signal.signal(s, _raise_interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        for s, earlier in previous.items():
+            signal.signal(s, earlier)
+
+
+@contextmanager
+def stop_on_signals():
+    """SIGINT and SIGTERM raise :class:`Interrupted` while the block runs (in the main
+    thread; elsewhere signals cannot be handled and nothing changes)."""
+    with _on_signals(_raise_interrupted):
+        yield
 
 
 @contextmanager
@@ -140,18 +148,8 @@ def signals_deferred():
         if noted:
             raise Interrupted(noted[0])
 
-    if threading.current_thread() is not threading.main_thread():
+    with _on_signals(lambda signum, _frame: noted.append(signum)):
         yield check
-        return
-    previous = {
-        s: signal.signal(s, lambda signum, _frame: noted.append(signum))
-        for s in (signal.SIGINT, signal.SIGTERM)
-    }
-    try:
-        yield check
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
     check()
 
 
