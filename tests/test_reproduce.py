@@ -188,6 +188,10 @@ def test_reproduce_resumes_without_rerunning_and_judges_holdout_seeds_apart(tiny
     text = result["markdown"]
     assert "## Held-out seeds 2–3" in text and "## Held-out seeds 4–5" in text
     assert "| claim | seeds 0–1 | seeds 2–3 | seeds 4–5 |" in text
+    # D94: each claim failing on a set, with its effect per set and on the 6 seeds pooled
+    evidence = json.loads((out / "report" / "evidence.json").read_text())
+    assert evidence and all(set(r["per_set"]) == {"0–1", "2–3", "4–5"} for r in evidence)
+    assert "### Why a claim fails" in text and "| all 6 seeds pooled | measured cause |" in text
 
 
 @pytest.mark.slow

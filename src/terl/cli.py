@@ -391,7 +391,9 @@ def reproduce(
     statistic), fig3-fig14 and reaching.gif, claims_six-spec.json (the six-task and
     interleaved claims on the text-read targets) and first_task.json/.png (the first
     task against the actor biases' spread); with --holdout-seeds also
-    verdicts_holdout_LABEL.json and claims_holdout_LABEL.json per set.
+    verdicts_holdout_LABEL.json and claims_holdout_LABEL.json per set, and
+    evidence.json (each claim failing on a set: its effect per set and on every set
+    pooled, D94).
     """
     from .analysis.reproduction import holdout_label, match_mark
     from .studies import reproduce as R

@@ -31,6 +31,7 @@ from .claims import (
     solved_at,
     variance_claim,
 )
+from .evidence import evidence_markdown, evidence_rows, pooled_tables, trap_share
 from .metrics import task_metrics
 from .summary import curves
 from .verdicts import table1
@@ -446,6 +447,8 @@ def build_markdown(
     compared=None,
     first_task=(),
     main_icub_claims=(),
+    evidence=(),
+    pooled_label="",
 ) -> str:
     seeds = sorted({s for c in configs.values() for s in c.experiment.seeds})
     parts = [
@@ -524,6 +527,21 @@ def build_markdown(
                         **{seeds_title(h["seeds"]): h["icub_claims"] for h in holdouts},
                     }
                 ),
+                "",
+            ]
+        if evidence:
+            parts += [
+                "### Why a claim fails",
+                "",
+                "Every claim that fails on at least one seed set: its effect on each set "
+                "(a comparison: the first model's mean minus the other's, with its Welch 95% "
+                "interval; an expert-use claim: the seeds showing the pattern), the same "
+                "claim judged on every set's lanes pooled, and what the pooled data say "
+                "about the failure. The chance that one set passes is computed as if the "
+                "pooled estimates were the truth (docs/decisions.md D94); the verdicts stay "
+                "per set.",
+                "",
+                evidence_markdown(list(evidence), pooled_label),
                 "",
             ]
         parts += [holdout_markdown(h) for h in holdouts]
@@ -620,6 +638,26 @@ def _beside(function, config: Config | None, out: Path):
             yield future.result
 
 
+def claims_evidence(tables, configs, claims, main_icub, judged, gains) -> tuple[list, str]:
+    """:func:`terl.analysis.evidence.evidence_rows` over the main seeds and every held-out
+    set, with the claims judged on all of their lanes pooled; and the pooled column's
+    label."""
+    seeds = sorted({s for c in configs.values() for s in c.experiment.seeds})
+    pooled = pooled_tables([tables, *(h["tables"] for h in judged)])
+    pooled_claims = all_claims(pooled)
+    trap = None
+    if "icub" in pooled:
+        pooled_claims += icub_claims(pooled["icub"])
+        trap = {m: trap_share(pooled["icub"], m) for m in ("TERL", "EXP")}
+    sets = {
+        seeds_title(seeds): [*claims, *main_icub],
+        **{seeds_title(h["seeds"]): [*h["claims"], *h["icub_claims"]] for h in judged},
+    }
+    n_pooled = len(seeds) + sum(len(h["seeds"]) for h in judged)
+    rows = evidence_rows(sets, pooled_claims, len(seeds), gains, trap)
+    return rows, f"all {n_pooled} seeds pooled"
+
+
 def holdout_label(seeds) -> str:
     """A held-out seed set's name: ``10-19`` for a range, else the seeds joined by commas."""
     seeds = list(seeds)
@@ -640,7 +678,8 @@ def write_reproduction_report(
 ) -> dict:
     """Write report.md, report.html, verdicts.json, claims.json and the figures into ``out``.
     ``holdouts``: a list of {"seeds", "tables"}, each also written as
-    verdicts_holdout_LABEL.json and claims_holdout_LABEL.json; ``compared``: {"targets",
+    verdicts_holdout_LABEL.json and claims_holdout_LABEL.json, and every claim failing on a
+    set in evidence.json (:func:`claims_evidence`); ``compared``: {"targets",
     "tables"} of the six-task and interleaved tests on another target set
     (claims_TARGETS.json); ``first_task``: {(test, actor_bias_init): table} of the first
     task alone (first_task.json, first_task.png)."""
@@ -679,6 +718,10 @@ def write_reproduction_report(
     if gains:
         (out / "first_task.json").write_text(json.dumps(gains, indent=2))
         paths["first_task"] = first_task_figure(gains, out / "first_task.png")
+    evidence, pooled_label = [], ""
+    if judged:
+        evidence, pooled_label = claims_evidence(tables, configs, claims, main_icub, judged, gains)
+        (out / "evidence.json").write_text(json.dumps(evidence, indent=2))
     markdown = build_markdown(
         tables,
         configs,
@@ -690,6 +733,8 @@ def write_reproduction_report(
         compared=compared,
         first_task=gains,
         main_icub_claims=main_icub,
+        evidence=evidence,
+        pooled_label=pooled_label,
     )
     (out / "report.md").write_text(markdown)
     (out / "report.html").write_text(to_html(markdown, out))
