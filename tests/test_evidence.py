@@ -161,8 +161,8 @@ def test_a_first_task_claim_points_at_the_spread_where_its_gain_appears():
     stat = comparison(np.arange(10.0), np.arange(10.0) + 1, "TERL", "EXP")
     c = claim("first_task_same_TERL<EXP", "3.2", "q", dict(stat, holds=False))
     (row,) = evidence_rows({"a": [c]}, [c], one_set=10, first_task=first_task)
-    assert "actor_bias_init = 0.1: +11.6 [-48.4, +71.6]" in row["cause"]
-    assert "above 0 from 0.5 on" in row["cause"]
+    assert "actor_bias_init = 0.1: -11.6 [-71.6, +48.4]" in row["cause"]
+    assert "below 0 from 0.5 on" in row["cause"]
 
 
 def test_a_comparison_in_the_claimed_direction_but_not_significant_pooled():

@@ -124,18 +124,18 @@ def _cause(pooled: dict, one_set: int, first_task: list[dict], trap: dict | None
         rows = sorted(
             (r for r in first_task if r["test"] == test), key=lambda r: r["actor_bias_init"]
         )
-        gain = rows[0][f"gain_vs_{baseline}"]
+        gain = rows[0][f"gain_vs_{baseline}"]  # baseline - TERL: shown as TERL - baseline
         clear = [r["actor_bias_init"] for r in rows if r[f"gain_vs_{baseline}"]["low"] > 0]
         return (
-            f"TERL's first-task gain over {baseline} at the smallest spread of the actor "
-            f"biases measured, actor_bias_init = {rows[0]['actor_bias_init']}: "
-            f"{gain['mean']:+.1f} [{gain['low']:+.1f}, {gain['high']:+.1f}]; "
+            f"TERL − {baseline} in the first-task table (the first task alone, 30 experts) "
+            f"at its smallest spread of the actor biases, actor_bias_init = "
+            f"{rows[0]['actor_bias_init']}: {-gain['mean']:+.1f} [{-gain['high']:+.1f}, "
+            f"{-gain['low']:+.1f}]; "
             + (
-                f"its interval is above 0 from {min(clear)} on"
+                f"its interval is below 0 from {min(clear)} on"
                 if clear
                 else "its interval includes 0 at every spread measured"
             )
-            + " (the table of the first task)"
         )
     if pair is not None:
         a, b = pair
