@@ -14,6 +14,8 @@ about the effect's size, not a held-out verdict: the verdicts stay per set.
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -115,59 +117,76 @@ def _effect(claim: dict) -> str:
     return ""
 
 
+def _first_task_cause(name: str, first_task: list[dict]) -> str:
+    """TERL - baseline in the first-task table at its smallest spread of the actor biases,
+    and the first spread at which its interval is below 0."""
+    test, baseline = name.split("_")[2], name.rsplit("<", 1)[1]
+    rows = sorted((r for r in first_task if r["test"] == test), key=lambda r: r["actor_bias_init"])
+    gain = rows[0][f"gain_vs_{baseline}"]  # baseline - TERL: shown as TERL - baseline
+    clear = [r["actor_bias_init"] for r in rows if r[f"gain_vs_{baseline}"]["low"] > 0]
+    return (
+        f"TERL − {baseline} in the first-task table (the first task alone, 30 experts) "
+        f"at its smallest spread of the actor biases, actor_bias_init = "
+        f"{rows[0]['actor_bias_init']}: {-gain['mean']:+.1f} [{-gain['high']:+.1f}, "
+        f"{-gain['low']:+.1f}]; "
+        + (
+            f"its interval is below 0 from {min(clear)} on"
+            if clear
+            else "its interval includes 0 at every spread measured"
+        )
+    )
+
+
+def _comparison_cause(pooled: dict, one_set: int) -> str:
+    """Whether the pooled comparison holds, and the power of one set against its effect."""
+    a, b = _per_seed(pooled)
+    d = difference(pooled)
+    power = welch_power(d["mean"], a.std(ddof=1), b.std(ddof=1), one_set, sign=_sign(pooled))
+    chance = f"a set of {one_set} passes with probability {power:.2f}"
+    if pooled["holds"]:
+        return (
+            f"an effect smaller than {one_set} seeds resolve: it holds on the "
+            f"{len(a)} seeds pooled, and {chance}"
+        )
+    if np.sign(d["mean"]) == _sign(pooled):
+        return f"not significant on the {len(a)} seeds pooled either ({chance})"
+    return f"the other way round on the {len(a)} seeds pooled ({chance})"
+
+
+def _expert_use_cause(pooled: dict, one_set: int) -> str:
+    """The pooled share of the pattern, the patterns seen, and one set's chance of a
+    passing majority."""
+    rate = pooled["seeds_with_pattern"] / pooled["seeds"]
+    seen = ", ".join(
+        f"{k} {n}" for k, n in Counter(pooled.get("per_seed", {}).values()).most_common()
+    )
+    return (
+        f"the pattern in {rate:.0%} of the {pooled['seeds']} seeds pooled ({seen}); "
+        f"a set of {one_set} shows a majority that passes with probability "
+        f"{majority_power(rate, one_set, pooled['chance']):.2f}"
+    )
+
+
+def _variance_cause(pooled: dict) -> str:
+    """The pooled order of the models' means and of their spreads."""
+    v = pooled["values"]
+    means, spreads = (" < ".join(sorted(v, key=lambda m: v[m][k])) for k in ("mean", "std"))
+    return (
+        f"pooled, the means order the models {means} and their spreads over seeds "
+        f"{spreads} (ρ = {pooled['rho']:+.2f})"
+    )
+
+
 def _cause(pooled: dict, one_set: int, first_task: list[dict], trap: dict | None) -> str:
     """What the pooled data say about why the claim fails on a set of ``one_set`` seeds."""
-    name = pooled["claim"]
-    pair = _per_seed(pooled)
-    if name.startswith("first_task_") and first_task:
-        test, baseline = name.split("_")[2], name.rsplit("<", 1)[1]
-        rows = sorted(
-            (r for r in first_task if r["test"] == test), key=lambda r: r["actor_bias_init"]
-        )
-        gain = rows[0][f"gain_vs_{baseline}"]  # baseline - TERL: shown as TERL - baseline
-        clear = [r["actor_bias_init"] for r in rows if r[f"gain_vs_{baseline}"]["low"] > 0]
-        return (
-            f"TERL − {baseline} in the first-task table (the first task alone, 30 experts) "
-            f"at its smallest spread of the actor biases, actor_bias_init = "
-            f"{rows[0]['actor_bias_init']}: {-gain['mean']:+.1f} [{-gain['high']:+.1f}, "
-            f"{-gain['low']:+.1f}]; "
-            + (
-                f"its interval is below 0 from {min(clear)} on"
-                if clear
-                else "its interval includes 0 at every spread measured"
-            )
-        )
-    if pair is not None:
-        a, b = pair
-        d = difference(pooled)
-        power = welch_power(d["mean"], a.std(ddof=1), b.std(ddof=1), one_set, sign=_sign(pooled))
-        chance = f"a set of {one_set} passes with probability {power:.2f}"
-        if pooled["holds"]:
-            return (
-                f"an effect smaller than {one_set} seeds resolve: it holds on the "
-                f"{len(a)} seeds pooled, and {chance}"
-            )
-        if np.sign(d["mean"]) == _sign(pooled):
-            return f"not significant on the {len(a)} seeds pooled either ({chance})"
-        return f"the other way round on the {len(a)} seeds pooled ({chance})"
+    if pooled["claim"].startswith("first_task_") and first_task:
+        return _first_task_cause(pooled["claim"], first_task)
+    if _per_seed(pooled) is not None:
+        return _comparison_cause(pooled, one_set)
     if "seeds_with_pattern" in pooled:
-        rate = pooled["seeds_with_pattern"] / pooled["seeds"]
-        kinds = {}
-        for kind in pooled.get("per_seed", {}).values():
-            kinds[kind] = kinds.get(kind, 0) + 1
-        seen = ", ".join(f"{k} {v}" for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]))
-        return (
-            f"the pattern in {rate:.0%} of the {pooled['seeds']} seeds pooled ({seen}); "
-            f"a set of {one_set} shows a majority that passes with probability "
-            f"{majority_power(rate, one_set, pooled['chance']):.2f}"
-        )
+        return _expert_use_cause(pooled, one_set)
     if "rho" in pooled:
-        v = pooled["values"]
-        means, spreads = (" < ".join(sorted(v, key=lambda m: v[m][k])) for k in ("mean", "std"))
-        return (
-            f"pooled, the means order the models {means} and their spreads over seeds "
-            f"{spreads} (ρ = {pooled['rho']:+.2f})"
-        )
+        return _variance_cause(pooled)
     if "medians" in pooled and trap is not None:
         return (
             f"{trap['TERL']:.0%} of TERL's first {TRAP_TRIALS} trials of C (all seeds "
