@@ -281,6 +281,11 @@ def icub_figures(out: Path, table: pa.Table, config: Config, run_dir: Path) -> d
     return {name: path for name, path in paths.items() if path is not None}
 
 
+def run_seeds(configs: dict[str, Config]) -> list[int]:
+    """Every seed the experiments of ``configs`` ran, ascending (the report's main set)."""
+    return sorted({s for c in configs.values() for s in c.experiment.seeds})
+
+
 def seeds_title(seeds) -> str:
     seeds = list(seeds)
     return (
@@ -450,7 +455,7 @@ def build_markdown(
     evidence=(),
     pooled_label="",
 ) -> str:
-    seeds = sorted({s for c in configs.values() for s in c.experiment.seeds})
+    seeds = run_seeds(configs)
     parts = [
         f"# TERL: reproduction of the paper's evaluation{title_note}",
         "",
@@ -642,7 +647,7 @@ def claims_evidence(tables, configs, claims, main_icub, judged, gains) -> tuple[
     """:func:`terl.analysis.evidence.evidence_rows` over the main seeds and every held-out
     set, with the claims judged on all of their lanes pooled; and the pooled column's
     label."""
-    seeds = sorted({s for c in configs.values() for s in c.experiment.seeds})
+    seeds = run_seeds(configs)
     pooled = pooled_tables([tables, *(h["tables"] for h in judged)])
     pooled_claims = all_claims(pooled)
     trap = None
