@@ -5,6 +5,7 @@ EXP runs on the search seeds (100-102, never the evaluation seeds 0-19).
     python tools/icub_scene_search.py --out runs/scene-search --candidates 24 \
         --constructed 16 --near-target 16 --behind --beside       # the search as run
     python tools/icub_scene_search.py --out runs/scene-search --transfer   # D76
+    python tools/icub_scene_search.py --out runs/scene-d95 --transfer --same-difficulty  # D95
 
 Candidates, in rounds (every row is kept in ``OUT/candidates.json``; rerunning resumes, and
 scores the learning rules again where the agent or terl's source changed):
@@ -16,7 +17,8 @@ the PD path to B at 40-70% of its length; round 3 (``--near-target``), the same 
 a trained EXP touches B; round 5 (``--behind``), C = B rotated about the axis from the start
 hand position through A; round 6 (``--beside``), C beside the hand path of a trained EXP to
 B; round 7 (``--transfer``, D76, by its own rule in ``transfer_search``), C beside
-B's trained route of the current scene, closest first.  All with the ``[icub]`` defaults
+B's trained route of the D63 scene, closest first; round 8 (``--transfer
+--same-difficulty``, D95), round 7 with C no harder nor easier than B for EXP.  All with the ``[icub]`` defaults
 otherwise (gains, touch model, timeout) and the
 ``icub`` protocol's agent.  The rule, fixed before the candidates ran (two changes on the
 way are recorded in D63):
@@ -228,6 +230,12 @@ def beside_path(
     return out
 
 
+#: D63's scene (its second and third passes' choice, candidate 27): the base of rounds 7 and 8,
+#: whose B route their candidates lie beside (the ``[icub]`` defaults moved C since, D76)
+D63_SCENE = {"A": (-0.413, 0.191, 0.185), "B": (-0.407, 0.023, 0.148), "C": (-0.419, 0.125, 0.120)}
+#: D95 (round 8): EXP's mean solve trial on C over that on B, on the search seeds, within this
+#: band ([0.8, 1.25], symmetric in the ratio's logarithm): C no other difficulty than B
+DIFFICULTY_BAND = (0.8, 1.25)
 #: D76 (round 7): where along B's trained route, and C's touch-zone clearances from it
 TRANSFER_FRACTIONS = (0.6, 0.7, 0.8)
 TRANSFER_CLEARANCES = (0.005, 0.0075, 0.01, 0.015)
@@ -406,14 +414,34 @@ def dynamics(spheres: dict) -> dict:
     return move_dynamics(config_of(spheres))
 
 
-def transfer_search(out: Path, screen_trials: int, confirm_trials: int) -> dict | None:
-    """Round 7, D76's rule: C beside B's trained route of the D63 scene, the
-    smallest clearance first; returns the chosen row (every scored row is kept in
-    ``OUT/transfer_candidates.json``; rerunning resumes)."""
-    from terl import Config
+def difficulty_ratio(confirm: dict) -> float:
+    """D95: EXP's mean trial to solve C over its mean on B (search seeds; inf if one is
+    unsolved)."""
+    b, c = confirm["solved_B"], confirm["solved_C"]
+    if None in b or None in c:
+        return float("inf")
+    return float(np.mean(c) / np.mean(b))
 
-    icub = Config().icub
-    base = {k: tuple(getattr(icub, f"sphere_{k}")) for k in "ABC"}
+
+def transfer_pass(confirm: dict, same_difficulty: bool) -> bool:
+    """D76's rule 3 on a confirmed row (EXP solves both; B's last 1000 trials end on C at most
+    1% of the time), and with ``same_difficulty`` D95's band on :func:`difficulty_ratio`."""
+    low, high = DIFFICULTY_BAND
+    return bool(
+        confirm["confirm_pass"]
+        and confirm["B_ends_on_C"] <= 0.01
+        and (not same_difficulty or low <= difficulty_ratio(confirm) <= high)
+    )
+
+
+def transfer_search(
+    out: Path, screen_trials: int, confirm_trials: int, same_difficulty: bool = False
+) -> dict | None:
+    """Round 7, D76's rule (round 8 with ``same_difficulty``: D95's rule, D76's with C's
+    difficulty for EXP within :data:`DIFFICULTY_BAND` of B's): C beside B's trained route
+    of the D63 scene, the smallest clearance first; returns the chosen row (every scored
+    row is kept in ``OUT/transfer_candidates.json``; rerunning resumes)."""
+    base = D63_SCENE
     path = out / "transfer_candidates.json"
     cached = {
         json.dumps(r["spheres"], sort_keys=True): r
@@ -460,11 +488,12 @@ def transfer_search(out: Path, screen_trials: int, confirm_trials: int) -> dict 
                 save()
             c = row["confirm"]
             print(
-                f"  candidate {row['candidate']}: B {c['solved_B']} C {c['solved_C']}, "
+                f"  candidate {row['candidate']}: B {c['solved_B']} C {c['solved_C']} "
+                f"(C / B {difficulty_ratio(c):.2f}), "
                 f"B's last 1000 trials on C {100 * c['B_ends_on_C']:.1f}%",
                 flush=True,
             )
-            if c["confirm_pass"] and c["B_ends_on_C"] <= 0.01:
+            if transfer_pass(c, same_difficulty):
                 row["dynamics"] = dynamics(row["spheres"])
                 save()
                 return row
@@ -511,16 +540,24 @@ def main():
         "--transfer",
         action="store_true",
         help="round 7 alone (D76): C beside B's trained route of the "
-        "current scene, by its own rule",
+        "D63 scene, by its own rule",
+    )
+    parser.add_argument(
+        "--same-difficulty",
+        action="store_true",
+        help="with --transfer, round 8 (D95): D76's rule, and EXP's solve trial on C "
+        "within DIFFICULTY_BAND of its solve trial on B",
     )
     parser.add_argument("--screen-trials", type=int, default=100)
     parser.add_argument("--confirm-trials", type=int, default=5000)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     if args.transfer:
-        chosen = transfer_search(args.out, args.screen_trials, args.confirm_trials)
+        chosen = transfer_search(
+            args.out, args.screen_trials, args.confirm_trials, args.same_difficulty
+        )
         print(
-            "no candidate passes D76's rule"
+            f"no candidate passes {'D95' if args.same_difficulty else 'D76'}'s rule"
             if chosen is None
             else f"chosen: candidate {chosen['candidate']}: {chosen['spheres']}\n"
             + json.dumps(
