@@ -539,8 +539,7 @@ def main():
     parser.add_argument(
         "--transfer",
         action="store_true",
-        help="round 7 alone (D76): C beside B's trained route of the "
-        "D63 scene, by its own rule",
+        help="round 7 alone (D76): C beside B's trained route of the D63 scene, by its own rule",
     )
     parser.add_argument(
         "--same-difficulty",
