@@ -160,7 +160,7 @@ class OracleAgent:
         for k in ("W_A", "b_A", "W_C", "b_C", "W_AG", "W_CG", "tie_rank"):
             setattr(self, k, np.array(params[k], dtype=int if k == "tie_rank" else float))
         self.E, self.J = self.W_A.shape[0], self.W_A.shape[1]
-        self.trained = np.zeros(n_tasks, bool)
+        self.learning_trials = np.zeros(n_tasks, int)  # learning trials per task so far
         self.failure_rate = np.zeros(n_tasks)  # D39b: phi_k = 0
         self.failure_run = np.zeros(n_tasks)  # D71: no run yet
         self.aN = np.zeros(self.J)
@@ -207,17 +207,17 @@ class OracleAgent:
         self.frozen_A, self.frozen_C = np.zeros(self.E, bool), np.zeros(self.E, bool)
         if self.gated and c["freeze_scope"] == "other_tasks":  # docs/spec.md §3.4, D8
             for k in range(self.K):
-                # D85: only a task that counts as learned (phi_k at most the rate) freezes
-                if (
-                    k != task
-                    and self.trained[k]
-                    and self.failure_rate[k] <= c["freeze_failure_rate"]
-                ):
+                # D85: only a task that counts as learned (phi_k at most the rate) freezes;
+                # D96: or one with at least freeze_after_trials (> 0) learning trials
+                n = self.learning_trials[k]
+                learned = self.failure_rate[k] <= c["freeze_failure_rate"]
+                long_enough = 0 < c["freeze_after_trials"] <= n
+                if k != task and n > 0 and (learned or long_enough):
                     gA, gC = self.priors(k)
                     self.frozen_A |= gA > c["freeze_threshold"]
                     self.frozen_C |= gC > c["freeze_threshold"]
         if learning:
-            self.trained[task] = True
+            self.learning_trials[task] += 1
         if c["noise_reset"]:
             self.aN = np.zeros(self.J)  # D4
         fw = self._forward(theta)
@@ -247,7 +247,7 @@ class OracleAgent:
         others = [
             softmax_prior(WG[k], self.c["kappa"])
             for k in range(self.K)
-            if k != self.task and self.trained[k]
+            if k != self.task and self.learning_trials[k] > 0
         ]
         usage = np.max(others, axis=0) if others else np.zeros(self.E)
         free = [e for e in range(self.E) if not frozen[e]]

@@ -21,7 +21,7 @@ def snapshot(agent, e):
 def test_frozen_expert_weights_do_not_change():  # docs/spec.md §3.4
     lane = Lane(short(["TERL"]), "TERL", 0)
     lane.agent.W_AG[0, 3] = lane.agent.W_CG[0, 3] = 1.0  # prior of expert 3 for task 0 ~ 1
-    lane.agent.trained[0] = True
+    lane.agent.learning_trials[0] = 1
     before = snapshot(lane.agent, 3)
     others = lane.agent.W_A.copy()
     lane.trials(np.full(10, 1), learning=True)  # learn task 1
@@ -134,9 +134,9 @@ def test_recruit_copy_copies_the_frozen_expert_into_the_least_used_free_one(crit
     b = rng.normal(size=E if critic else (E, J))
     gating = _settled(1, E)
     gating[0, 3] = 0.07  # task 0 also uses expert 3 a little (prior 0.05)
-    trained = np.array([True, True])
+    trained = np.array([5, 5])  # learning trials of each task
     frozen, tmp, g, usage = np.zeros(E, bool), np.zeros(E), np.zeros(E), np.zeros(E)
-    frozen_by_other_tasks(gating, trained, np.zeros(2), 1.0, 1, 0.01, 0.9, tmp, frozen)
+    frozen_by_other_tasks(gating, trained, np.zeros(2), 1.0, 0, 1, 0.01, 0.9, tmp, frozen)
     assert list(np.flatnonzero(frozen)) == [1]
     before_W, before_b, before_gating = W.copy(), b.copy(), gating.copy()
     source, copy = recruit_copy(W, b, gating, trained, 1, 0.01, 0.9, frozen, g, usage, tmp)
@@ -159,7 +159,34 @@ def test_only_a_learned_task_freezes_its_experts_for_others(phi, freezes):  # D8
     frozen, tmp = np.zeros(E, bool), np.zeros(E)
     failure_rate = np.array([phi, 0.9])  # task 1's own rate plays no part
     frozen_by_other_tasks(
-        _settled(1, E), np.array([True, True]), failure_rate, 0.2, 1, 0.01, 0.9, tmp, frozen
+        _settled(1, E), np.array([5, 5]), failure_rate, 0.2, 0, 1, 0.01, 0.9, tmp, frozen
+    )
+    assert list(np.flatnonzero(frozen)) == ([1] if freezes else [])
+
+
+@pytest.mark.parametrize(
+    ("trials", "after", "freezes"),
+    [(0, 1, False), (1, 1, True), (49, 50, False), (50, 50, True), (500, 0, False)],
+)
+def test_a_failing_task_freezes_its_experts_after_enough_trials(trials, after, freezes):  # D96
+    """Task 0 fails (phi 0.9 > 0.2, not learned by D85): it freezes its settled expert
+    for task 1 once it has had ``after`` > 0 learning trials; never with ``after`` = 0,
+    and an untrained task (0 trials) never."""
+    from terl.kernel.equations import frozen_by_other_tasks
+
+    E = 6
+    frozen, tmp = np.zeros(E, bool), np.zeros(E)
+    frozen_by_other_tasks(
+        _settled(1, E),
+        np.array([trials, 5]),
+        np.array([0.9, 0.9]),
+        0.2,
+        after,
+        1,
+        0.01,
+        0.9,
+        tmp,
+        frozen,
     )
     assert list(np.flatnonzero(frozen)) == ([1] if freezes else [])
 
@@ -169,7 +196,7 @@ def test_recruit_copy_needs_a_frozen_settled_expert():  # D37
 
     E = 6
     W, b = np.ones((3, E)), np.ones(E)  # feature-major critic weights
-    trained = np.array([True, True])
+    trained = np.array([5, 5])  # learning trials of each task
     g, usage, tmp = np.zeros(E), np.zeros(E), np.zeros(E)
     not_frozen = np.zeros(E, bool)
     assert recruit_copy(W, b, _settled(1), trained, 1, 0.01, 0.9, not_frozen, g, usage, tmp) == (

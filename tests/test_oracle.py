@@ -224,7 +224,7 @@ def lockstep_trial(config, lane, oracle, task, learning, rng_env, rng_agent, obs
     u = compiled_start(*args)
     oracle.start(np.array(theta), task, learning)
     compare_step(lane, oracle, 0, 0, False, learning, gated)
-    np.testing.assert_array_equal(lane.agent.trained, oracle.trained)
+    np.testing.assert_array_equal(lane.agent.learning_trials, oracle.learning_trials)
     froze = buf.frozen_A.any()
     cur = 0
     for t in range(1, timeout + 1):
@@ -277,6 +277,21 @@ def test_only_a_learned_task_freezes_as_in_the_oracle(learned_rate, freezes):  #
     """On D37's harness task 0 fails most of its trials (phi > 0.3): at
     freeze_failure_rate 0.3 it freezes nothing for task 1, so no copy is made either."""
     overrides = ("agent.failure_memory=0.4", f"agent.freeze_failure_rate={learned_rate}")
+    config, lane, oracle, _ = setup("TERL", ("reproduce", overrides), settled=True)
+    outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
+    assert any(froze) == freezes and any(copied) == freezes, outcomes
+
+
+@pytest.mark.parametrize(("after_trials", "freezes"), [(0, False), (3, True), (4, False)])
+def test_a_task_freezes_after_enough_trials_as_in_the_oracle(after_trials, freezes):  # D96
+    """Task 0 fails most of its trials (as above, not learned at freeze_failure_rate 0.3)
+    and has 3 learning trials when task 1 starts: freeze_after_trials 3 freezes its experts
+    for task 1 (and so lets task 1 copy one), 4 does not yet, 0 never."""
+    overrides = (
+        "agent.failure_memory=0.4",
+        "agent.freeze_failure_rate=0.3",
+        f"agent.freeze_after_trials={after_trials}",
+    )
     config, lane, oracle, _ = setup("TERL", ("reproduce", overrides), settled=True)
     outcomes, froze, copied = lockstep_schedule(config, lane, oracle)
     assert any(froze) == freezes and any(copied) == freezes, outcomes

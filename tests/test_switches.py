@@ -45,6 +45,7 @@ CHANGES = {
     "failure_memory": (0.4, "TERL"),
     "recruit_failure_rate": (0.0, "TERL"),
     "freeze_failure_rate": (0.0, "TERL"),
+    "freeze_after_trials": (1, "TERL"),
     "failure_exploration": (True, "SIM"),
     "failure_clock": (False, "EXP"),
     "gating_distance": ("plant", "TERL"),
@@ -52,13 +53,21 @@ CHANGES = {
 #: overrides that a change needs (a config that is refused otherwise)
 NEEDS = {"freeze_scope": ["agent.recruit_copy=false"]}
 #: changes tested on test_oracle's settled harness, where they act
-SETTLED = {"recruit_copy", "failure_memory", "recruit_failure_rate", "freeze_failure_rate"}
+SETTLED = {
+    "recruit_copy",
+    "failure_memory",
+    "recruit_failure_rate",
+    "freeze_failure_rate",
+    "freeze_after_trials",
+}
 #: changes that act only where trials end by an event without reward: tested on the iCub
 ICUB = {"failure_clock"}
 #: overrides of both runs (the base and the changed one) where the default would hide a change
 BOTH = {
     "recruit_copy": ["agent.failure_memory=1.0"],  # a copy at the first failure
     "freeze_failure_rate": ["agent.failure_memory=0.4"],  # task 0 fails: no freeze at 0 (D85)
+    # task 0 fails, so under D85 it freezes nothing; after its first trial it does (D96)
+    "freeze_after_trials": ["agent.failure_memory=0.4", "agent.freeze_failure_rate=0.2"],
 }
 
 

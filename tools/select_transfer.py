@@ -1,15 +1,18 @@
-"""Choose the `reproduce` defaults of decision D75 or D85 (docs/decisions.md) by its rule.
+"""Choose the `reproduce` defaults of decision D75, D85 or D96 (docs/decisions.md) by its rule.
 
 Runs (or resumes) one `terl sweep` per 2D test over the decision's candidates
-(``tools/transfer_candidates.toml``, D75; ``tools/freeze_candidates.toml``, D85) on the
-selection seeds (0-9), scores every candidate by D75's rule (D85 uses it unchanged), prints
+(``tools/transfer_candidates.toml``, D75; ``tools/freeze_candidates.toml``, D85;
+``tools/freeze_after_candidates.toml``, D96) on the selection seeds (0-9), scores every
+candidate by D75's rule (D85 and D96 use it unchanged), prints
 the table and the ranking, and writes ``OUT/selection.json`` and ``OUT/sensitivity.png``
 (TERL - EXP per candidate and test, with 95% intervals).  The rule is fixed in
-decisions.md; this script only applies it.  The 3D check of the winner is a separate run
-(``terl run icub --set ...``), as the rule says.
+decisions.md; this script only applies it.  The 3D check of the winner (and D96's
+Meta-World check) is a separate run (``terl run icub --set ...``,
+``terl run metaworld-interleaved --set ...``), as the rule says.
 
     python tools/select_transfer.py --out runs/select-d75
     python tools/select_transfer.py --decision D85 --out runs/select-d85
+    python tools/select_transfer.py --decision D96 --out runs/select-d96
     python tools/select_transfer.py --out runs/select-d75 --seeds 0-3   # a quick look
     python tools/select_transfer.py --out runs/select-d75 --write-docs  # + docs/figures/
 
@@ -42,6 +45,7 @@ from terl.studies.sweep import Sweep, grid_file_variants, run_sweeps
 GRIDS = {
     "D75": Path(__file__).with_name("transfer_candidates.toml"),
     "D85": Path(__file__).with_name("freeze_candidates.toml"),
+    "D96": Path(__file__).with_name("freeze_after_candidates.toml"),
 }
 TESTS = ("same", "similar", "different", "six-tasks", "interleaved")
 #: D75's score: claim keys of the claims report, plus "no lock-in"

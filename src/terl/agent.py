@@ -55,7 +55,7 @@ from .kernel.equations import (
     make_scratch,
 )
 from .kernel.features import FeatureGrid, make_grid
-from .kernel.models import adopt_saved, agent_params, initial_state
+from .kernel.models import adopt_saved, agent_params, initial_state, renamed_saved
 from .seeding import agent_generator
 
 
@@ -402,7 +402,9 @@ class TERL:
         E, J = arrays["state.b_A"].shape
         D = agent.grid.n_features
         shapes = {"W_A": (D, E, J), "W_C": (D, E)}
-        saved = {k: arrays[f"state.{k}"] for k in AgentState._fields if f"state.{k}" in arrays}
+        saved = renamed_saved(
+            {k.removeprefix("state."): v for k, v in arrays.items() if k.startswith("state.")}
+        )
         saved.setdefault("failure_steps", np.zeros(agent.n_tasks))  # saved before D71
         agent.state = AgentState(
             **{k: adopt_saved(k, saved[k], shapes.get(k, ())) for k in AgentState._fields}

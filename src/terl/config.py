@@ -327,6 +327,16 @@ class AgentConfig(_Section):
         "in [0, 1]",
         lambda x: 0 <= x <= 1,
     )
+    freeze_after_trials: int = param(
+        0,
+        "freeze_scope 'other_tasks': a task that does not yet count as learned "
+        "(freeze_failure_rate) freezes its experts for the others anyway once it has had "
+        "this many learning trials, so that similar tasks share an expert for a while "
+        "and then separate (D96; 0 = never, D85 alone; no effect with freeze_scope "
+        "'current_task')",
+        ">= 0",
+        lambda x: x >= 0,
+    )
     gating_distance: str = param(
         "unit",
         "units of eq. 14's distance ||a - a^A_e||: 'unit', "
@@ -405,8 +415,8 @@ class ICubConfig(_Section):
         (-0.407, 0.023, 0.148), "target sphere B centre [m] (D63)", "3 numbers", _three
     )
     sphere_C: tuple = param(
-        (-0.448, 0.125, 0.205),
-        "target sphere C centre [m] (D76: beside B's trained route)",
+        (-0.437, 0.106, 0.229),
+        "target sphere C centre [m] (D95: beside B's trained route, as hard as B for EXP)",
         "3 numbers",
         _three,
     )

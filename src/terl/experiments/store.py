@@ -314,9 +314,9 @@ def load_agent(run_dir: Path, model: str, seed: int) -> dict:
 def load_agent_into(state, run_dir: Path, model: str, seed: int) -> None:
     """Overwrite ``state`` (an :class:`terl.kernel.equations.AgentState`) with a lane's saved final
     parameters; a shape that the config does not give is refused."""
-    from ..kernel.models import adopt_saved
+    from ..kernel.models import adopt_saved, renamed_saved
 
-    for name, value in load_agent(run_dir, model, seed).items():
+    for name, value in renamed_saved(load_agent(run_dir, model, seed)).items():
         target = getattr(state, name)
         value = adopt_saved(name, value, target.shape)
         if target.shape != value.shape:

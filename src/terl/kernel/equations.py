@@ -65,6 +65,8 @@ class AgentParams(NamedTuple):
     failure_clock: bool  #: M shrinks by the task's run of failure-ended trials (D71)
     recruit_failure_rate: float  #: a copy needs the task's failure rate above this
     freeze_failure_rate: float  #: another task freezes experts only at phi <= this (D85)
+    #: ... or once it has had this many learning trials (D96; 0: never, D85 alone)
+    freeze_after_trials: int
     baseline_rate: float  #: agent.baseline_rate resolved: SIM/EXP g^L of their one expert,
     #: 1 or eq. 17's rank-0 share
     external_features: bool  #: the caller writes f_t into the buffers (a user feature map)
@@ -88,7 +90,7 @@ class AgentState(NamedTuple):
     W_CG: np.ndarray  #: (K, E) critic gating weights, eq. 8
     tie_rank: np.ndarray  #: (K, E) int, fixed random order that breaks ties in eq. 17
     expert_of_task: np.ndarray  #: (K,) int, the fixed expert of each task (SIM/EXP)
-    trained: np.ndarray  #: (K,) bool, tasks that have had learning trials
+    learning_trials: np.ndarray  #: (K,) int, learning trials of each task so far (0: untrained)
     failure_rate: np.ndarray  #: (K,) running failure rate of each task's learning trials
     failure_steps: np.ndarray  #: (K,) steps of each task's run of failure-ended trials, <= M
 
@@ -423,16 +425,38 @@ def learning_responsibility(g, frozen, tie_rank, zeta, n_ranks, exclude_frozen, 
         above = best
 
 
+@jit(inline=True)
+def freezes_for_others(learning_trials, failure_rate, learned_rate, after_trials, k):
+    """Whether task ``k`` freezes its experts for the other tasks: it has had learning
+    trials and counts as learned, phi_k <= ``learned_rate`` (D85), or it has had at least
+    ``after_trials`` > 0 of them (D96)."""
+    if learning_trials[k] == 0:
+        return False
+    if failure_rate[k] <= learned_rate:
+        return True
+    return after_trials > 0 and learning_trials[k] >= after_trials
+
+
 @jit
 def frozen_by_other_tasks(
-    gating, trained, failure_rate, learned_rate, task, kappa, threshold, tmp, out
+    gating,
+    learning_trials,
+    failure_rate,
+    learned_rate,
+    after_trials,
+    task,
+    kappa,
+    threshold,
+    tmp,
+    out,
 ):
     """Sec. 2.3.7 as docs/spec.md §3.4: frozen if the prior for another trained task
-    > threshold; D85: only a task whose failure rate is at most ``learned_rate`` (one that
-    counts as learned) freezes."""
+    > threshold, for each task that :func:`freezes_for_others` (D85, D96)."""
     out[:] = False
     for k in range(gating.shape[0]):
-        if k == task or not trained[k] or failure_rate[k] > learned_rate:
+        if k == task or not freezes_for_others(
+            learning_trials, failure_rate, learned_rate, after_trials, k
+        ):
             continue
         prior(gating[k], kappa, tmp)
         for e in range(gating.shape[1]):
@@ -448,7 +472,7 @@ def frozen_by_current_task(g, threshold, out):
 
 
 @jit
-def recruit_copy(W, b, gating, trained, task, kappa, threshold, frozen, g, usage, tmp):
+def recruit_copy(W, b, gating, learning_trials, task, kappa, threshold, frozen, g, usage, tmp):
     """D37: if ``task``'s prior concentrates (> threshold) on an expert frozen for
     another task, copy that expert into the free expert least used by the other trained
     tasks and give the task's gating weight to the copy, which then learns.
@@ -467,7 +491,7 @@ def recruit_copy(W, b, gating, trained, task, kappa, threshold, frozen, g, usage
         return -1, -1
     usage[:] = 0.0
     for k in range(gating.shape[0]):
-        if k == task or not trained[k]:
+        if k == task or learning_trials[k] == 0:
             continue
         prior(gating[k], kappa, tmp)
         for e in range(g.shape[0]):
@@ -615,7 +639,7 @@ def learn(agent, hp, task, buf, prev, cur, delta):
 
 @jit(inline=True)
 def begin_trial(agent, hp, task, learning, buf):
-    """Trial start: freezing masks for the trial, noise reset, task marked trained."""
+    """Trial start: freezing masks for the trial, noise reset, the learning trial counted."""
     buf.frozen_A[:] = False
     buf.frozen_C[:] = False
     buf.copied[:] = -1
@@ -624,9 +648,10 @@ def begin_trial(agent, hp, task, learning, buf):
         # touch only the current task's row), so the masks hold for the whole trial.
         frozen_by_other_tasks(
             agent.W_AG,
-            agent.trained,
+            agent.learning_trials,
             agent.failure_rate,
             hp.freeze_failure_rate,
+            hp.freeze_after_trials,
             task,
             hp.kappa,
             hp.freeze_threshold,
@@ -635,9 +660,10 @@ def begin_trial(agent, hp, task, learning, buf):
         )
         frozen_by_other_tasks(
             agent.W_CG,
-            agent.trained,
+            agent.learning_trials,
             agent.failure_rate,
             hp.freeze_failure_rate,
+            hp.freeze_after_trials,
             task,
             hp.kappa,
             hp.freeze_threshold,
@@ -645,7 +671,7 @@ def begin_trial(agent, hp, task, learning, buf):
             buf.frozen_C,
         )
     if learning:
-        agent.trained[task] = True
+        agent.learning_trials[task] += 1
     if hp.noise_reset:
         buf.a_N[:] = 0.0
 
@@ -665,7 +691,7 @@ def recruit_after_failure(agent, hp, task, buf):
         agent.W_A,
         agent.b_A,
         agent.W_AG,
-        agent.trained,
+        agent.learning_trials,
         task,
         hp.kappa,
         hp.freeze_threshold,
@@ -678,7 +704,7 @@ def recruit_after_failure(agent, hp, task, buf):
         agent.W_C,
         agent.b_C,
         agent.W_CG,
-        agent.trained,
+        agent.learning_trials,
         task,
         hp.kappa,
         hp.freeze_threshold,

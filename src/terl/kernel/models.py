@@ -66,6 +66,7 @@ def agent_params(
         failure_clock=cfg.failure_clock,
         recruit_failure_rate=cfg.recruit_failure_rate,
         freeze_failure_rate=cfg.freeze_failure_rate,
+        freeze_after_trials=cfg.freeze_after_trials,
         baseline_rate=1.0 if cfg.baseline_rate == "one" else main_expert_share(cfg),
         external_features=external_features,
         gating_scale=gating_scale(cfg, action_span),
@@ -120,7 +121,7 @@ def initial_state(
         W_CG=np.zeros((n_tasks, E)),
         tie_rank=tie_rank,
         expert_of_task=expert_of_task,
-        trained=np.zeros(n_tasks, dtype=np.bool_),
+        learning_trials=np.zeros(n_tasks, dtype=np.int64),
         failure_rate=np.zeros(n_tasks),
         failure_steps=np.zeros(n_tasks),
     )
@@ -128,6 +129,17 @@ def initial_state(
 
 #: the axis order that turns a field saved expert-major (before D60) feature-major
 _LEGACY_ORDER = {"W_A": (2, 0, 1), "W_C": (1, 0)}
+
+
+def renamed_saved(saved: dict) -> dict:
+    """Saved :class:`AgentState` fields under this version's names.  Agent files written
+    before D96 hold ``trained`` (whether each task had learning trials) instead of
+    ``learning_trials``: a trained task counts as one learning trial, which matters only
+    where such a file is resumed with ``freeze_after_trials`` > 1."""
+    out = dict(saved)
+    if "trained" in out and "learning_trials" not in out:
+        out["learning_trials"] = np.asarray(out.pop("trained")).astype(np.int64)
+    return out
 
 
 def adopt_saved(name: str, value: np.ndarray, shape: tuple) -> np.ndarray:

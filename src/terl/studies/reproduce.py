@@ -39,6 +39,7 @@ def reproduction_configs(
 SENSITIVITY_FIGURES = {
     "D75": ("d75_sensitivity.png", "the third selection"),
     "D85": ("d85_sensitivity.png", "the fourth selection (freezing by learned tasks)"),
+    "D96": ("d96_sensitivity.png", "the fifth selection (freezing after enough trials)"),
 }
 #: the named target set the six-task and interleaved claims are also judged on, side by
 #: side (D74: what each claim rests on)
