@@ -45,7 +45,7 @@ CHANGES = {
     "failure_memory": (0.4, "TERL"),
     "recruit_failure_rate": (0.0, "TERL"),
     "freeze_failure_rate": (0.0, "TERL"),
-    "freeze_after_trials": (1, "TERL"),
+    "freeze_after_trials": (1, "TERL"),  # the default, 50, acts after the harness's trials
     "failure_exploration": (True, "SIM"),
     "failure_clock": (False, "EXP"),
     "gating_distance": ("plant", "TERL"),

@@ -328,11 +328,11 @@ class AgentConfig(_Section):
         lambda x: 0 <= x <= 1,
     )
     freeze_after_trials: int = param(
-        0,
+        50,
         "freeze_scope 'other_tasks': a task that does not yet count as learned "
         "(freeze_failure_rate) freezes its experts for the others anyway once it has had "
         "this many learning trials, so that similar tasks share an expert for a while "
-        "and then separate (D96; 0 = never, D85 alone; no effect with freeze_scope "
+        "and then separate (D96: 50; 0 = never, D85 alone; no effect with freeze_scope "
         "'current_task')",
         ">= 0",
         lambda x: x >= 0,
