@@ -429,3 +429,43 @@ def test_the_compiled_plant_turns_mujocos_profiling_clock_off():  # D69
     data.ctrl[:] = 0.3
     mujoco.mj_step(model, data)
     assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration == 0.0  # no clock was read
+
+
+def _scene_search():
+    """tools/icub_scene_search.py as a module (the tools are scripts, not a package)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "icub_scene_search.py"
+    spec = importlib.util.spec_from_file_location("icub_scene_search", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_default_scene_is_the_first_candidate_that_passes_d95():  # D95
+    """Of the scored rows of docs/icub_scene_d95.json, in D76's order (clearance, joint
+    distance, index), the first that passes rule 3 with D95's difficulty band is the
+    `[icub]` default; D76's choice (candidate 16) passes without the band and fails with
+    it: the band is what moved C."""
+    import json
+    from pathlib import Path
+
+    search = _scene_search()
+    rows = json.loads(
+        (Path(__file__).resolve().parents[1] / "docs" / "icub_scene_d95.json").read_text()
+    )
+    confirmed = sorted(
+        (r for r in rows if "confirm" in r),
+        key=lambda r: (r["clearance"], r["geometry"]["joint_distance_deg"], r["candidate"]),
+    )
+    first = {
+        band: next(r for r in confirmed if search.transfer_pass(r["confirm"], band))
+        for band in (False, True)
+    }
+    assert first[False]["candidate"] == 16 and first[True]["candidate"] == 23
+    assert tuple(first[True]["spheres"]["C"]) == tuple(Config().icub.sphere_C)
+    assert search.difficulty_ratio(first[False]["confirm"]) > search.DIFFICULTY_BAND[1]
+    low, high = search.DIFFICULTY_BAND
+    assert low <= search.difficulty_ratio(first[True]["confirm"]) <= high
+    assert search.difficulty_ratio({"solved_B": [900, None], "solved_C": [800, 900]}) == np.inf
