@@ -233,10 +233,11 @@ def test_ablate_smoke(tmp_path):
         "copies only while most trials fail (D39b's gate, before D75)",
         "eq. 14 in the plant's units, radians (D75's K1 + K2)",
         "any task with a learning trial freezes (D8; D85 off)",
+        "a failing task never freezes for the others (D96 off: D85 alone)",
     ):
         assert f"| {variant} | similar |" in text and f"| {variant} | interleaved |" in text
     rows = json.loads((tmp_path / "ablation.json").read_text())
-    assert len(rows) == 28  # 14 variants x 2 tests
+    assert len(rows) == 30  # 15 variants x 2 tests
     assert all(
         "TERL_first50" in r and "SIM_forgetting" in r for r in rows if r["test"] == "similar"
     )
