@@ -103,6 +103,28 @@ def test_save_and_load_continue_bit_identically(tmp_path):
         TERL.load(tmp_path / "mapped.npz")
 
 
+def test_an_agent_file_written_before_d96_and_d71_loads(tmp_path):
+    """Such a file holds ``state.trained`` (bool) instead of ``state.learning_trials`` and no
+    ``state.failure_steps``: a trained task counts one learning trial, the run is zero."""
+    config = make_config("similar", overrides=SHORT)
+    env = planar(config)
+    agent = TERL(env.observation_space, env.action_space, n_tasks=2, seed=5, n_experts=6)
+    env.reset(seed=11)
+    train(agent, env, tasks=["C"], trials=3, progress=False)
+    path = agent.save(tmp_path / "new")
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    trials = arrays.pop("state.learning_trials")
+    assert list(trials) == [3, 0]
+    del arrays["state.failure_steps"]
+    arrays["state.trained"] = trials > 0
+    np.savez(tmp_path / "old.npz", **arrays)
+    old = TERL.load(tmp_path / "old.npz")
+    assert list(old.state.learning_trials) == [1, 0]
+    np.testing.assert_array_equal(old.state.failure_steps, 0.0)
+    np.testing.assert_array_equal(old.state.W_A, agent.state.W_A)
+
+
 @pytest.mark.parametrize(
     "obs_space, act_space, message",
     [

@@ -181,6 +181,23 @@ def test_agent_files_of_the_expert_major_layout_still_load(tiny_config, tmp_path
         Lane.trained(small, tmp_path, "TERL", 0)
 
 
+def test_agent_files_written_before_d96_still_load(tiny_config, tmp_path):
+    """Agent files written before D96 hold ``trained`` (bool) instead of ``learning_trials``,
+    and those written before D71 no ``failure_steps``: a trained task counts one learning
+    trial, an untrained none, and the missing run is zero."""
+    small = apply_overrides(tiny_config, ["experiment.seeds=[0]", "experiment.models=['TERL']"])
+    run_experiment(small, tmp_path, workers=1, progress=False)
+    saved = load_agent(tmp_path, "TERL", 0)
+    assert saved["learning_trials"].max() > 1
+    legacy = {k: v for k, v in saved.items() if k not in ("learning_trials", "failure_steps")}
+    legacy["trained"] = saved["learning_trials"] > 0
+    np.savez(tmp_path / "lanes" / "TERL__seed0.agent.npz", **legacy)
+    lane = Lane.trained(small, tmp_path, "TERL", 0)
+    np.testing.assert_array_equal(lane.agent.learning_trials, legacy["trained"].astype(int))
+    np.testing.assert_array_equal(lane.agent.failure_steps, 0.0)
+    np.testing.assert_array_equal(lane.agent.W_A, saved["W_A"])
+
+
 def test_lanes_longest_first_orders_by_trials_times_experts():
     """The pool starts the costliest lanes first (trials x experts); equal costs keep the
     runs' order; every lane to run appears once."""

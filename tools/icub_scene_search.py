@@ -18,8 +18,8 @@ a trained EXP touches B; round 5 (``--behind``), C = B rotated about the axis fr
 hand position through A; round 6 (``--beside``), C beside the hand path of a trained EXP to
 B; round 7 (``--transfer``, D76, by its own rule in ``transfer_search``), C beside
 B's trained route of the D63 scene, closest first; round 8 (``--transfer
---same-difficulty``, D95), round 7 with C no harder nor easier than B for EXP.  All with the ``[icub]`` defaults
-otherwise (gains, touch model, timeout) and the
+--same-difficulty``, D95), round 7 with C no harder nor easier than B for EXP.  All with
+the ``[icub]`` defaults otherwise (gains, touch model, timeout) and the
 ``icub`` protocol's agent.  The rule, fixed before the candidates ran (two changes on the
 way are recorded in D63):
 

@@ -405,7 +405,6 @@ class TERL:
         saved = renamed_saved(
             {k.removeprefix("state."): v for k, v in arrays.items() if k.startswith("state.")}
         )
-        saved.setdefault("failure_steps", np.zeros(agent.n_tasks))  # saved before D71
         agent.state = AgentState(
             **{k: adopt_saved(k, saved[k], shapes.get(k, ())) for k in AgentState._fields}
         )

@@ -132,13 +132,16 @@ _LEGACY_ORDER = {"W_A": (2, 0, 1), "W_C": (1, 0)}
 
 
 def renamed_saved(saved: dict) -> dict:
-    """Saved :class:`AgentState` fields under this version's names.  Agent files written
-    before D96 hold ``trained`` (whether each task had learning trials) instead of
-    ``learning_trials``: a trained task counts as one learning trial, which matters only
-    where such a file is resumed with ``freeze_after_trials`` > 1."""
+    """Saved :class:`AgentState` fields under this version's names and with the fields older
+    files lack.  Agent files written before D96 hold ``trained`` (whether each task had
+    learning trials) instead of ``learning_trials``: a trained task counts as one learning
+    trial, which matters only where such a file is resumed with ``freeze_after_trials`` > 1.
+    Files written before D71 have no ``failure_steps``: no run of failure-ended trials yet."""
     out = dict(saved)
     if "trained" in out and "learning_trials" not in out:
         out["learning_trials"] = np.asarray(out.pop("trained")).astype(np.int64)
+    if "failure_steps" not in out and "failure_rate" in out:
+        out["failure_steps"] = np.zeros_like(np.asarray(out["failure_rate"], dtype=float))
     return out
 
 
