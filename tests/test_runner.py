@@ -199,8 +199,8 @@ def test_agent_files_written_before_d96_still_load(tiny_config, tmp_path):
 
 
 def test_lanes_longest_first_orders_by_trials_times_experts():
-    """The pool starts the costliest lanes first (trials x experts); equal costs keep the
-    runs' order; every lane to run appears once."""
+    """The pool starts the costliest lanes first (trials x experts); equal costs go seed by
+    seed, each seed's in the runs' order; every lane to run appears once."""
     from types import SimpleNamespace
 
     from terl.experiments.runner import lanes_longest_first
@@ -220,6 +220,11 @@ def test_lanes_longest_first_orders_by_trials_times_experts():
         (0, "SIM", 0),
         (0, "SIM", 1),
     ]
+    # a run's lanes come model by model; two models of one cost interleave by seed
+    sac = make_config("metaworld", seeds=[0, 1, 2], models=["SAC-FT", "SAC-ST"])
+    todo = [(m, s) for m in ("SAC-FT", "SAC-ST") for s in (0, 1, 2)]
+    order = lanes_longest_first([SimpleNamespace(config=sac, todo=todo)])
+    assert order == [(0, m, s) for s in (0, 1, 2) for m in ("SAC-FT", "SAC-ST")]
 
 
 def test_an_empty_cache_compiles_the_agents_step_first_side_by_side(monkeypatch):  # D86

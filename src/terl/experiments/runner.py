@@ -443,17 +443,18 @@ BASELINE_COST = 100
 def lanes_longest_first(jobs) -> list[tuple[int, str, int]]:
     """(job index, model, seed) of every lane to run, the costliest first (trials x experts,
     a proxy of its time), so that the last lanes to start are short ones and no worker
-    idles long at the end.  The order changes no result: each lane depends on its seed
-    alone."""
+    idles long at the end.  Lanes of equal cost go seed by seed (every model and run of
+    seed 0, then of seed 1, ...), so that a run stopped part way holds whole seeds, which
+    its models can be compared on.  The order changes no result: each lane depends on its
+    seed alone."""
 
     def cost(lane):
         config = jobs[lane[0]].config
         weight = BASELINE_COST if lane[1] in BASELINES else lane_experts(lane[1], config)
         return lane_trial_count(config) * weight
 
-    return sorted(
-        ((i, m, s) for i, job in enumerate(jobs) for m, s in job.todo), key=cost, reverse=True
-    )
+    lanes = ((i, m, s) for i, job in enumerate(jobs) for m, s in job.todo)
+    return sorted(lanes, key=lambda lane: (-cost(lane), lane[2]))
 
 
 def _lane_submissions(jobs, absolute=False):
