@@ -11,6 +11,7 @@ from terl.analysis.evidence import (
     difference,
     evidence_markdown,
     evidence_rows,
+    interleaved_sharing,
     majority_power,
     pooled_tables,
     trap_share,
@@ -172,3 +173,84 @@ def test_a_comparison_in_the_claimed_direction_but_not_significant_pooled():
     assert not c["holds"] and terl.mean() < exp.mean()
     (row,) = evidence_rows({"a": [c]}, [c], one_set=10)
     assert row["cause"].startswith("not significant on the 30 seeds pooled either")
+
+
+def _interleaved_table(cluster_experts, early_steps, late_steps=50, n=600, E=6):
+    """Two seeds of an interleaved test: trial i learns task 'ABCDEF'[i % 6]; TERL's actor
+    g^L puts all of a task's weight on ``cluster_experts[task]`` before trial 100 and on
+    expert 5 after it (outside the window: must not count); steps ``early_steps[model]``
+    before trial 500, ``late_steps`` from it."""
+    cols = {k: [] for k in ("model", "seed", "phase", "task", "trial", "steps", "actor_learning")}
+    for model in ("TERL", "EXP"):
+        for seed in (0, 1):
+            for i in range(n):
+                task = "ABCDEF"[i % 6]
+                g = np.zeros(E)
+                g[cluster_experts[task] if i < 100 else 5] = 1.0
+                for key, value in (
+                    ("model", model),
+                    ("seed", seed),
+                    ("phase", "learn"),
+                    ("task", task),
+                    ("trial", i),
+                    ("steps", early_steps[model] + seed if i < 500 else late_steps),
+                    ("actor_learning", list(g)),
+                ):
+                    cols[key].append(value)
+    return pa.table(cols)
+
+
+def test_interleaved_sharing_splits_the_gain_and_measures_cluster_overlap_by_hand():
+    # tasks of cluster A (A, C, E) learn on expert 0, those of cluster B on expert 1
+    by_cluster = {"A": 0, "C": 0, "E": 0, "B": 1, "D": 1, "F": 1}
+    s = interleaved_sharing(_interleaved_table(by_cluster, {"TERL": 100, "EXP": 150}))
+    assert s["early"] == pytest.approx(-50.0) and s["late"] == pytest.approx(0.0)
+    assert s["same_cluster"] == pytest.approx(1.0) and s["other_cluster"] == pytest.approx(0.0)
+    # every task on its own expert (E, F share expert 5 only after trial 100: not counted)
+    own = {t: k for k, t in enumerate("ABCDEF") if k < 5} | {"F": 4}
+    s = interleaved_sharing(_interleaved_table(own, {"TERL": 160, "EXP": 150}))
+    assert s["early"] == pytest.approx(10.0)
+    assert s["same_cluster"] == pytest.approx(0.0)
+    assert s["other_cluster"] == pytest.approx(1 / 9)  # E and F's pair, 1 of 9 across
+
+
+def test_only_the_interleaved_claim_gets_the_sharing_cause():
+    sharing = {"early": -30.0, "late": 1.0, "same_cluster": 0.31, "other_cluster": 0.04}
+    terl, exp = np.arange(10.0), np.arange(10.0) + 5
+    rows = evidence_rows(
+        {
+            "a": [
+                _comparison("interleaved_TERL<EXP", exp, terl),
+                _comparison("y_TERL<EXP", exp, terl),
+            ]
+        },
+        [_comparison("interleaved_TERL<EXP", exp, terl), _comparison("y_TERL<EXP", exp, terl)],
+        one_set=10,
+        sharing=sharing,
+    )
+    cause = {r["claim"]: r["cause"] for r in rows}
+    assert (
+        "-30.0 steps over the first 500 trials and +1.0 over the rest; the gain is in the early"
+        in cause["interleaved_TERL<EXP"]
+    )
+    assert (
+        "share 0.31 of TERL's actor learning responsibility (two of different clusters 0.04): more than across"
+        in cause["interleaved_TERL<EXP"]
+    )
+    assert "cluster" not in cause["y_TERL<EXP"]
+    same = dict(sharing, same_cluster=0.04, late=-20.0)
+    (row, _) = evidence_rows(
+        {
+            "a": [
+                _comparison("interleaved_TERL<EXP", exp, terl),
+                _comparison("y_TERL<EXP", exp, terl),
+            ]
+        },
+        [_comparison("interleaved_TERL<EXP", exp, terl), _comparison("y_TERL<EXP", exp, terl)],
+        one_set=10,
+        sharing=same,
+    )
+    assert (
+        "no more than across clusters" in row["cause"]
+        and "the gain is in the early" not in row["cause"]
+    )

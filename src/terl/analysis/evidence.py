@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy import stats
 
+from .transfer_geometry import CLUSTERS
 from .verdicts import ALPHA
 
 #: the iCub's measure of the trap behind the claim that TERL solves C sooner than its B
@@ -92,6 +93,85 @@ def trap_share(table: pa.Table, model: str, task: str = "C", other: str = "other
     if rows.num_rows == 0:
         return float("nan")
     return float(pc.mean(pc.cast(pc.equal(rows["outcome"], other), pa.int8())).as_py())
+
+
+#: the interleaved test's measure of the sharing the paper describes (Sec. 3.4): tasks of one
+#: cluster "can initially" train the same experts; the overlap is read over each task's
+#: first SHARING_TRIALS trials of the schedule, TERL's gain over EXP split at EARLY_TRIALS
+SHARING_TRIALS, EARLY_TRIALS = 100, 500
+
+
+def _cluster(task: str) -> str | None:
+    """The source task whose cluster ``task`` belongs to (D74's clusters), or None."""
+    return next((s for s, later in CLUSTERS.items() if task == s or task in later), None)
+
+
+def _learning_overlap(rows: pa.Table) -> tuple[list[float], list[float]]:
+    """One TERL lane's overlaps of the tasks' learning responsibilities, Σ_e min(ḡa_e, ḡb_e)
+    with ḡ a task's mean actor g^L (eq. 17, recorded at each trial's end) over its trials
+    before SHARING_TRIALS: (pairs of one cluster, pairs of different clusters)."""
+    tasks = np.asarray(rows["task"].to_pylist())
+    learning = np.asarray(rows["actor_learning"].to_pylist(), float)
+    early = np.asarray(rows["trial"].to_pylist()) < SHARING_TRIALS
+    mean = {t: learning[early & (tasks == t)].mean(axis=0) for t in np.unique(tasks[early])}
+    same, other = [], []
+    names = sorted(mean)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            overlap = float(np.minimum(mean[a], mean[b]).sum())
+            one_cluster = _cluster(a) is not None and _cluster(a) == _cluster(b)
+            (same if one_cluster else other).append(overlap)
+    return same, other
+
+
+def interleaved_sharing(table: pa.Table) -> dict | None:
+    """The interleaved test's mechanism, every seed of ``table``: TERL − EXP in mean reaching
+    time over the learning trials before and from EARLY_TRIALS (the difference of the
+    seeds' means), and TERL's mean learning overlap of task pairs of one cluster and of
+    different clusters (:func:`_learning_overlap`); None without both models' lanes."""
+    learn = table.filter(pc.equal(table["phase"], "learn"))
+    split = {}
+    for model in ("TERL", "EXP"):
+        rows = learn.filter(pc.equal(learn["model"], model))
+        if rows.num_rows == 0:
+            return None
+        seeds = np.asarray(rows["seed"].to_pylist())
+        steps = np.asarray(rows["steps"].to_pylist(), float)
+        early = np.asarray(rows["trial"].to_pylist()) < EARLY_TRIALS
+        split[model] = [
+            np.mean([steps[(seeds == s) & part].mean() for s in np.unique(seeds)])
+            for part in (early, ~early)
+        ]
+    same, other = [], []
+    terl = learn.filter(pc.equal(learn["model"], "TERL"))
+    for seed in np.unique(np.asarray(terl["seed"].to_pylist())):
+        s, o = _learning_overlap(terl.filter(pc.equal(terl["seed"], int(seed))))
+        same += s
+        other += o
+    return {
+        "early": split["TERL"][0] - split["EXP"][0],
+        "late": split["TERL"][1] - split["EXP"][1],
+        "same_cluster": float(np.mean(same)) if same else float("nan"),
+        "other_cluster": float(np.mean(other)) if other else float("nan"),
+    }
+
+
+def _sharing_cause(sharing: dict) -> str:
+    """:func:`interleaved_sharing` in words, with what the numbers show."""
+    early, late = sharing["early"], sharing["late"]
+    same, other = sharing["same_cluster"], sharing["other_cluster"]
+    shared = (
+        "more than across clusters, the sharing Sec. 3.4 describes"
+        if same > other
+        else "no more than across clusters"
+    )
+    where = "; the gain is in the early trials" if early < 0 and abs(late) < abs(early) / 3 else ""
+    return (
+        f"; pooled, TERL − EXP is {early:+.1f} steps over the first {EARLY_TRIALS} trials and "
+        f"{late:+.1f} over the rest{where}; over their first {SHARING_TRIALS} trials two "
+        f"tasks of one cluster share {same:.2f} of TERL's actor learning responsibility "
+        f"(two of different clusters {other:.2f}): {shared}"
+    )
 
 
 def _sign(claim: dict) -> int:
@@ -177,12 +257,17 @@ def _variance_cause(pooled: dict) -> str:
     )
 
 
-def _cause(pooled: dict, one_set: int, first_task: list[dict], trap: dict | None) -> str:
+def _cause(
+    pooled: dict, one_set: int, first_task: list[dict], trap: dict | None, sharing: dict | None
+) -> str:
     """What the pooled data say about why the claim fails on a set of ``one_set`` seeds."""
     if pooled["claim"].startswith("first_task_") and first_task:
         return _first_task_cause(pooled["claim"], first_task)
     if _per_seed(pooled) is not None:
-        return _comparison_cause(pooled, one_set)
+        cause = _comparison_cause(pooled, one_set)
+        if pooled["claim"] == "interleaved_TERL<EXP" and sharing is not None:
+            cause += _sharing_cause(sharing)
+        return cause
     if "seeds_with_pattern" in pooled:
         return _expert_use_cause(pooled, one_set)
     if "rho" in pooled:
@@ -208,9 +293,11 @@ def evidence_rows(
     one_set: int,
     first_task: list[dict] = (),
     trap: dict | None = None,
+    sharing: dict | None = None,
 ) -> list[dict]:
     """One row per claim that fails on at least one of ``sets`` ({label: claims}): its
-    effect and verdict per set, pooled, and the measured cause (:func:`_cause`)."""
+    effect and verdict per set, pooled, and the measured cause (:func:`_cause`; ``trap``:
+    the iCub's :func:`trap_share` per model, ``sharing``: :func:`interleaved_sharing`)."""
     by_set = {label: {c["claim"]: c for c in claims} for label, claims in sets.items()}
     rows = []
     for c in pooled:
@@ -226,7 +313,7 @@ def evidence_rows(
                     for label, x in per_set.items()
                 },
                 "pooled": {"holds": c["holds"], "effect": _effect(c), "p_value": c.get("p_value")},
-                "cause": _cause(c, one_set, list(first_task), trap),
+                "cause": _cause(c, one_set, list(first_task), trap, sharing),
             }
         )
     return rows

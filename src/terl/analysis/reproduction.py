@@ -31,7 +31,13 @@ from .claims import (
     solved_at,
     variance_claim,
 )
-from .evidence import evidence_markdown, evidence_rows, pooled_tables, trap_share
+from .evidence import (
+    evidence_markdown,
+    evidence_rows,
+    interleaved_sharing,
+    pooled_tables,
+    trap_share,
+)
 from .metrics import task_metrics
 from .summary import curves
 from .verdicts import table1
@@ -654,12 +660,13 @@ def claims_evidence(tables, configs, claims, main_icub, judged, gains) -> tuple[
     if "icub" in pooled:
         pooled_claims += icub_claims(pooled["icub"])
         trap = {m: trap_share(pooled["icub"], m) for m in ("TERL", "EXP")}
+    sharing = interleaved_sharing(pooled["interleaved"]) if "interleaved" in pooled else None
     sets = {
         seeds_title(seeds): [*claims, *main_icub],
         **{seeds_title(h["seeds"]): [*h["claims"], *h["icub_claims"]] for h in judged},
     }
     n_pooled = len(seeds) + sum(len(h["seeds"]) for h in judged)
-    rows = evidence_rows(sets, pooled_claims, len(seeds), gains, trap)
+    rows = evidence_rows(sets, pooled_claims, len(seeds), gains, trap, sharing)
     return rows, f"all {n_pooled} seeds pooled"
 
 
