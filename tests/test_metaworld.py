@@ -12,6 +12,7 @@ import json
 import math
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 from terl.analysis.continual import (
@@ -163,6 +164,52 @@ def test_continual_rows_follow_continual_worlds_definitions():
     assert "ft" not in exp  # EXP is its own reference
     # no block of 4 trials has the criterion's window
     assert terl["reached"] == 0 and terl["blocks"] == 4
+
+
+def _both_families_run():
+    """:func:`_two_task_run` with SAC-FT and SAC-ST beside it (their own success curves)."""
+    table = _two_task_run().to_pylist()
+    sac = {
+        ("SAC-ST", "learn", 0, "A"): [[F, F, F, F], [F, F, F, S]],
+        ("SAC-ST", "before", 0, "A"): [[F, F], [S, F]],
+        ("SAC-ST", "learn", 1, "B"): [[F, F, F, S], [F, F, S, S]],
+        ("SAC-ST", "before", 1, "B"): [[S, F], [S, S]],
+        ("SAC-FT", "learn", 0, "A"): [[F, F, S, F], [F, F, F, F]],
+        ("SAC-FT", "before", 0, "A"): [[F, F], [F, F]],
+        ("SAC-FT", "learn", 1, "B"): [[F, S, S, S], [F, F, S, F]],
+        ("SAC-FT", "after", 1, "A"): [[F, F], [F, F]],
+        ("SAC-FT", "before", 1, "B"): [[S, S], [F, S]],
+    }
+    return pa.Table.from_pylist(table + synthetic_table("metaworld", sac).to_pylist())
+
+
+def test_both_families_are_compared_with_each_others_learner_from_scratch():
+    rows = {r["model"]: r for r in continual_rows(_both_families_run())}
+    # AUC per seed and task, by hand from the curves above
+    auc = {
+        "TERL": {"A": [0.5, 0.75], "B": [1.0, 0.75]},
+        "EXP": {"A": [0.25, 0.5], "B": [0.5, 0.75]},
+        "SAC-FT": {"A": [0.25, 0.0], "B": [0.75, 0.25]},
+        "SAC-ST": {"A": [0.0, 0.25], "B": [0.25, 0.5]},
+    }
+
+    def ft(model, reference):  # FT_i against the reference's mean AUC_i, mean over tasks
+        ref = {t: np.mean(auc[reference][t]) for t in "AB"}
+        per_seed = [
+            np.mean([(auc[model][t][s] - ref[t]) / (1 - ref[t]) for t in "AB"]) for s in (0, 1)
+        ]
+        return np.mean(per_seed)
+
+    assert rows["SAC-FT"]["ft_reference"] == "SAC-ST"
+    assert math.isclose(rows["SAC-FT"]["ft"][0], ft("SAC-FT", "SAC-ST"))
+    assert math.isclose(rows["SAC-FT"]["ft_vs"]["EXP"][0], ft("SAC-FT", "EXP"))
+    assert math.isclose(rows["TERL"]["ft_vs"]["SAC-ST"][0], ft("TERL", "SAC-ST"))
+    assert math.isclose(rows["TERL"]["ft_vs"]["EXP"][0], rows["TERL"]["ft"][0])
+    # each learner from scratch against the other family's, not against itself
+    assert set(rows["EXP"]["ft_vs"]) == {"SAC-ST"} and set(rows["SAC-ST"]["ft_vs"]) == {"EXP"}
+    assert math.isclose(rows["EXP"]["ft_vs"]["SAC-ST"][0], ft("EXP", "SAC-ST"))
+    # one family alone: no comparison across families
+    assert all(r["ft_vs"] == {} for r in continual_rows(_two_task_run()))
 
 
 def test_trials_to_criterion():

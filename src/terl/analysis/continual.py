@@ -12,7 +12,9 @@ Per lane (model, seed) and task i, with success 1 for a trial that ends on its t
   (sequential runs);
 * ``forward transfer`` FT_i = (AUC_i - AUC_i^ref) / (1 - AUC_i^ref), AUC_i the mean success of
   task i's learning trials and AUC^ref the reference model's mean over its seeds (EXP, a learner
-  from scratch on every task, for TERL, TERLs and SIM; :data:`REFERENCES`); the mean over tasks;
+  from scratch on every task, for TERL, TERLs and SIM; SAC-ST for SAC-FT; :data:`REFERENCES`);
+  the mean over tasks; where a run holds both families' learners from scratch
+  (:data:`FROM_SCRATCH`), every model's FT against each of them too (across families);
 * ``trials to criterion``: the first learning trial of task i at which the success of the last
   :data:`CRITERION_WINDOW` trials of that task reaches :data:`CRITERION`, and the environment
   steps of task i's learning trials up to it.
@@ -35,6 +37,8 @@ LEVEL = 0.90
 CRITERION, CRITERION_WINDOW = 0.9, 25
 #: model -> the learner from scratch its forward transfer is measured against
 REFERENCES = {"TERL": "EXP", "TERLs": "EXP", "SIM": "EXP", "SAC-FT": "SAC-ST"}
+#: each family's learner from scratch: TERL's (EXP, one network per task) and SAC's (SAC-ST)
+FROM_SCRATCH = ("EXP", "SAC-ST")
 #: the order models are shown in
 ORDER = ("TERL", "TERLs", "EXP", "SIM", "SAC-FT", "SAC-ST")
 
@@ -137,10 +141,18 @@ def transfer_per_seed(values: dict, model: str, reference: str, tasks) -> np.nda
     return np.array(columns).T
 
 
+def across_families(models) -> list[str]:
+    """The learners from scratch every model is compared with: both of :data:`FROM_SCRATCH`
+    where the run holds both (TERL's family and SAC's), else none."""
+    return list(FROM_SCRATCH) if set(FROM_SCRATCH) <= set(models) else []
+
+
 def continual_rows(table: pa.Table, sequential: bool = True, tasks=None) -> list[dict]:
     """One row per model: performance, forgetting (sequential), forward transfer against its
-    reference and against EXP, trials and steps to criterion, each mean with its 90% interval."""
+    reference and (``ft_vs``) against each learner from scratch of :func:`across_families`,
+    trials and steps to criterion, each mean with its 90% interval."""
     models, tasks, values = continual_values(table, tasks)
+    across = across_families(models)
     rows = []
     for model in models:
         final = np.array([_per_seed(values, model, t, "final") for t in tasks]).T
@@ -154,10 +166,15 @@ def continual_rows(table: pa.Table, sequential: bool = True, tasks=None) -> list
                 ]
             ).T
             row["forgetting"] = _interval(forgot.mean(axis=1))
-        for name, reference in (("ft", REFERENCES.get(model)), ("ft_exp", "EXP")):
-            if reference and reference != model and any(m == reference for m, _ in values):
-                row[name] = _interval(transfer_per_seed(values, model, reference, tasks).mean(1))
-                row[f"{name}_reference"] = reference
+        reference = REFERENCES.get(model)
+        if reference in models:
+            row["ft"] = _interval(transfer_per_seed(values, model, reference, tasks).mean(1))
+            row["ft_reference"] = reference
+        row["ft_vs"] = {
+            other: _interval(transfer_per_seed(values, model, other, tasks).mean(1))
+            for other in across
+            if other != model
+        }
         trials = np.array([_per_seed(values, model, t, "trials") for t in tasks]).T
         steps = np.array([_per_seed(values, model, t, "env_steps") for t in tasks]).T
         row["reached"] = int(np.isfinite(trials).sum())

@@ -100,28 +100,40 @@ def _interval_text(value, digits: int = 2) -> str:
 def continual_table(rows: list[dict], per_step: dict) -> Table:
     """Continual World's metrics per model (:func:`terl.analysis.continual.continual_rows`)."""
     t = Table(title=f"Continual World metrics, mean [{LEVEL:.0%} bootstrap interval] over seeds")
-    columns = (
+    across = _across(rows)
+    for col in _continual_columns(across):
+        t.add_column(col, justify="left" if col == "model" else "right")
+    for r in rows:
+        t.add_row(*_model_cells(r, per_step, across))
+    return t
+
+
+def _across(rows: list[dict]) -> list[str]:
+    """The learners from scratch the rows compare every model with (``ft_vs``: both families'
+    where the run holds both, :func:`terl.analysis.continual.across_families`)."""
+    return list(dict.fromkeys(k for r in rows for k in r.get("ft_vs", {})))
+
+
+def _continual_columns(across: list[str]) -> list[str]:
+    """The header of the Continual World table, with a column of forward transfer against
+    each learner from scratch of ``across``."""
+    return [
         "model",
         "seeds",
         "performance",
         "forgetting",
         "forward transfer (ref.)",
-        "FT vs EXP",
-        f"trials to {CRITERION:g}",
+        *(f"FT vs {other}" for other in across),
+        f"trials to {CRITERION:g} (reached)",
         f"steps to {CRITERION:g}",
         "ms / step",
-    )
-    for col in columns:
-        t.add_column(col, justify="left" if col == "model" else "right")
-    for r in rows:
-        cells = _model_cells(r, per_step)
-        t.add_row(*cells[:5], _interval_text(r.get("ft_exp")), *cells[5:])
-    return t
+    ]
 
 
-def _model_cells(r: dict, per_step: dict) -> list[str]:
-    """A model's cells of the Continual World table: model, seeds, performance, forgetting,
-    forward transfer (with its reference), trials and steps to criterion, ms / step."""
+def _model_cells(r: dict, per_step: dict, across=None) -> list[str]:
+    """A model's cells of the Continual World table (:func:`_continual_columns`): model, seeds,
+    performance, forgetting, forward transfer (with its reference), against each learner from
+    scratch of ``across`` (its own family's: —), trials and steps to criterion, ms / step."""
     ft = _interval_text(r.get("ft"))
     if "ft" in r:
         ft += f" ({r['ft_reference']})"
@@ -132,6 +144,7 @@ def _model_cells(r: dict, per_step: dict) -> list[str]:
         _interval_text(r["performance"]),
         _interval_text(r.get("forgetting")),
         ft,
+        *(_interval_text(r.get("ft_vs", {}).get(other)) for other in across or ()),
         f"{r['trials_to_criterion']:.0f} ({r['reached']}/{r['blocks']})",
         f"{r['steps_to_criterion']:.0f}",
         "—" if ms is None else f"{1e3 * ms:.2f}",
@@ -160,7 +173,11 @@ def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Co
     flat = [
         {
             k: (list(v) if isinstance(v, tuple) else v)
-            for k, v in {**r, "ms_per_step": 1e3 * per_step.get(r["model"], float("nan"))}.items()
+            for k, v in {
+                **{k: v for k, v in r.items() if k != "ft_vs"},
+                **{f"ft_vs_{other}": ft for other, ft in r["ft_vs"].items()},
+                "ms_per_step": 1e3 * per_step.get(r["model"], float("nan")),
+            }.items()
         }
         for r in rows
     ]
@@ -181,6 +198,8 @@ def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_tas
     """The Continual World tables of a run as Markdown (``continual.md``)."""
     exp = config.experiment
     m = config.metaworld
+    across = _across(rows)
+    columns = _continual_columns(across)
     lines = [
         f"## `{exp.name}`",
         "",
@@ -192,11 +211,10 @@ def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_tas
         + (f", E = {config.agent.n_experts}" if set(exp.models) & {"TERL", "TERLs"} else "")
         + f". Mean [{LEVEL:.0%} BCa bootstrap interval] over seeds.",
         "",
-        "| model | seeds | performance | forgetting | forward transfer (ref.) | "
-        f"trials to {CRITERION:g} (reached) | steps to {CRITERION:g} | ms / step |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| {' | '.join(columns)} |",
+        "|---" * len(columns) + "|",
     ]
-    lines += [f"| {' | '.join(_model_cells(r, per_step))} |" for r in rows]
+    lines += [f"| {' | '.join(_model_cells(r, per_step, across))} |" for r in rows]
     lines += [
         "",
         "Per task: AUC (mean success of its learning trials), frozen success after its own "
