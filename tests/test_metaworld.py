@@ -417,8 +417,12 @@ def test_sac_ft_learns_through_one_network_and_empties_its_buffer_per_task(sac_r
     assert lane.env.observation_space.shape == (3 + 2,)
 
 
-def test_sac_st_keeps_one_sac_per_task(sac_ready):
+def test_sac_st_keeps_one_sac_per_task(sac_ready, tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3's own logger writes
     lane, learn_a, learn_b, _ = _sac_lane("SAC-ST")
+    assert list(tmp_path.iterdir()) == []  # nothing written outside the run directory
     assert sorted(lane.models) == ["task0", "task1"]
     assert lane.models["task0"].replay_buffer.pos == learn_a["steps"].sum()
     assert lane.models["task1"].replay_buffer.pos == learn_b["steps"].sum()

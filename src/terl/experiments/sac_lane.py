@@ -17,11 +17,13 @@ A lane's SAC seeds come from its agent stream, so a lane depends on its seed alo
 
 from __future__ import annotations
 
+import os
 from collections import deque
 
 import gymnasium as gym
 import numpy as np
 
+from .._source import cache_root
 from ..config import Config, ConfigError
 from ..engine.gym_loop import SEED_BOUND, outcome_code, run_episode
 from ..engine.plants import PLANTS
@@ -30,7 +32,11 @@ from ..seeding import agent_generator, env_generator, schedule_generator
 
 
 def import_sb3():
-    """(stable_baselines3.SAC, torch), with a clear error when the extra is missing."""
+    """(stable_baselines3.SAC, torch), with a clear error when the extra is missing.  torch's
+    compiler cache goes under terl's (:func:`terl._source.cache_root`) unless
+    ``TORCHINDUCTOR_CACHE_DIR`` is set: building a SAC makes that folder, by default in the
+    system's temporary directory."""
+    os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(cache_root() / "torchinductor"))
     try:
         import torch
         from stable_baselines3 import SAC
@@ -140,10 +146,15 @@ class SACLane:
         self.agent = SACState(self.models)
 
     def _new_sac(self):
+        from stable_baselines3.common.logger import Logger
         from stable_baselines3.common.vec_env import DummyVecEnv
 
         seed = int(self.rng_agent.integers(SEED_BOUND))
-        return self.SAC("MlpPolicy", DummyVecEnv([lambda: self.env]), seed=seed, device="cpu")
+        sac = self.SAC("MlpPolicy", DummyVecEnv([lambda: self.env]), seed=seed, device="cpu")
+        # a logger that writes nowhere: SB3's own makes an empty SB3-<time> folder in the
+        # system's temporary directory on every learn call, outside the run directory
+        sac.set_logger(Logger(folder=None, output_formats=[]))
+        return sac
 
     def _sac_for(self, task: int, learning: bool):
         key = "all" if self.model == "SAC-FT" else f"task{task}"
