@@ -217,18 +217,16 @@ def test_interleaved_sharing_splits_the_gain_and_measures_cluster_overlap_by_han
 def test_only_the_interleaved_claim_gets_the_sharing_cause():
     sharing = {"early": -30.0, "late": 1.0, "same_cluster": 0.31, "other_cluster": 0.04}
     terl, exp = np.arange(10.0), np.arange(10.0) + 5
-    rows = evidence_rows(
-        {
-            "a": [
-                _comparison("interleaved_TERL<EXP", exp, terl),
-                _comparison("y_TERL<EXP", exp, terl),
-            ]
-        },
-        [_comparison("interleaved_TERL<EXP", exp, terl), _comparison("y_TERL<EXP", exp, terl)],
-        one_set=10,
-        sharing=sharing,
-    )
-    cause = {r["claim"]: r["cause"] for r in rows}
+
+    def causes(sharing):
+        claims = [
+            _comparison("interleaved_TERL<EXP", exp, terl),
+            _comparison("y_TERL<EXP", exp, terl),
+        ]
+        rows = evidence_rows({"a": claims}, claims, one_set=10, sharing=sharing)
+        return {r["claim"]: r["cause"] for r in rows}
+
+    cause = causes(sharing)
     assert (
         "-30.0 steps over the first 500 trials and +1.0 over the rest; the gain is in the early"
         in cause["interleaved_TERL<EXP"]
@@ -238,19 +236,5 @@ def test_only_the_interleaved_claim_gets_the_sharing_cause():
         in cause["interleaved_TERL<EXP"]
     )
     assert "cluster" not in cause["y_TERL<EXP"]
-    same = dict(sharing, same_cluster=0.04, late=-20.0)
-    (row, _) = evidence_rows(
-        {
-            "a": [
-                _comparison("interleaved_TERL<EXP", exp, terl),
-                _comparison("y_TERL<EXP", exp, terl),
-            ]
-        },
-        [_comparison("interleaved_TERL<EXP", exp, terl), _comparison("y_TERL<EXP", exp, terl)],
-        one_set=10,
-        sharing=same,
-    )
-    assert (
-        "no more than across clusters" in row["cause"]
-        and "the gain is in the early" not in row["cause"]
-    )
+    cause = causes(dict(sharing, same_cluster=0.04, late=-20.0))["interleaved_TERL<EXP"]
+    assert "no more than across clusters" in cause and "the gain is in the early" not in cause

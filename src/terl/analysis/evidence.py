@@ -119,7 +119,8 @@ def _learning_overlap(rows: pa.Table) -> tuple[list[float], list[float]]:
     for i, a in enumerate(names):
         for b in names[i + 1 :]:
             overlap = float(np.minimum(mean[a], mean[b]).sum())
-            one_cluster = _cluster(a) is not None and _cluster(a) == _cluster(b)
+            cluster = _cluster(a)
+            one_cluster = cluster is not None and cluster == _cluster(b)
             (same if one_cluster else other).append(overlap)
     return same, other
 
@@ -130,11 +131,11 @@ def interleaved_sharing(table: pa.Table) -> dict | None:
     seeds' means), and TERL's mean learning overlap of task pairs of one cluster and of
     different clusters (:func:`_learning_overlap`); None without both models' lanes."""
     learn = table.filter(pc.equal(table["phase"], "learn"))
+    lanes = {m: learn.filter(pc.equal(learn["model"], m)) for m in ("TERL", "EXP")}
+    if any(rows.num_rows == 0 for rows in lanes.values()):
+        return None
     split = {}
-    for model in ("TERL", "EXP"):
-        rows = learn.filter(pc.equal(learn["model"], model))
-        if rows.num_rows == 0:
-            return None
+    for model, rows in lanes.items():
         seeds = np.asarray(rows["seed"].to_pylist())
         steps = np.asarray(rows["steps"].to_pylist(), float)
         early = np.asarray(rows["trial"].to_pylist()) < EARLY_TRIALS
@@ -143,7 +144,7 @@ def interleaved_sharing(table: pa.Table) -> dict | None:
             for part in (early, ~early)
         ]
     same, other = [], []
-    terl = learn.filter(pc.equal(learn["model"], "TERL"))
+    terl = lanes["TERL"]
     for seed in np.unique(np.asarray(terl["seed"].to_pylist())):
         s, o = _learning_overlap(terl.filter(pc.equal(terl["seed"], int(seed))))
         same += s

@@ -130,10 +130,10 @@ def _continual_columns(across: list[str]) -> list[str]:
     ]
 
 
-def _model_cells(r: dict, per_step: dict, across=None) -> list[str]:
+def _model_cells(r: dict, per_step: dict, across: list[str]) -> list[str]:
     """A model's cells of the Continual World table (:func:`_continual_columns`): model, seeds,
     performance, forgetting, forward transfer (with its reference), against each learner from
-    scratch of ``across`` (its own family's: —), trials and steps to criterion, ms / step."""
+    scratch of ``across`` (— against itself), trials and steps to criterion, ms / step."""
     ft = _interval_text(r.get("ft"))
     if "ft" in r:
         ft += f" ({r['ft_reference']})"
@@ -144,7 +144,7 @@ def _model_cells(r: dict, per_step: dict, across=None) -> list[str]:
         _interval_text(r["performance"]),
         _interval_text(r.get("forgetting")),
         ft,
-        *(_interval_text(r.get("ft_vs", {}).get(other)) for other in across or ()),
+        *(_interval_text(r.get("ft_vs", {}).get(other)) for other in across),
         f"{r['trials_to_criterion']:.0f} ({r['reached']}/{r['blocks']})",
         f"{r['steps_to_criterion']:.0f}",
         "—" if ms is None else f"{1e3 * ms:.2f}",
