@@ -48,6 +48,48 @@ def tables_equal(a, b) -> bool:
     return a.schema == b.schema and a.equals(b)
 
 
+class Interrupted(Exception):
+    """What :func:`assert_checkpoints_resume` raises to stop a lane between two chunks."""
+
+
+def assert_checkpoints_resume(config, model, stops, tmp_path, monkeypatch) -> None:
+    """D98: a lane of one trial per chunk, stopped after ``stop`` chunks (for each of
+    ``stops``) and run again from its checkpoint (written after every chunk), gives the
+    uninterrupted lane's records and final parameters bit for bit; the rerun reports the
+    restored trials to its progress first, and every trial once in all."""
+    from terl.experiments import lane as lane_module
+    from terl.experiments.store import LaneCheckpoint, checkpoint_path
+
+    monkeypatch.setattr(lane_module, "CHUNK", 1)
+    table, agent = lane_module.run_lane_with_agent(config, model, 0)
+    total = lane_module.lane_trial_count(config)
+    for stop in stops:
+        run_dir = tmp_path / f"stop{stop}"
+        path = checkpoint_path(run_dir, model, 0)
+        path.parent.mkdir(parents=True)
+        reports: list[int] = []
+
+        def stop_after(n, reports=reports, stop=stop):
+            reports.append(n)
+            if len(reports) == stop:  # after the checkpoint of chunk `stop`
+                raise Interrupted
+
+        with pytest.raises(Interrupted):
+            lane_module.run_lane_with_agent(
+                config, model, 0, stop_after, LaneCheckpoint(path, config, model, 0, every=0)
+            )
+        reports.clear()
+        checkpoint = LaneCheckpoint(path, config, model, 0, every=0)
+        resumed, resumed_agent = lane_module.run_lane_with_agent(
+            config, model, 0, reports.append, checkpoint
+        )
+        assert reports[0] == stop and sum(reports) == total, (stop, reports)
+        assert checkpoint.earlier_seconds > 0
+        assert tables_equal(resumed, table), stop
+        for name, value in agent._asdict().items():
+            np.testing.assert_array_equal(resumed_agent._asdict()[name], value, err_msg=name)
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)

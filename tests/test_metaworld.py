@@ -435,6 +435,19 @@ def test_a_sac_lane_is_deterministic(sac_ready):
     assert run_lane(config, "SAC-FT", 0).equals(run_lane(config, "SAC-FT", 0))
 
 
+@pytest.mark.parametrize("model", ["SAC-FT", "SAC-ST"])
+def test_a_sac_lane_stopped_mid_block_resumes_its_checkpoint_bit_for_bit(
+    model, sac_ready, tmp_path, monkeypatch
+):
+    from conftest import assert_checkpoints_resume
+
+    # chunks of one trial: A's 3 learning trials (SB3's random first 100 steps), its test
+    # (2), B's 3 (gradient steps), the tests (2 + 2); stopped inside the first block, after
+    # its forgetting test, inside the second block
+    config = _tiny([model], **{"metaworld.timeout": 40})
+    assert_checkpoints_resume(config, model, [2, 5, 7], tmp_path, monkeypatch)
+
+
 @pytest.mark.slow
 def test_terl_run_resumes_sac_lanes(sac_ready, tmp_path):
     from terl.experiments.store import load_results

@@ -16,7 +16,7 @@ from terl.experiments.lane import Lane, NumericalError, run_lane, run_lane_with_
 from terl.experiments.runner import LaneErrors
 from terl.experiments.store import lane_path, load_agent
 
-from conftest import cli, tables_equal
+from conftest import assert_checkpoints_resume, cli, tables_equal
 
 ARGS = [
     "run",
@@ -65,6 +65,82 @@ def test_resume_after_kill_equals_uninterrupted_run(tmp_path):
     assert set(saved) == set(agent._fields)
     for name, value in agent._asdict().items():
         np.testing.assert_array_equal(saved[name], value)
+
+
+@pytest.mark.parametrize("model", ["TERL", "SIM"])
+def test_a_lane_stopped_mid_block_resumes_its_checkpoint_bit_for_bit(
+    model, tiny_config, tmp_path, monkeypatch
+):
+    # chunks of one trial: 6 learning trials of C, its test (2), 6 of D, the tests (2 + 2);
+    # stopped inside the first block, inside its forgetting test, inside the second block
+    assert_checkpoints_resume(tiny_config, model, [3, 7, 11], tmp_path, monkeypatch)
+
+
+def test_an_interleaved_lane_resumes_its_checkpoint_bit_for_bit(tmp_path, monkeypatch):
+    # its one learning block's tasks are drawn when the lane starts, from the schedule stream
+    config = make_config(
+        "interleaved",
+        seeds=[0],
+        models=["TERL"],
+        overrides=[
+            "experiment.trials_per_task=[8]",
+            "experiment.forgetting_trials=1",
+            "arm.timeout=200",
+        ],
+    )
+    assert_checkpoints_resume(config, "TERL", [5, 9], tmp_path, monkeypatch)
+
+
+def test_a_signal_keeps_the_running_lanes_checkpoint_and_the_rerun_resumes_it(
+    tiny_config, tmp_path, monkeypatch
+):
+    from terl.experiments import lane as lane_module
+    from terl.experiments import store
+    from terl.experiments.runner import Interrupted
+    from terl.experiments.store import checkpoint_path
+
+    config = apply_overrides(tiny_config, ["experiment.seeds=[0]", "experiment.models=['TERL']"])
+    clean = run_experiment(config, tmp_path / "clean", workers=1, progress=False)  # chunks of 50
+    monkeypatch.setattr(lane_module, "CHUNK", 1)
+    monkeypatch.setattr(store, "CHECKPOINT_SECONDS", 0.0)  # a checkpoint after every chunk
+    trials, calls = Lane.trials, []
+
+    def trials_then_sigint(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 9:  # noted, and raised after this chunk (D93)
+            os.kill(os.getpid(), signal.SIGINT)
+        return trials(self, *args, **kwargs)
+
+    monkeypatch.setattr(Lane, "trials", trials_then_sigint)
+    run_dir = tmp_path / "run"
+    with pytest.raises(Interrupted):
+        run_experiment(config, run_dir, workers=1, progress=False)
+    path = checkpoint_path(run_dir, "TERL", 0)
+    assert path.exists() and not lane_path(run_dir, "TERL", 0).exists()
+    saved = dict(np.load(path))  # as if the lane had run 1000 s before the signal
+    meta = json.loads(str(saved.pop("meta")))
+    assert meta["position"] == [2, 1]  # 6 trials of C, its 2 test trials, 1 of D
+    meta["seconds"] = 1000.0
+    np.savez(path, meta=np.array(json.dumps(meta)), **saved)
+    monkeypatch.setattr(Lane, "trials", trials)
+    resumed = run_experiment(config, run_dir, workers=1, progress=False)
+    assert tables_equal(resumed, clean) and not path.exists()
+    lane_seconds = json.loads((run_dir / "run.json").read_text())["lane_seconds"]
+    assert 1000 < lane_seconds["TERL__seed0"] < 1100  # the earlier run's seconds and this one's
+
+
+def test_a_checkpoint_of_another_lane_is_ignored_with_a_warning(tiny_config, tmp_path):
+    from terl.experiments.store import LaneCheckpoint, checkpoint_path
+
+    path = checkpoint_path(tmp_path, "TERL", 0)
+    path.parent.mkdir()
+    lane = Lane(tiny_config, "SIM", 0)
+    LaneCheckpoint(path, tiny_config, "SIM", 0).write(lane, (1, 0), {}, None)
+    with pytest.warns(UserWarning, match="written for another config, model or seed"):
+        assert LaneCheckpoint(path, tiny_config, "TERL", 0).load() is None
+    path.write_bytes(b"not a pickle")
+    with pytest.warns(UserWarning, match="cannot be read"):
+        assert LaneCheckpoint(path, tiny_config, "TERL", 0).load() is None
 
 
 def test_run_dir_with_another_config_is_refused(tiny_config, tmp_path):
@@ -126,10 +202,10 @@ def test_a_non_finite_lane_is_reported_and_recorded(tmp_path):
 def test_a_failing_lane_keeps_the_finished_ones(tiny_config, tmp_path, monkeypatch):
     import terl.experiments.runner as runner
 
-    def run_lane_failing_for_terl(config, model, seed, progress=None):
+    def run_lane_failing_for_terl(config, model, seed, progress=None, checkpoint=None):
         if model == "TERL":
             raise NumericalError(f"lane {model} seed {seed}: a non-finite value")
-        return run_lane_with_agent(config, model, seed, progress)
+        return run_lane_with_agent(config, model, seed, progress, checkpoint)
 
     monkeypatch.setattr(runner, "run_lane_with_agent", run_lane_failing_for_terl)
     with pytest.raises(LaneErrors) as err:

@@ -141,8 +141,8 @@ def run_lanes(console, out, work):
         ) from None
     except Interrupted as err:
         click.echo(
-            f"interrupted ({err}): finished lanes are kept in {out}; to resume, run "
-            f"the same command: {resume_command()}",
+            f"interrupted ({err}): finished lanes, and the checkpoints of running ones, "
+            f"are kept in {out}; to resume, run the same command: {resume_command()}",
             err=True,
         )
         sys.exit(err.exit_status)

@@ -40,3 +40,15 @@ def forgetting_test_generators(seed: int, task: int):
     env = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(3, task)))
     agent = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(4, task)))
     return env, agent
+
+
+def restore_generators(generators, states) -> None:
+    """Set each generator of ``generators`` to its state in ``states`` (``bit_generator.state``
+    dicts, a checkpoint's), in place: whatever holds a generator keeps drawing from it."""
+    for generator, state in zip(generators, states, strict=True):
+        generator.bit_generator.state = state
+
+
+def generator_states(generators) -> list[dict]:
+    """The ``bit_generator.state`` of each generator (JSON-able: names and integers)."""
+    return [generator.bit_generator.state for generator in generators]

@@ -9,6 +9,7 @@ learned so far with all learning rates 0 and the noise schedule unchanged
 from __future__ import annotations
 
 import os
+from typing import NamedTuple
 
 import numpy as np
 import pyarrow as pa
@@ -19,7 +20,14 @@ from ..engine.records import OUTCOMES, trace_width, trial_records
 from ..kernel.equations import NONFINITE_QUANTITY, STATUS_OK, NumericalError, make_scratch
 from ..kernel.features import make_grid
 from ..kernel.models import agent_params, initial_state, n_experts
-from ..seeding import agent_generator, env_generator, forgetting_test_generators, schedule_generator
+from ..seeding import (
+    agent_generator,
+    env_generator,
+    forgetting_test_generators,
+    generator_states,
+    restore_generators,
+    schedule_generator,
+)
 from .store import PER_EXPERT, lane_table
 
 #: trials per compiled call: the granularity of progress reports
@@ -65,6 +73,24 @@ class Lane:
         )
         self.n_experts = self.agent.b_A.shape[0]
         self.buf = make_scratch(self.n_experts, self.grid, self.plant.n_joints)
+
+    def checkpoint(self) -> tuple[dict, dict]:
+        """The lane's state for a :class:`terl.experiments.store.LaneCheckpoint`: (arrays,
+        JSON-able): the agent's parameters, its per-step buffers (the noise carries over
+        trials when ``noise_reset`` is off) and the generators' states."""
+        arrays = {f"agent.{k}": v for k, v in self.agent._asdict().items()}
+        arrays.update({f"buf.{k}": v for k, v in self.buf._asdict().items()})
+        return arrays, {"generators": generator_states(self._generators())}
+
+    def restore(self, arrays: dict, meta: dict) -> None:
+        """Set the lane to a state :meth:`checkpoint` gave (arrays and generators in place)."""
+        for prefix, state in (("agent", self.agent), ("buf", self.buf)):
+            for name, array in state._asdict().items():
+                np.copyto(array, arrays[f"{prefix}.{name}"])
+        restore_generators(self._generators(), meta["generators"])
+
+    def _generators(self) -> tuple:
+        return self.rng_env, self.rng_agent, self.rng_schedule
 
     @classmethod
     def trained(cls, config: Config, run_dir, model: str = "TERL", seed: int = 0) -> Lane:
@@ -146,95 +172,111 @@ def run_lane(config: Config, model: str, seed: int, progress=None) -> pa.Table:
     return run_lane_with_agent(config, model, seed, progress)[0]
 
 
-def run_lane_with_agent(config: Config, model: str, seed: int, progress=None):
-    """:func:`run_lane`, also returning the lane's final :class:`AgentState`."""
-    lane = make_lane(config, model, seed)
-    exp = config.experiment
-    index = {name: k for k, name in enumerate(lane.task_names)}
-    columns: dict[str, list] = {
-        name: []
-        for name in (
-            "phase",
-            "block",
-            "task",
-            "trial",
-            "steps",
-            "reward",
-            "outcome",
-            *PER_EXPERT,
-            "copied",
-        )
-    }
+class Segment(NamedTuple):
+    """Consecutive trials of a lane's protocol with one phase, block and learning switch."""
 
-    def record(phase, block, task, out):
-        """Append a block's records; ``task`` is a name or (interleaved) one name per trial."""
-        n = len(out["steps"])
-        columns["phase"] += [phase] * n
-        columns["block"] += [block] * n
-        columns["task"] += [task] * n if isinstance(task, str) else list(task)
-        columns["trial"] += list(range(n))
-        for key in ("steps", "reward", "copied", *PER_EXPERT):
-            columns[key] += list(out[key])
-        columns["outcome"] += [OUTCOMES[o] for o in out["outcome"]]
+    phase: str  #: learn, or a forgetting test's before / after
+    block: int
+    tasks: np.ndarray  #: the task index of each trial
+    learning: bool
+    label: str  #: for error messages
 
-    def block_of_trials(tasks, learning, block):
-        # a forgetting test (one task, learning off) replays that task's own test streams
-        generators = None if learning else forgetting_test_generators(seed, int(tasks[0]))
-        parts = []
-        for start in range(0, len(tasks), CHUNK):
-            chunk = tasks[start : start + CHUNK]
-            parts.append(
-                lane.trials(chunk, learning, generators=generators, block=block, first_trial=start)
-            )
-            if progress is not None:
-                progress(len(chunk))
-        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+
+def protocol_segments(config: Config, rng_schedule) -> list[Segment]:
+    """The protocol of a lane (docs/spec.md §5) as segments, in order: each task's learning
+    block, then the forgetting test of every task learned so far (phase ``before`` for the
+    task just learned, ``after`` for the earlier ones); interleaved, one learning block of
+    tasks drawn from ``rng_schedule``, then a test of each task."""
+    exp, names = config.experiment, config.tasks
+    index = {name: k for k, name in enumerate(names)}
+
+    def test(phase, block, task):
+        trials = np.full(exp.forgetting_trials, index[task])
+        return Segment(phase, block, trials, False, f"block {block}'s forgetting test of {task}")
 
     if exp.schedule == "interleaved":
-        tasks = lane.rng_schedule.integers(len(lane.task_names), size=exp.trials_per_task[0])
-        out = block_of_trials(tasks, True, "block 0 (interleaved learning)")
-        record("learn", 0, [lane.task_names[k] for k in tasks], out)
-        if exp.forgetting_trials:
-            for task in lane.task_names:
-                record(
-                    "before",
-                    0,
-                    task,
-                    block_of_trials(
-                        np.full(exp.forgetting_trials, index[task]),
-                        False,
-                        f"block 0's forgetting test of {task}",
-                    ),
-                )
-        return lane_table(config, model, seed, columns), lane.agent
-    learned: list[str] = []
+        tasks = rng_schedule.integers(len(names), size=exp.trials_per_task[0])
+        segments = [Segment("learn", 0, tasks, True, "block 0 (interleaved learning)")]
+        return segments + [test("before", 0, task) for task in names if exp.forgetting_trials]
+    segments, learned = [], []
     for block, (task, n) in enumerate(zip(exp.tasks, exp.trials_per_task)):
-        record(
-            "learn",
-            block,
-            task,
-            block_of_trials(np.full(n, index[task]), True, f"block {block} (learning {task})"),
-        )
-        if task not in learned:
-            learned.append(task)
+        trials = np.full(n, index[task])
+        segments.append(Segment("learn", block, trials, True, f"block {block} (learning {task})"))
+        learned = learned if task in learned else [*learned, task]
         if exp.forgetting_trials:
-            for earlier in learned:
-                phase = "before" if earlier == task else "after"
-                record(
-                    phase,
-                    block,
-                    earlier,
-                    block_of_trials(
-                        np.full(exp.forgetting_trials, index[earlier]),
-                        False,
-                        f"block {block}'s forgetting test of {earlier}",
-                    ),
-                )
+            segments += [test("before" if t == task else "after", block, t) for t in learned]
+    return segments
+
+
+#: the per-trial columns a lane collects (store.SCHEMA's, less those of the lane's identity)
+COLUMNS = ("phase", "block", "task", "trial", "steps", "reward", "outcome", *PER_EXPERT, "copied")
+
+
+def run_lane_with_agent(config: Config, model: str, seed: int, progress=None, checkpoint=None):
+    """:func:`run_lane`, also returning the lane's final :class:`AgentState`.
+
+    With ``checkpoint`` (a :class:`terl.experiments.store.LaneCheckpoint`) the lane starts
+    where its saved state left it, and offers its state after every chunk of trials; a
+    resumed lane's records and parameters are those of an uninterrupted one, bit for bit."""
+    lane = make_lane(config, model, seed)
+    segments = protocol_segments(config, lane.rng_schedule)
+    columns: dict[str, list] = {name: [] for name in COLUMNS}
+    position, generators = (0, 0), None
+    saved = checkpoint.load() if checkpoint is not None else None
+    if saved is not None:
+        lane.restore(*saved["lane"])
+        columns, position = saved["columns"], saved["position"]
+        if saved["test_generators"] is not None:  # stopped inside a forgetting test
+            generators = forgetting_test_generators(seed, int(segments[position[0]].tasks[0]))
+            restore_generators(generators, saved["test_generators"])
+        if progress is not None:
+            progress(len(columns["steps"]))
+    for i in range(position[0], len(segments)):
+        segment = segments[i]
+        first = position[1] if i == position[0] else 0
+        if first == 0:
+            # a forgetting test (one task, learning off) replays that task's own test streams
+            generators = (
+                None
+                if segment.learning
+                else forgetting_test_generators(seed, int(segment.tasks[0]))
+            )
+        for start in range(first, len(segment.tasks), CHUNK):
+            chunk = segment.tasks[start : start + CHUNK]
+            out = lane.trials(
+                chunk,
+                segment.learning,
+                generators=generators,
+                block=segment.label,
+                first_trial=start,
+            )
+            _record(columns, segment, start, [lane.task_names[k] for k in chunk], out)
+            if checkpoint is not None:  # before progress, which may stop the lane (a signal)
+                after = start + CHUNK
+                inside = after < len(segment.tasks)  # else the next segment makes its own
+                where = (i, after) if inside else (i + 1, 0)
+                checkpoint.offer(lane, where, columns, generators if inside else None)
+            if progress is not None:
+                progress(len(chunk))
     return lane_table(config, model, seed, columns), lane.agent
 
 
+def _record(columns: dict, segment: Segment, start: int, names: list, out: dict) -> None:
+    """Append a chunk's records (its first trial is trial ``start`` of ``segment``)."""
+    n = len(out["steps"])
+    columns["phase"] += [segment.phase] * n
+    columns["block"] += [segment.block] * n
+    columns["task"] += names
+    columns["trial"] += list(range(start, start + n))
+    for key in ("steps", "reward", "copied", *PER_EXPERT):
+        columns[key] += list(out[key])
+    columns["outcome"] += [OUTCOMES[o] for o in out["outcome"]]
+
+
 def lane_trial_count(config: Config) -> int:
-    """Trials one lane runs (learning and forgetting test), for progress bars."""
+    """Trials one lane runs (learning and forgetting test), for progress bars: those of
+    :func:`protocol_segments`, counted without building them (the memory check asks before
+    any allocation, for configs of up to 10^12 trials)."""
     exp = config.experiment
     if exp.schedule == "interleaved":
         return exp.trials_per_task[0] + exp.forgetting_trials * len(config.tasks)

@@ -5,7 +5,8 @@ seed alone (:func:`terl.experiments.lane.lane_generators`), so its results are
 bit-identical whether it runs alone, in-process, beside other lanes in a worker
 process or as a Ray task on another machine.  Each lane file is written as soon as
 the lane finishes; rerunning into the same directory skips finished lanes, whichever
-executor ran them.  A lane that fails is reported (run directory, model, seed) and
+executor ran them, and a running lane keeps a checkpoint (its records and state, at most
+five minutes old) from which a rerun goes on (D98).  A lane that fails is reported (run directory, model, seed) and
 the others go on; :class:`LaneErrors` is raised at the end.  Faults (docs/faults.md):
 a run directory has one writer at a time (its lock); a damaged lane file is recomputed
 on resume; a disk that cannot be written stops the run (:class:`StorageError`); SIGINT
@@ -50,7 +51,9 @@ from ..engine.steps import agent_step_is_compiled, compile_agent_step
 from .lane import Lane, check_lane_memory, lane_experts, lane_trial_count, run_lane_with_agent
 from .store import (
     CorruptLaneError,
+    LaneCheckpoint,
     StorageError,
+    checkpoint_path,
     directory_lock,
     lane_path,
     load_results,
@@ -171,13 +174,18 @@ def _init_worker(progress_queue):
 
 
 def _run_and_store(config: Config, model: str, seed: int, out_dir: Path | None, report):
-    """Run one lane, write its file if ``out_dir``; return (table or None, seconds)."""
-    start = time.perf_counter()
-    table, agent = run_lane_with_agent(config, model, seed, progress=report)
-    if out_dir is not None:
-        write_finished_lane(out_dir, model, seed, table, agent)
-        table = None
-    return table, time.perf_counter() - start
+    """Run one lane, write its file if ``out_dir``; return (table or None, seconds).  With
+    ``out_dir`` the lane resumes its checkpoint and keeps it while it runs (D98); its
+    seconds then include those of its earlier runs."""
+    if out_dir is None:
+        start = time.perf_counter()
+        table, _ = run_lane_with_agent(config, model, seed, progress=report)
+        return table, time.perf_counter() - start
+    checkpoint = LaneCheckpoint(checkpoint_path(out_dir, model, seed), config, model, seed)
+    table, agent = run_lane_with_agent(config, model, seed, report, checkpoint)
+    write_finished_lane(out_dir, model, seed, table, agent)
+    checkpoint.remove()
+    return None, checkpoint.seconds()
 
 
 def _lane_job(config_dict: dict, model: str, seed: int, out_dir: str | None):

@@ -18,6 +18,7 @@ A lane's SAC seeds come from its agent stream, so a lane depends on its seed alo
 from __future__ import annotations
 
 import os
+import random
 from collections import deque
 
 import gymnasium as gym
@@ -28,7 +29,16 @@ from ..config import Config, ConfigError
 from ..engine.gym_loop import SEED_BOUND, outcome_code, run_episode
 from ..engine.plants import PLANTS
 from ..engine.records import trial_records
-from ..seeding import agent_generator, env_generator, schedule_generator
+from ..seeding import (
+    agent_generator,
+    env_generator,
+    generator_states,
+    restore_generators,
+    schedule_generator,
+)
+
+#: the counters of a SAC that its learning calls advance (SB3: ``OffPolicyAlgorithm``)
+SAC_COUNTERS = ("num_timesteps", "_n_updates", "_episode_num")
 
 
 def import_sb3():
@@ -145,6 +155,84 @@ class SACLane:
         self.last_task: int | None = None
         self.agent = SACState(self.models)
 
+    def checkpoint(self) -> tuple[dict, dict]:
+        """The lane's state for a :class:`terl.experiments.store.LaneCheckpoint`, as
+        (arrays, JSON-able): each SAC's networks, optimiser moments, entropy coefficient,
+        counters and the filled rows of its replay buffer (SB3 samples no other); the
+        lane's generators and the action space's (SB3's random first steps); the global
+        generators SB3 draws from (torch: the policy's noise; numpy's global state: replay
+        sampling; ``random``)."""
+        arrays, models = {}, {}
+        for key, sac in self.models.items():
+            buffer = sac.replay_buffer
+            rows = buffer.buffer_size if buffer.full else buffer.pos
+            tensors = {f"policy.{k}": v for k, v in sac.policy.state_dict().items()}
+            tensors["log_ent_coef"] = sac.log_ent_coef
+            moments = {}
+            for name, optimizer in _optimizers(sac).items():
+                state = optimizer.state_dict()["state"]
+                moments[name] = {str(i): sorted(fields) for i, fields in state.items()}
+                for i, fields in state.items():
+                    tensors.update({f"{name}.{i}.{f}": v for f, v in fields.items()})
+            arrays.update({f"{key}.{k}": v.detach().cpu().numpy() for k, v in tensors.items()})
+            arrays.update({f"{key}.buffer.{k}": v[:rows] for k, v in _buffer_arrays(sac).items()})
+            models[key] = {
+                "counters": {name: getattr(sac, name) for name in SAC_COUNTERS},
+                "buffer": {"pos": buffer.pos, "full": buffer.full},
+                "moments": moments,
+            }
+        name, keys, *numpy_rest = np.random.get_state()
+        arrays["numpy.keys"], arrays["torch"] = keys, self.torch.get_rng_state().numpy()
+        return arrays, {
+            "models": models,
+            "last_task": self.last_task,
+            "generators": generator_states(self._generators()),
+            "numpy": [name, *numpy_rest],
+            "random": random.getstate(),
+        }
+
+    def restore(self, arrays: dict, meta: dict) -> None:
+        """Set the lane to a state :meth:`checkpoint` gave: each SAC built afresh (on this
+        lane's environment and action space), then given its saved values."""
+        torch = self.torch
+
+        def tensor(name):
+            return torch.tensor(arrays[name])
+
+        for key, saved in meta["models"].items():
+            sac = self.models[key] = self._new_sac()
+            sac.policy.load_state_dict(
+                {k: tensor(f"{key}.policy.{k}") for k in sac.policy.state_dict()}
+            )
+            with torch.no_grad():
+                sac.log_ent_coef.copy_(tensor(f"{key}.log_ent_coef"))
+            for name, optimizer in _optimizers(sac).items():
+                state = {
+                    int(i): {f: tensor(f"{key}.{name}.{i}.{f}") for f in fields}
+                    for i, fields in saved["moments"][name].items()
+                }
+                groups = optimizer.state_dict()["param_groups"]
+                optimizer.load_state_dict({"state": state, "param_groups": groups})
+            for name, full in _buffer_arrays(sac).items():
+                rows = arrays[f"{key}.buffer.{name}"]
+                full[: len(rows)] = rows
+            sac.replay_buffer.pos, sac.replay_buffer.full = (
+                saved["buffer"]["pos"],
+                saved["buffer"]["full"],
+            )
+            for name, value in saved["counters"].items():
+                setattr(sac, name, value)
+        self.last_task = meta["last_task"]
+        restore_generators(self._generators(), meta["generators"])
+        torch.set_rng_state(tensor("torch"))
+        name, *numpy_rest = meta["numpy"]
+        np.random.set_state((name, arrays["numpy.keys"], *numpy_rest))
+        version, internal, gauss = meta["random"]
+        random.setstate((version, tuple(internal), gauss))
+
+    def _generators(self) -> tuple:
+        return self.rng_env, self.rng_agent, self.rng_schedule, self.env.action_space.np_random
+
     def _new_sac(self):
         from stable_baselines3.common.logger import Logger
         from stable_baselines3.common.vec_env import DummyVecEnv
@@ -244,3 +332,21 @@ class SACLane:
         for i, (steps, total, outcome) in enumerate(results):
             out.steps[i], out.reward[i], out.outcome[i] = steps, total, outcome
         return out._asdict()
+
+
+def _buffer_arrays(sac) -> dict:
+    """The arrays of ``sac``'s replay buffer that hold one row per transition."""
+    buffer = sac.replay_buffer
+    return {
+        name: value
+        for name, value in vars(buffer).items()
+        if isinstance(value, np.ndarray) and value.shape[:1] == (buffer.buffer_size,)
+    }
+
+
+def _optimizers(sac) -> dict:
+    """SAC's optimisers by name (the entropy coefficient's only when it is learned)."""
+    optimizers = {"actor": sac.actor.optimizer, "critic": sac.critic.optimizer}
+    if sac.ent_coef_optimizer is not None:
+        optimizers["ent_coef"] = sac.ent_coef_optimizer
+    return optimizers

@@ -5,10 +5,13 @@ Layout of a run directory::
     config.toml            the full config; `terl run --config config.toml` reruns it
     run.json               config, seeds, package version, git revision(s), source hash(es)
                            (terl._source.source_hash), times, lanes done
-                           (with the wall seconds of each lane run in this session)
+                           (with the wall seconds of each lane run in this session,
+                           its earlier runs' included when it resumed a checkpoint)
     lanes/MODEL__seedN.parquet   per-trial records of one lane (schema below)
     lanes/MODEL__seedN.agent.npz the lane's final agent parameters (AgentState fields)
     lanes/MODEL__seedN.sha256    the sha256 of both, as `sha256sum` writes them
+    lanes/MODEL__seedN.checkpoint.npz   a running lane's state (LaneCheckpoint, D98);
+                           removed once the lane is stored
     .terl.lock             the directory's write lock (its holder's pid and host)
     summary.csv, *.png     written by `terl report`
 
@@ -32,6 +35,7 @@ import os
 import platform
 import socket
 import subprocess
+import time
 import warnings
 import zipfile
 from contextlib import contextmanager
@@ -43,6 +47,7 @@ import pyarrow.parquet as pq
 from .._source import source_hash
 from .._version import __version__
 from ..config import Config, ConfigError
+from ..seeding import generator_states
 
 #: Per-trial columns of every lane file.
 SCHEMA = pa.schema(
@@ -234,6 +239,109 @@ def write_finished_lane(run_dir: Path, model: str, seed: int, table: pa.Table, a
         ).encode(),
     )
     atomic_write(lane_file, lane_data)
+
+
+#: the most seconds of a running lane's work an interruption may lose: a lane writes its
+#: checkpoint at the first chunk boundary this long after its last one (D98)
+CHECKPOINT_SECONDS = 300.0
+
+
+def checkpoint_path(run_dir: Path, model: str, seed: int) -> Path:
+    return Path(run_dir) / "lanes" / f"{model}__seed{seed}.checkpoint.npz"
+
+
+class LaneCheckpoint:
+    """A running lane's state on disk (D98): its records so far, its place in the protocol
+    and the lane's own state (``lane.checkpoint()``: parameters, buffers, generators),
+    written whole (:func:`atomic_write`) at a chunk boundary once ``every`` seconds
+    (default :data:`CHECKPOINT_SECONDS`) have passed since the last write, read back when the lane runs again, removed when the lane
+    is stored.  It also keeps the lane's clock: the seconds of earlier runs plus this one's.
+
+    The file is an ``.npz`` of numeric and text arrays with the rest as JSON text, read
+    without pickle (:func:`read_npz`), like the agent files.  One that cannot be read, or
+    was written for another config, model or seed, is ignored with a warning (the lane
+    starts afresh and overwrites it)."""
+
+    def __init__(
+        self, path: Path, config: Config, model: str, seed: int, every: float | None = None
+    ):
+        self.path = Path(path)
+        self.every = CHECKPOINT_SECONDS if every is None else every
+        # as JSON gives it back (tuples as lists), so that a saved identity compares equal
+        self.identity = json.loads(
+            json.dumps({"config": config.to_dict(), "model": model, "seed": seed})
+        )
+        self.earlier_seconds = 0.0
+        self.started = self.last_written = time.perf_counter()
+
+    def seconds(self) -> float:
+        """The lane's wall seconds: earlier runs' (from the checkpoint) and this run's."""
+        return self.earlier_seconds + time.perf_counter() - self.started
+
+    def load(self) -> dict | None:
+        """The saved ``{"position", "columns", "test_generators", "lane"}`` (``lane``: the
+        ``(arrays, meta)`` that ``lane.checkpoint()`` gave), or None."""
+        if not self.path.exists():
+            return None
+        try:
+            arrays = read_npz(self.path)
+            meta = json.loads(str(arrays.pop("meta")))
+        except (AgentFileError, KeyError, ValueError, OSError) as err:
+            why = f"it cannot be read ({err})"
+        else:
+            if meta.get("identity") == self.identity:
+                self.earlier_seconds = meta["seconds"]
+                return {
+                    "position": tuple(meta["position"]),
+                    "columns": {
+                        key[len("column.") :]: _column_values(value)
+                        for key, value in arrays.items()
+                        if key.startswith("column.")
+                    },
+                    "test_generators": meta["test_generators"],
+                    "lane": (
+                        {k[len("lane.") :]: v for k, v in arrays.items() if k.startswith("lane.")},
+                        meta["lane"],
+                    ),
+                }
+            why = "it was written for another config, model or seed"
+        warnings.warn(f"the checkpoint {self.path} is ignored: {why}", stacklevel=2)
+        return None
+
+    def offer(self, lane, position: tuple[int, int], columns: dict, generators) -> None:
+        """Write the checkpoint if ``every`` seconds have passed since the last one."""
+        if time.perf_counter() - self.last_written >= self.every:
+            self.write(lane, position, columns, generators)
+
+    def write(self, lane, position: tuple[int, int], columns: dict, generators) -> None:
+        """Write the lane's state, its ``columns`` so far, its ``position`` (segment, trial)
+        in the protocol and the ``generators`` of the test it is in (or None)."""
+        import numpy as np
+
+        arrays, lane_meta = lane.checkpoint()
+        meta = {
+            "identity": self.identity,
+            "position": list(position),
+            "seconds": self.seconds(),
+            "source_hash": source_hash(),
+            "test_generators": None if generators is None else generator_states(generators),
+            "lane": lane_meta,
+        }
+        data = {f"lane.{key}": value for key, value in arrays.items()}
+        data.update({f"column.{key}": np.array(value) for key, value in columns.items()})
+        buffer = io.BytesIO()
+        np.savez(buffer, meta=np.array(json.dumps(meta)), **data)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(self.path, buffer.getvalue())
+        self.last_written = time.perf_counter()
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _column_values(array) -> list:
+    """A saved column as the lane collects it: Python values, or one array per trial."""
+    return list(array) if array.ndim > 1 else array.tolist()
 
 
 def verify_lane(lane_file: Path) -> bool:
