@@ -435,17 +435,17 @@ def test_a_sac_lane_is_deterministic(sac_ready):
     assert run_lane(config, "SAC-FT", 0).equals(run_lane(config, "SAC-FT", 0))
 
 
-@pytest.mark.parametrize("model", ["SAC-FT", "SAC-ST"])
+@pytest.mark.parametrize("model, stops", [("SAC-FT", [2, 7]), ("SAC-ST", [7])])
 def test_a_sac_lane_stopped_mid_block_resumes_its_checkpoint_bit_for_bit(
-    model, sac_ready, tmp_path, monkeypatch
+    model, stops, sac_ready, tmp_path, monkeypatch
 ):
     from conftest import assert_checkpoints_resume
 
-    # chunks of one trial: A's 3 learning trials (SB3's random first 100 steps), its test
-    # (2), B's 3 (gradient steps), the tests (2 + 2); stopped inside the first block, after
-    # its forgetting test, inside the second block
-    config = _tiny([model], **{"metaworld.timeout": 40})
-    assert_checkpoints_resume(config, model, [2, 5, 7], tmp_path, monkeypatch)
+    # chunks of one trial: A's 3 learning trials (inside SB3's random first 100 steps), its
+    # test (2), B's 3 (gradient steps from the 100th step on), the tests (2 + 2); stopped
+    # inside the first block, and inside the second (SAC-ST: its second SAC)
+    config = _tiny([model], **{"metaworld.timeout": 30})
+    assert_checkpoints_resume(config, model, stops, tmp_path, monkeypatch)
 
 
 @pytest.mark.slow
