@@ -220,17 +220,9 @@ def run_lane_with_agent(config: Config, model: str, seed: int, progress=None, ch
     resumed lane's records and parameters are those of an uninterrupted one, bit for bit."""
     lane = make_lane(config, model, seed)
     segments = protocol_segments(config, lane.rng_schedule)
-    columns: dict[str, list] = {name: [] for name in COLUMNS}
-    position, generators = (0, 0), None
-    saved = checkpoint.load() if checkpoint is not None else None
-    if saved is not None:
-        lane.restore(*saved["lane"])
-        columns, position = saved["columns"], saved["position"]
-        if saved["test_generators"] is not None:  # stopped inside a forgetting test
-            generators = forgetting_test_generators(seed, int(segments[position[0]].tasks[0]))
-            restore_generators(generators, saved["test_generators"])
-        if progress is not None:
-            progress(len(columns["steps"]))
+    columns, position, generators = _resume(lane, segments, checkpoint)
+    if progress is not None and columns["steps"]:
+        progress(len(columns["steps"]))
     for i in range(position[0], len(segments)):
         segment = segments[i]
         first = position[1] if i == position[0] else 0
@@ -259,6 +251,21 @@ def run_lane_with_agent(config: Config, model: str, seed: int, progress=None, ch
             if progress is not None:
                 progress(len(chunk))
     return lane_table(config, model, seed, columns), lane.agent
+
+
+def _resume(lane, segments: list[Segment], checkpoint):
+    """(columns, position, generators) a lane starts from: its checkpoint's, into which
+    ``lane`` is restored, or a fresh start's."""
+    saved = checkpoint.load() if checkpoint is not None else None
+    if saved is None:
+        return {name: [] for name in COLUMNS}, (0, 0), None
+    lane.restore(*saved["lane"])
+    generators = None
+    if saved["test_generators"] is not None:  # stopped inside a forgetting test
+        task = int(segments[saved["position"][0]].tasks[0])
+        generators = forgetting_test_generators(lane.seed, task)
+        restore_generators(generators, saved["test_generators"])
+    return saved["columns"], saved["position"], generators
 
 
 def _record(columns: dict, segment: Segment, start: int, names: list, out: dict) -> None:
