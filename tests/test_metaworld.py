@@ -212,6 +212,14 @@ def test_both_families_are_compared_with_each_others_learner_from_scratch():
     assert all(r["ft_vs"] == {} for r in continual_rows(_two_task_run()))
 
 
+def test_a_criterion_no_block_reached_reads_as_a_dash_not_nan():
+    from terl.analysis.report import _model_cells
+
+    terl = next(r for r in continual_rows(_two_task_run()) if r["model"] == "TERL")
+    cells = _model_cells(terl, {}, [])
+    assert cells[-3:] == ["— (0/4)", "—", "—"]  # trials and steps to 0.9, ms / step
+
+
 def test_trials_to_criterion():
     success = np.array([0.0] * 10 + [1.0] * 30)
     steps = np.arange(1, 41)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import pyarrow as pa
@@ -130,6 +131,11 @@ def _continual_columns(across: list[str]) -> list[str]:
     ]
 
 
+def _median_text(value: float) -> str:
+    """A median count of trials or steps, or — where no block reached the criterion."""
+    return f"{value:.0f}" if math.isfinite(value) else "—"
+
+
 def _model_cells(r: dict, per_step: dict, across: list[str]) -> list[str]:
     """A model's cells of the Continual World table (:func:`_continual_columns`): model, seeds,
     performance, forgetting, forward transfer (with its reference), against each learner from
@@ -145,8 +151,8 @@ def _model_cells(r: dict, per_step: dict, across: list[str]) -> list[str]:
         _interval_text(r.get("forgetting")),
         ft,
         *(_interval_text(r.get("ft_vs", {}).get(other)) for other in across),
-        f"{r['trials_to_criterion']:.0f} ({r['reached']}/{r['blocks']})",
-        f"{r['steps_to_criterion']:.0f}",
+        f"{_median_text(r['trials_to_criterion'])} ({r['reached']}/{r['blocks']})",
+        _median_text(r["steps_to_criterion"]),
         "—" if ms is None else f"{1e3 * ms:.2f}",
     ]
 
@@ -229,7 +235,7 @@ def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_tas
         lines.append(
             f"| {r['model']} | {r['task']} | {r['auc']:.2f} | {r['own_end']:.2f} | "
             f"{r['final']:.2f} | {_interval_text(r['ft'])} | "
-            f"{r['trials_to_criterion']:.0f} ({r['reached']}) |"
+            f"{_median_text(r['trials_to_criterion'])} ({r['reached']}) |"
         )
     return "\n".join(lines) + "\n"
 
