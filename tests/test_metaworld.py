@@ -220,6 +220,14 @@ def test_a_criterion_no_block_reached_reads_as_a_dash_not_nan():
     assert cells[-3:] == ["— (0/4)", "—", "—"]  # trials and steps to 0.9, ms / step
 
 
+def test_every_lane_model_has_a_colour_of_its_own():
+    from terl.analysis.figures import COLOURS
+    from terl.config import LANE_MODELS
+
+    assert set(COLOURS) == set(LANE_MODELS)  # SAC-FT and SAC-ST were both black
+    assert len(set(COLOURS.values())) == len(COLOURS)
+
+
 def test_trials_to_criterion():
     success = np.array([0.0] * 10 + [1.0] * 30)
     steps = np.arange(1, 41)

@@ -14,7 +14,14 @@ import pyarrow as pa
 from .stats import t_band
 from .summary import curves, forgetting_table
 
-COLOURS = {"SIM": "tab:orange", "EXP": "tab:blue", "TERL": "tab:green", "TERLs": "tab:purple"}
+COLOURS = {
+    "SIM": "tab:orange",
+    "EXP": "tab:blue",
+    "TERL": "tab:green",
+    "TERLs": "tab:purple",
+    "SAC-FT": "tab:red",
+    "SAC-ST": "tab:brown",
+}
 
 
 def smooth(curve: np.ndarray, window: int) -> np.ndarray:
