@@ -6,8 +6,8 @@ bit-identical whether it runs alone, in-process, beside other lanes in a worker
 process or as a Ray task on another machine.  Each lane file is written as soon as
 the lane finishes; rerunning into the same directory skips finished lanes, whichever
 executor ran them, and a running lane keeps a checkpoint (its records and state, at most
-five minutes old) from which a rerun goes on (D98).  A lane that fails is reported (run directory, model, seed) and
-the others go on; :class:`LaneErrors` is raised at the end.  Faults (docs/faults.md):
+five minutes old) from which a rerun goes on (D98).  A lane that fails is reported (run
+directory, model, seed) and the others go on; :class:`LaneErrors` is raised at the end.  Faults (docs/faults.md):
 a run directory has one writer at a time (its lock); a damaged lane file is recomputed
 on resume; a disk that cannot be written stops the run (:class:`StorageError`); SIGINT
 and SIGTERM stop it (:class:`Interrupted`); a config whose lanes would not fit in

@@ -216,6 +216,15 @@ def parquet_bytes(table: pa.Table) -> bytes:
     return sink.getvalue().to_pybytes()
 
 
+def npz_bytes(arrays: dict) -> bytes:
+    """``arrays`` as the bytes of an ``.npz`` file (``numpy.savez``): agent files, checkpoints."""
+    import numpy as np
+
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
 def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
@@ -223,12 +232,8 @@ def _sha256(data: bytes) -> str:
 def write_finished_lane(run_dir: Path, model: str, seed: int, table: pa.Table, agent) -> None:
     """Store a finished lane: its agent file (``numpy.savez``, one array per AgentState
     field), the sha256 of both files, then its Parquet file, which marks it finished."""
-    import numpy as np
-
     lane_file, agent_file = lane_path(run_dir, model, seed), agent_path(run_dir, model, seed)
-    buffer = io.BytesIO()
-    np.savez(buffer, **agent._asdict())
-    agent_data, lane_data = buffer.getvalue(), parquet_bytes(table)
+    agent_data, lane_data = npz_bytes(agent._asdict()), parquet_bytes(table)
     lane_file.parent.mkdir(parents=True, exist_ok=True)
     atomic_write(agent_file, agent_data)
     atomic_write(
@@ -254,8 +259,8 @@ class LaneCheckpoint:
     """A running lane's state on disk (D98): its records so far, its place in the protocol
     and the lane's own state (``lane.checkpoint()``: parameters, buffers, generators),
     written whole (:func:`atomic_write`) at a chunk boundary once ``every`` seconds
-    (default :data:`CHECKPOINT_SECONDS`) have passed since the last write, read back when the lane runs again, removed when the lane
-    is stored.  It also keeps the lane's clock: the seconds of earlier runs plus this one's.
+    (default :data:`CHECKPOINT_SECONDS`) have passed since the last write, read back when
+    the lane runs again, removed when the lane is stored.  It also keeps the lane's clock: the seconds of earlier runs plus this one's.
 
     The file is an ``.npz`` of numeric and text arrays with the rest as JSON text, read
     without pickle (:func:`read_npz`), like the agent files.  One that cannot be read, or
@@ -329,10 +334,9 @@ class LaneCheckpoint:
         }
         data = {f"lane.{key}": value for key, value in arrays.items()}
         data.update({f"column.{key}": np.array(value) for key, value in columns.items()})
-        buffer = io.BytesIO()
-        np.savez(buffer, meta=np.array(json.dumps(meta)), **data)
+        data["meta"] = np.array(json.dumps(meta))
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(self.path, buffer.getvalue())
+        atomic_write(self.path, npz_bytes(data))
         self.last_written = time.perf_counter()
 
     def remove(self) -> None:
