@@ -1,17 +1,17 @@
 """Run every lane (models x seeds) of one or several configs, in parallel, resumably.
 
-Lanes are independent: each has its own agent and generators derived from its
-seed alone (:func:`terl.experiments.lane.lane_generators`), so its results are
-bit-identical whether it runs alone, in-process, beside other lanes in a worker
-process or as a Ray task on another machine.  Each lane file is written as soon as
-the lane finishes; rerunning into the same directory skips finished lanes, whichever
-executor ran them, and a running lane keeps a checkpoint (its records and state, at most
-five minutes old) from which a rerun goes on (D98).  A lane that fails is reported (run
-directory, model, seed) and the others go on; :class:`LaneErrors` is raised at the end.  Faults (docs/faults.md):
+Lanes are independent: each has its own agent and generators derived from its seed alone
+(:func:`terl.experiments.lane.lane_generators`), so its results are bit-identical
+whether it runs alone, in-process, beside other lanes in a worker process or as a Ray
+task on another machine. Each lane file is written as soon as the lane finishes;
+rerunning into the same directory skips finished lanes, whichever executor ran them, and
+a running lane keeps a checkpoint (its records and state, at most five minutes old) from
+which a rerun goes on (D98). A lane that fails is reported (run directory, model, seed)
+and the others go on; :class:`LaneErrors` is raised at the end. Faults (docs/faults.md):
 a run directory has one writer at a time (its lock); a damaged lane file is recomputed
 on resume; a disk that cannot be written stops the run (:class:`StorageError`); SIGINT
-and SIGTERM stop it (:class:`Interrupted`); a config whose lanes would not fit in
-memory is refused before any work (:func:`check_lane_memory`).
+and SIGTERM stop it (:class:`Interrupted`); a config whose lanes would not fit in memory
+is refused before any work (:func:`check_lane_memory`).
 
 Executors (:data:`EXECUTORS`): ``local``, a process pool on this machine (the default,
 no extra dependency), and ``ray``, one Ray task per lane (``num_cpus=1``, retried on

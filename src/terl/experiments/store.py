@@ -260,7 +260,8 @@ class LaneCheckpoint:
     and the lane's own state (``lane.checkpoint()``: parameters, buffers, generators),
     written whole (:func:`atomic_write`) at a chunk boundary once ``every`` seconds
     (default :data:`CHECKPOINT_SECONDS`) have passed since the last write, read back when
-    the lane runs again, removed when the lane is stored.  It also keeps the lane's clock: the seconds of earlier runs plus this one's.
+    the lane runs again, removed when the lane is stored.  It also keeps the lane's clock:
+    the seconds of earlier runs plus this one's.
 
     The file is an ``.npz`` of numeric and text arrays with the rest as JSON text, read
     without pickle (:func:`read_npz`), like the agent files.  One that cannot be read, or
