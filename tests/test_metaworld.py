@@ -397,6 +397,56 @@ def test_terl_run_metaworld_writes_continual_worlds_report(tmp_path):
     ]
 
 
+@pytest.mark.slow
+def test_terl_report_of_a_metaworld_sweep_writes_every_variants_continual_tables(tmp_path):
+    needs("metaworld")
+    from conftest import cli
+
+    out, markdown = tmp_path / "sweep", tmp_path / "ablation.md"
+    result = cli(
+        "sweep",
+        "metaworld",
+        "--grid",
+        "metaworld.reward=shaped,success",
+        "--seeds",
+        "1",
+        "--models",
+        "TERL,EXP",
+        "--set",
+        "experiment.trials_per_task=[3, 3]",
+        "--set",
+        'experiment.tasks=["A", "B"]',
+        "--set",
+        "metaworld.goals=[12, 42]",
+        "--set",
+        "metaworld.timeout=25",
+        "--set",
+        "experiment.forgetting_trials=2",
+        "--workers",
+        "1",
+        "--no-progress",
+        "--out",
+        out,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    result = cli("report", out, "--results-md", markdown)
+    assert result.returncode == 0, result.stdout + result.stderr
+    text = markdown.read_text()
+    for variant in ("reward=shaped", "reward=success"):
+        meta = json.loads((out / "variants" / variant / "run.json").read_text())
+        assert f"- `{variant}`: `metaworld.reward=" in text  # the legend names its field
+        assert f"| {variant} | TERL | 1 | " in text and f"| {variant} | EXP | 1 | " in text
+        for task in ("A", "B"):  # per task, TERL's against EXP's
+            assert f"| {variant} | TERL | {task} |" in text
+        assert f"Run of `{variant}` (preset `reproduce`):" in text
+        assert f"started {meta['started']}, finished {meta['finished']}" in text
+    # each variant's own numbers: its run's report gives the same row
+    assert cli("report", out / "variants" / "reward=success").returncode == 0
+    own = (out / "variants" / "reward=success" / "continual.md").read_text()
+    row = next(line for line in own.splitlines() if line.startswith("| TERL | 1 |"))
+    assert f"| reward=success {row}" in text
+
+
 # --- the SAC baselines (Meta-World, Stable-Baselines3) ----------------------------------------
 
 

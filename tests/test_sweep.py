@@ -275,6 +275,10 @@ def test_cli_sweep_and_report(tmp_path):
     result = cli("report", str(out))
     assert result.returncode == 0, result.stderr
     assert (out / "summary.md").exists()
+    markdown = tmp_path / "continual.md"  # Continual World's tables are Meta-World's only
+    result = cli("report", str(out), "--results-md", str(markdown))
+    assert result.returncode == 2 and "is a sweep of 'similar'" in result.stderr, result.stderr
+    assert not markdown.exists()
 
 
 @pytest.mark.parametrize(

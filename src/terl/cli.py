@@ -675,6 +675,35 @@ def _print_sweep_summary(console, out: Path) -> None:
     )
 
 
+def _sweep_results_md(out: Path, results_md: str) -> str:
+    """``--results-md`` of a sweep: its variants' Continual World tables (a Meta-World sweep's;
+    another sweep is a usage error, before anything is written)."""
+    from .analysis.report import sweep_continual_markdown
+    from .studies.sweep import SWEEP_FILE, Sweep, sweep_tables, variant_dir
+
+    sweep = Sweep.from_toml(out / SWEEP_FILE)
+    configs = sweep.configs()
+    if any(config.experiment.plant != "metaworld" for config in configs.values()):
+        raise click.UsageError(
+            f"--results-md writes the Continual World tables of a metaworld run or sweep; "
+            f"{out} is a sweep of {sweep.experiment!r}"
+        )
+    finished = sweep_tables(out, sweep)
+    variants = [
+        (v.name, _variant_setting(v), variant_dir(out, v.name))
+        for v in sweep.variants
+        if v.name in finished
+    ]
+    Path(results_md).write_text(sweep_continual_markdown(sweep.experiment, variants))
+    return results_md
+
+
+def _variant_setting(variant) -> str:
+    """What a sweep variant is, for a table's legend: its description and its fields."""
+    fields = ", ".join(f"`{a}`" for a in variant.assignments()) or "the sweep's settings"
+    return f"{variant.description} ({fields})" if variant.description else fields
+
+
 @main.command(name="report")
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
 @click.option(
@@ -687,7 +716,8 @@ def _print_sweep_summary(console, out: Path) -> None:
 @click.option(
     "--results-md",
     type=click.Path(dir_okay=False),
-    help="also write a Meta-World run's Continual World tables (continual.md) here",
+    help="also write a Meta-World run's Continual World tables (continual.md) here; for a "
+    "Meta-World sweep, every variant's in one file",
 )
 def report_command(run_dir, window, results_md):
     """Re-draw the tables and figures of a stored run or sweep (nothing is re-run)."""
@@ -698,10 +728,13 @@ def report_command(run_dir, window, results_md):
         from .studies.sweep import write_sweep_outputs
 
         try:
+            written = _sweep_results_md(Path(run_dir), results_md) if results_md else None
             write_sweep_outputs(Path(run_dir))
         except ConfigError as err:
             raise click.UsageError(str(err)) from None
         _print_sweep_summary(console, Path(run_dir))
+        if written:
+            console.print(f"written: {written}")
         return
     try:
         paths = report(run_dir, console, window)

@@ -200,44 +200,108 @@ def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Co
     return paths
 
 
-def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_task) -> str:
-    """The Continual World tables of a run as Markdown (``continual.md``)."""
+def _protocol_sentence(config: Config, preset: bool = True) -> str:
+    """The sentence under a Continual World table: experiment, tasks and goals, trials, seeds,
+    the preset (with ``preset``) and E."""
     exp = config.experiment
     m = config.metaworld
-    across = _across(rows)
-    columns = _continual_columns(across)
-    lines = [
-        f"## `{exp.name}`",
-        "",
+    return (
         f"Experiment `{exp.name}` ({exp.schedule}), tasks {', '.join(config.tasks)} = "
         f"MT1({m.task!r}, seed={m.seed}) goals {list(m.goals)}, "
         f"trials {list(exp.trials_per_task)}, {exp.forgetting_trials} frozen trials per "
-        f"learned task, seeds {exp.seeds[0]}–{exp.seeds[-1]} ({len(exp.seeds)}), "
-        f"preset `{config.preset}`"
+        f"learned task, seeds {exp.seeds[0]}–{exp.seeds[-1]} ({len(exp.seeds)})"
+        + (f", preset `{config.preset}`" if preset else "")
         + (f", E = {config.agent.n_experts}" if set(exp.models) & {"TERL", "TERLs"} else "")
-        + f". Mean [{LEVEL:.0%} BCa bootstrap interval] over seeds.",
-        "",
-        f"| {' | '.join(columns)} |",
-        "|---" * len(columns) + "|",
+        + f". Mean [{LEVEL:.0%} BCa bootstrap interval] over seeds."
+    )
+
+
+_PER_TASK_SENTENCE = (
+    "Per task: AUC (mean success of its learning trials), frozen success after its own "
+    "block and at the end, forward transfer against the reference, median trials to "
+    f"{CRITERION:g} (seeds that reached it)."
+)
+_PER_TASK_COLUMNS = (
+    "model",
+    "task",
+    "AUC",
+    "after its block",
+    "at the end",
+    "FT (ref.)",
+    f"trials to {CRITERION:g}",
+)
+
+
+def _header(columns) -> list[str]:
+    return [f"| {' | '.join(columns)} |", "|---" * len(columns) + "|"]
+
+
+def _task_cells(r: dict) -> list[str]:
+    """A (model, task) row of the per-task table (:data:`_PER_TASK_COLUMNS`)."""
+    return [
+        r["model"],
+        r["task"],
+        f"{r['auc']:.2f}",
+        f"{r['own_end']:.2f}",
+        f"{r['final']:.2f}",
+        _interval_text(r["ft"]),
+        f"{_median_text(r['trials_to_criterion'])} ({r['reached']})",
     ]
+
+
+def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_task) -> str:
+    """The Continual World tables of a run as Markdown (``continual.md``)."""
+    across = _across(rows)
+    lines = [f"## `{config.experiment.name}`", "", _protocol_sentence(config), ""]
+    lines += _header(_continual_columns(across))
     lines += [f"| {' | '.join(_model_cells(r, per_step, across))} |" for r in rows]
-    lines += [
-        "",
-        "Per task: AUC (mean success of its learning trials), frozen success after its own "
-        "block and at the end, forward transfer against the reference, median trials to "
-        f"{CRITERION:g} (seeds that reached it).",
-        "",
-        "| model | task | AUC | after its block | at the end | FT (ref.) | trials to "
-        f"{CRITERION:g} |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r in per_task:
-        lines.append(
-            f"| {r['model']} | {r['task']} | {r['auc']:.2f} | {r['own_end']:.2f} | "
-            f"{r['final']:.2f} | {_interval_text(r['ft'])} | "
-            f"{_median_text(r['trials_to_criterion'])} ({r['reached']}) |"
-        )
+    lines += ["", _PER_TASK_SENTENCE, "", *_header(_PER_TASK_COLUMNS)]
+    lines += [f"| {' | '.join(_task_cells(r))} |" for r in per_task]
     return "\n".join(lines) + "\n"
+
+
+def sweep_continual_markdown(name: str, variants: list[tuple[str, str, Path]]) -> str:
+    """The Continual World tables of a sweep of a Meta-World protocol as Markdown (`terl report
+    SWEEP --results-md`): one row per variant and model, then one per variant, model and task,
+    each variant's metrics computed from its own run directory as :func:`continual_report`
+    does, and each variant's run record.  ``variants``: (name, what it sets, run directory) of
+    each variant with finished lanes."""
+    if not variants:
+        raise FileNotFoundError(f"sweep {name!r} has no finished lane")
+    runs = [_variant_metrics(*variant) for variant in variants]
+    across = list(dict.fromkeys(k for run in runs for k in _across(run["rows"])))
+    lines = [f"## Sweep `{name}`", "", _protocol_sentence(runs[0]["config"], preset=False), ""]
+    lines += [f"- `{run['variant']}`: {run['setting']}" for run in runs]
+    lines += ["", *_header(["variant", *_continual_columns(across)])]
+    for run in runs:
+        lines += [
+            f"| {run['variant']} | {' | '.join(_model_cells(r, run['per_step'], across))} |"
+            for r in run["rows"]
+        ]
+    lines += ["", _PER_TASK_SENTENCE, "", *_header(["variant", *_PER_TASK_COLUMNS])]
+    for run in runs:
+        lines += [f"| {run['variant']} | {' | '.join(_task_cells(r))} |" for r in run["tasks"]]
+    for run in runs:
+        label = f"Run of `{run['variant']}` (preset `{run['config'].preset}`):"
+        lines += ["", provenance(run["meta"]).strip().replace("Run:", label, 1)]
+    return "\n".join(lines) + "\n"
+
+
+def _variant_metrics(variant: str, setting: str, run_dir: Path) -> dict:
+    """A sweep variant's Continual World rows, per-task rows, ms per step and run record."""
+    run_dir = Path(run_dir)
+    config = Config.from_toml(run_dir / "config.toml")
+    table = load_results(run_dir)
+    meta = run_record(run_dir)
+    return {
+        "variant": variant,
+        "setting": setting,
+        "config": config,
+        "meta": meta,
+        "rows": continual_rows(table, config.experiment.schedule == "sequential", config.tasks),
+        "tasks": task_rows(table, config.tasks),
+        "per_step": seconds_per_step(meta.get("lane_seconds") or {}, table),
+    }
 
 
 def provenance(meta: dict) -> str:
