@@ -445,6 +445,12 @@ def test_terl_report_of_a_metaworld_sweep_writes_every_variants_continual_tables
     own = (out / "variants" / "reward=success" / "continual.md").read_text()
     row = next(line for line in own.splitlines() if line.startswith("| TERL | 1 |"))
     assert f"| reward=success {row}" in text
+    empty = tmp_path / "empty"  # a sweep with no finished lane: a clear error, no file
+    empty.mkdir()
+    (empty / "sweep.toml").write_text((out / "sweep.toml").read_text())
+    result = cli("report", empty, "--results-md", tmp_path / "none.md")
+    assert result.returncode == 2 and "has no finished lane" in result.stderr, result.stderr
+    assert not (tmp_path / "none.md").exists()
 
 
 # --- the SAC baselines (Meta-World, Stable-Baselines3) ----------------------------------------

@@ -730,7 +730,7 @@ def report_command(run_dir, window, results_md):
         try:
             written = _sweep_results_md(Path(run_dir), results_md) if results_md else None
             write_sweep_outputs(Path(run_dir))
-        except ConfigError as err:
+        except (FileNotFoundError, ConfigError) as err:  # no finished lane, a damaged file
             raise click.UsageError(str(err)) from None
         _print_sweep_summary(console, Path(run_dir))
         if written:
