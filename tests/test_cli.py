@@ -137,3 +137,37 @@ def test_a_set_that_changes_a_preset_field_is_saved_as_custom(tmp_path):
     assert result.returncode == 0, result.stderr
     text = (tmp_path / "config.toml").read_text()
     assert 'preset = "custom"' in text and 'eq16_posterior = "h_t-1"' in text
+
+
+def test_runs_of_one_protocol_are_reported_together_into_out(tiny_config, tmp_path):
+    """`terl report A B --out DIR`: lanes run apart (one model here, another there) give the
+    tables of the run that held both; runs of another config, a lane held twice and a
+    missing --out are refused with what to do."""
+    from dataclasses import replace
+
+    from terl import run_experiment
+    from terl.config import apply_overrides
+
+    def only(models):
+        return replace(tiny_config, experiment=replace(tiny_config.experiment, models=models))
+
+    run_experiment(tiny_config, tmp_path / "both", workers=1, progress=False)
+    run_experiment(only(("SIM",)), tmp_path / "sim", workers=1, progress=False)
+    run_experiment(only(("TERL",)), tmp_path / "terl", workers=1, progress=False)
+    assert cli("report", tmp_path / "both").returncode == 0
+    merged = tmp_path / "merged"
+    result = cli("report", tmp_path / "sim", tmp_path / "terl", "--out", merged)
+    assert result.returncode == 0, result.stderr
+    for name in ("summary.csv", "forgetting.csv"):
+        assert (merged / name).read_text() == (tmp_path / "both" / name).read_text(), name
+    assert (merged / "curves.png").stat().st_size > 0
+    assert not (tmp_path / "sim" / "summary.csv").exists()  # nothing written into the runs
+
+    result = cli("report", tmp_path / "sim", tmp_path / "both", "--out", merged)
+    assert result.returncode == 2 and "lane SIM__seed0 is in both" in result.stderr
+    other = apply_overrides(only(("TERL",)), ["arm.timeout=150"])
+    run_experiment(other, tmp_path / "other", workers=1, progress=False)
+    result = cli("report", tmp_path / "sim", tmp_path / "other", "--out", merged)
+    assert result.returncode == 2 and "ran another config" in result.stderr, result.stderr
+    result = cli("report", tmp_path / "sim", tmp_path / "terl")
+    assert result.returncode == 2 and "--out DIR" in result.stderr

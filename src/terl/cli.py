@@ -706,6 +706,7 @@ def _variant_setting(variant) -> str:
 
 @main.command(name="report")
 @click.argument("run_dir", type=click.Path(exists=True, file_okay=False))
+@click.argument("more_runs", nargs=-1, type=click.Path(exists=True, file_okay=False))
 @click.option(
     "--window",
     default=10,
@@ -719,12 +720,26 @@ def _variant_setting(variant) -> str:
     help="also write a Meta-World run's Continual World tables (continual.md) here; for a "
     "Meta-World sweep, every variant's in one file",
 )
-def report_command(run_dir, window, results_md):
-    """Re-draw the tables and figures of a stored run or sweep (nothing is re-run)."""
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    help="with several run directories: where their joint tables and figures go",
+)
+def report_command(run_dir, more_runs, window, results_md, out):
+    """Re-draw the tables and figures of a stored run or sweep (nothing is re-run).
+
+    Several RUN_DIRs of one protocol, whose configs differ only in their models and seeds
+    (say SAC lanes run apart from TERL's), are reported together into --out."""
     from .analysis.report import report
 
     console = Console()
+    if more_runs and out is None:
+        raise click.UsageError("several run directories are reported into --out DIR: name one")
+    if not more_runs and out is not None:
+        raise click.UsageError("--out is for several run directories; one is reported in place")
     if (Path(run_dir) / "sweep.toml").exists():
+        if more_runs:
+            raise click.UsageError(f"{run_dir} is a sweep: report it alone")
         from .studies.sweep import write_sweep_outputs
 
         try:
@@ -737,7 +752,7 @@ def report_command(run_dir, window, results_md):
             console.print(f"written: {written}")
         return
     try:
-        paths = report(run_dir, console, window)
+        paths = report(run_dir, console, window, more=more_runs, out=out)
     except (FileNotFoundError, ConfigError) as err:  # no lane, a damaged lane file
         raise click.UsageError(str(err)) from None
     if results_md:

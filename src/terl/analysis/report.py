@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pyarrow as pa
 from rich.console import Console
 from rich.table import Table
 
-from ..config import Config
-from ..experiments.store import load_results, run_record
+from ..config import Config, ConfigError
+from ..experiments.store import load_results, load_runs, run_record
 from .continual import (
     CRITERION,
     CRITERION_WINDOW,
@@ -66,27 +67,92 @@ def _write_csv(table: pa.Table, path: Path) -> None:
         writer.writerows(table.to_pylist())
 
 
-def report(run_dir: str | Path, console: Console | None = None, window: int = 10) -> dict:
+def report(
+    run_dir: str | Path,
+    console: Console | None = None,
+    window: int = 10,
+    more: tuple = (),
+    out: str | Path | None = None,
+) -> dict:
     """Print the summary of ``run_dir`` and write ``summary.csv``, ``forgetting.csv``,
     ``curves.png`` (Fig. 3 style) and ``forgetting.png`` (Fig. 4 style) into it; for the
-    iCub also ``fig11.png`` ... ``fig14.png`` (Sec. 3.5)."""
+    iCub also ``fig11.png`` ... ``fig14.png`` (Sec. 3.5).  With ``more`` run directories
+    of the same protocol (:func:`merged_runs`) their lanes are reported with ``run_dir``'s,
+    and everything is written into ``out`` (needed then; default: ``run_dir``)."""
     run_dir = Path(run_dir)
-    table = load_results(run_dir)
+    if more and out is None:
+        raise ConfigError("a report of several run directories needs a directory to write to")
+    out = run_dir if out is None else Path(out)
+    table, config, meta = merged_runs([run_dir, *map(Path, more)])
+    if more and config.experiment.plant == "icub":
+        raise ConfigError(
+            "an iCub report reads its agents from one run directory: report each one alone"
+        )
+    out.mkdir(parents=True, exist_ok=True)
     summary, forgetting = summary_table(table), forgetting_table(table)
     print_tables(summary, forgetting, console or Console())
-    paths = {"summary": run_dir / "summary.csv", "forgetting": run_dir / "forgetting.csv"}
+    paths = {"summary": out / "summary.csv", "forgetting": out / "forgetting.csv"}
     _write_csv(summary, paths["summary"])
     _write_csv(forgetting, paths["forgetting"])
-    paths["curves"] = plot_learning_curves(table, run_dir / "curves.png", window)
-    paths["forgetting_plot"] = plot_forgetting(table, run_dir / "forgetting.png")
-    config = Config.from_toml(run_dir / "config.toml")
+    paths["curves"] = plot_learning_curves(table, out / "curves.png", window)
+    paths["forgetting_plot"] = plot_forgetting(table, out / "forgetting.png")
     if config.experiment.plant == "metaworld":
-        paths.update(continual_report(run_dir, table, config, console or Console()))
+        paths.update(continual_report(out, table, config, meta, console or Console()))
     if config.experiment.plant == "icub":
         from .reproduction import icub_figures
 
-        paths.update(icub_figures(run_dir, table, config, run_dir))
+        paths.update(icub_figures(out, table, config, run_dir))
     return paths
+
+
+def merged_runs(run_dirs: list[Path]) -> tuple[pa.Table, Config, dict]:
+    """(lanes, config, run record) of one run directory, or of several whose configs differ
+    only in their models and seeds (say SAC lanes run apart from TERL's): their lanes
+    together (:func:`terl.experiments.store.load_runs`), the first config with every model
+    and seed, and one record whose revisions, source hashes and workers list each run's,
+    with the earliest start, the latest finish and every lane's seconds."""
+    configs = [Config.from_toml(Path(d) / "config.toml") for d in run_dirs]
+    table = load_runs(run_dirs)
+    if len(run_dirs) == 1:
+        return table, configs[0], run_record(Path(run_dirs[0]))
+    for run_dir, config in zip(run_dirs[1:], configs[1:]):
+        if _protocol_of(config) != _protocol_of(configs[0]):
+            raise ConfigError(
+                f"{str(run_dir)!r} ran another config than {str(run_dirs[0])!r} (beyond its "
+                f"models and seeds): a report reads runs of one protocol together"
+            )
+    exp = configs[0].experiment
+    models = tuple(dict.fromkeys(m for c in configs for m in c.experiment.models))
+    seeds = tuple(sorted({s for c in configs for s in c.experiment.seeds}))
+    config = replace(configs[0], experiment=replace(exp, models=models, seeds=seeds))
+    return table, config, _merged_record([run_record(Path(d)) for d in run_dirs])
+
+
+def _protocol_of(config: Config) -> dict:
+    """A config without its models and seeds: what runs reported together must share."""
+    data = config.to_dict()
+    data["experiment"] = {
+        k: v for k, v in data["experiment"].items() if k not in ("models", "seeds")
+    }
+    return data
+
+
+def _merged_record(metas: list[dict]) -> dict:
+    """One run record of several (:func:`merged_runs`)."""
+
+    def listed(key):
+        return ", ".join(dict.fromkeys(str(m[key]) for m in metas if m.get(key) is not None))
+
+    merged = {**metas[0], "lane_seconds": {}}
+    for meta in metas:
+        merged["lane_seconds"].update(meta.get("lane_seconds") or {})
+    for key in ("git_revision", "source_hash", "workers"):
+        merged[key] = listed(key)
+    starts = [m["started"] for m in metas if m.get("started")]
+    ends = [m.get("finished") for m in metas]
+    merged["started"] = min(starts) if starts else None
+    merged["finished"] = max(ends) if ends and all(ends) else None
+    return merged
 
 
 def _interval_text(value, digits: int = 2) -> str:
@@ -157,13 +223,15 @@ def _model_cells(r: dict, per_step: dict, across: list[str]) -> list[str]:
     ]
 
 
-def continual_report(run_dir: Path, table: pa.Table, config: Config, console: Console) -> dict:
+def continual_report(
+    run_dir: Path, table: pa.Table, config: Config, meta: dict, console: Console
+) -> dict:
     """Continual World's metrics of a run (:mod:`terl.analysis.continual`): the table printed,
     ``continual.csv`` (per model), ``continual_tasks.csv`` (per model and task) and
-    ``success.png`` (success-rate curves per task) written into ``run_dir``."""
+    ``success.png`` (success-rate curves per task) written into ``run_dir``; ``meta``: the
+    run's record (:func:`merged_runs`)."""
     sequential = config.experiment.schedule == "sequential"
     rows = continual_rows(table, sequential, config.tasks)
-    meta = run_record(run_dir)
     per_step = seconds_per_step(meta.get("lane_seconds") or {}, table)
     console.print(continual_table(rows, per_step))
     console.print(

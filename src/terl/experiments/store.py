@@ -443,16 +443,32 @@ def load_agent_into(state, run_dir: Path, model: str, seed: int) -> None:
 def load_results(run_dir: str | Path) -> pa.Table:
     """All finished lanes of a run directory as one table (sorted by model, seed), each
     checked first (:func:`verify_lane`)."""
-    run_dir = Path(run_dir)
-    files = sorted((run_dir / "lanes").glob("*.parquet")) if (run_dir / "lanes").is_dir() else []
-    if not files:
-        raise FileNotFoundError(
-            f"{str(run_dir)!r} holds no finished lane "
-            f"(expected files lanes/*.parquet written by `terl run`)"
+    return load_runs([run_dir])
+
+
+def load_runs(run_dirs) -> pa.Table:
+    """The finished lanes of several run directories as one table, in :func:`load_results`'
+    order (by lane file: model, then seed), each checked first; a lane that two of them
+    hold is an error (:class:`ConfigError`), as is a directory without a finished lane."""
+    files: dict[str, Path] = {}
+    for run_dir in map(Path, run_dirs):
+        lanes = (
+            sorted((run_dir / "lanes").glob("*.parquet")) if (run_dir / "lanes").is_dir() else []
         )
-    unchecked = sum(not verify_lane(f) for f in files)
-    unchecked_lanes_warning(run_dir, unchecked)
-    return pa.concat_tables([_read_lane(f) for f in files])
+        if not lanes:
+            raise FileNotFoundError(
+                f"{str(run_dir)!r} holds no finished lane "
+                f"(expected files lanes/*.parquet written by `terl run`)"
+            )
+        for f in lanes:
+            if f.name in files:
+                raise ConfigError(
+                    f"lane {f.stem} is in both {str(files[f.name].parent.parent)!r} and "
+                    f"{str(run_dir)!r}: a report reads each lane from one run directory"
+                )
+            files[f.name] = f
+        unchecked_lanes_warning(run_dir, sum(not verify_lane(f) for f in lanes))
+    return pa.concat_tables([_read_lane(files[name]) for name in sorted(files)])
 
 
 class DirectoryInUseError(ConfigError):
