@@ -352,6 +352,24 @@ def test_a_metaworld_lane_is_deterministic_and_records_every_trial():
     assert max(table.column("steps").to_pylist()) <= 25
 
 
+#: the CLI options of a tiny two-goal Meta-World run on one worker (3 trials per goal)
+TINY_CLI = (
+    "--set",
+    "experiment.trials_per_task=[3, 3]",
+    "--set",
+    'experiment.tasks=["A", "B"]',
+    "--set",
+    "metaworld.goals=[12, 42]",
+    "--set",
+    "metaworld.timeout=25",
+    "--set",
+    "experiment.forgetting_trials=2",
+    "--workers",
+    "1",
+    "--no-progress",
+)
+
+
 @pytest.mark.slow
 def test_terl_run_metaworld_writes_continual_worlds_report(tmp_path):
     needs("metaworld")
@@ -365,19 +383,7 @@ def test_terl_run_metaworld_writes_continual_worlds_report(tmp_path):
         "2",
         "--models",
         "TERL,EXP",
-        "--set",
-        "experiment.trials_per_task=[3, 3]",
-        "--set",
-        'experiment.tasks=["A", "B"]',
-        "--set",
-        "metaworld.goals=[12, 42]",
-        "--set",
-        "metaworld.timeout=25",
-        "--set",
-        "experiment.forgetting_trials=2",
-        "--workers",
-        "1",
-        "--no-progress",
+        *TINY_CLI,
         "--out",
         out,
     )
@@ -412,19 +418,7 @@ def test_terl_report_of_a_metaworld_sweep_writes_every_variants_continual_tables
         "1",
         "--models",
         "TERL,EXP",
-        "--set",
-        "experiment.trials_per_task=[3, 3]",
-        "--set",
-        'experiment.tasks=["A", "B"]',
-        "--set",
-        "metaworld.goals=[12, 42]",
-        "--set",
-        "metaworld.timeout=25",
-        "--set",
-        "experiment.forgetting_trials=2",
-        "--workers",
-        "1",
-        "--no-progress",
+        *TINY_CLI,
         "--out",
         out,
     )

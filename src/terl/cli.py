@@ -690,7 +690,7 @@ def _sweep_results_md(out: Path, results_md: str) -> str:
         )
     finished = sweep_tables(out, sweep)
     variants = [
-        (v.name, _variant_setting(v), variant_dir(out, v.name))
+        (v.name, _variant_setting(v), variant_dir(out, v.name), finished[v.name])
         for v in sweep.variants
         if v.name in finished
     ]

@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ..config import Config, ConfigError
-from ..experiments.store import load_results, load_runs, run_record
+from ..experiments.store import load_runs, run_record
 from .continual import (
     CRITERION,
     CRITERION_WINDOW,
@@ -223,6 +223,17 @@ def _model_cells(r: dict, per_step: dict, across: list[str]) -> list[str]:
     ]
 
 
+def continual_metrics(table: pa.Table, config: Config, meta: dict) -> tuple[list, list, dict]:
+    """(per-model rows, per-task rows, seconds per step by model) of a run's lanes, its config
+    and its record: what :func:`continual_report` and a sweep's tables show."""
+    sequential = config.experiment.schedule == "sequential"
+    return (
+        continual_rows(table, sequential, config.tasks),
+        task_rows(table, config.tasks),
+        seconds_per_step(meta.get("lane_seconds") or {}, table),
+    )
+
+
 def continual_report(
     run_dir: Path, table: pa.Table, config: Config, meta: dict, console: Console
 ) -> dict:
@@ -230,9 +241,7 @@ def continual_report(
     ``continual.csv`` (per model), ``continual_tasks.csv`` (per model and task) and
     ``success.png`` (success-rate curves per task) written into ``run_dir``; ``meta``: the
     run's record (:func:`merged_runs`)."""
-    sequential = config.experiment.schedule == "sequential"
-    rows = continual_rows(table, sequential, config.tasks)
-    per_step = seconds_per_step(meta.get("lane_seconds") or {}, table)
+    rows, per_task, per_step = continual_metrics(table, config, meta)
     console.print(continual_table(rows, per_step))
     console.print(
         f"trials to {CRITERION:g}: median over (seed, task) of the first learning trial at which "
@@ -255,7 +264,6 @@ def continual_report(
         }
         for r in rows
     ]
-    per_task = task_rows(table, config.tasks)
     _write_dicts(flat, paths["continual"])
     _write_dicts(per_task, paths["continual_tasks"])
     paths["success"] = plot_success_curves(
@@ -328,12 +336,12 @@ def continual_markdown(config: Config, rows: list[dict], per_step: dict, per_tas
     return "\n".join(lines) + "\n"
 
 
-def sweep_continual_markdown(name: str, variants: list[tuple[str, str, Path]]) -> str:
+def sweep_continual_markdown(name: str, variants: list[tuple[str, str, Path, pa.Table]]) -> str:
     """The Continual World tables of a sweep of a Meta-World protocol as Markdown (`terl report
     SWEEP --results-md`): one row per variant and model, then one per variant, model and task,
     each variant's metrics computed from its own run directory as :func:`continual_report`
-    does, and each variant's run record.  ``variants``: (name, what it sets, run directory) of
-    each variant with finished lanes."""
+    does, and each variant's run record.  ``variants``: (name, what it sets, run directory,
+    its finished lanes) of each variant that has any."""
     if not variants:
         raise FileNotFoundError(f"sweep {name!r} has no finished lane")
     runs = [_variant_metrics(*variant) for variant in variants]
@@ -355,20 +363,19 @@ def sweep_continual_markdown(name: str, variants: list[tuple[str, str, Path]]) -
     return "\n".join(lines) + "\n"
 
 
-def _variant_metrics(variant: str, setting: str, run_dir: Path) -> dict:
+def _variant_metrics(variant: str, setting: str, run_dir: Path, table: pa.Table) -> dict:
     """A sweep variant's Continual World rows, per-task rows, ms per step and run record."""
-    run_dir = Path(run_dir)
-    config = Config.from_toml(run_dir / "config.toml")
-    table = load_results(run_dir)
-    meta = run_record(run_dir)
+    config = Config.from_toml(Path(run_dir) / "config.toml")
+    meta = run_record(Path(run_dir))
+    rows, per_task, per_step = continual_metrics(table, config, meta)
     return {
         "variant": variant,
         "setting": setting,
         "config": config,
         "meta": meta,
-        "rows": continual_rows(table, config.experiment.schedule == "sequential", config.tasks),
-        "tasks": task_rows(table, config.tasks),
-        "per_step": seconds_per_step(meta.get("lane_seconds") or {}, table),
+        "rows": rows,
+        "tasks": per_task,
+        "per_step": per_step,
     }
 
 
